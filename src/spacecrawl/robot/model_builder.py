@@ -1,0 +1,168 @@
+"""Build the MuJoCo model of a robot description and a surface with MuJoCo's model-editing API (MjSpec).
+
+Naming (used by the simulator, controllers and tests):
+  body 'body' (free joint 'root', site 'thrust_site' at its CoM), arm bodies '<ARM>_<link>',
+  hinge joints '<ARM>_<joint>', EE pad body '<ARM>_pad' with site '<ARM>_ee' on its docking face,
+  mocap body '<ARM>_dock' and weld equality '<ARM>_dock' (inactive until docked),
+  actuators '<ARM>_<joint>' (PD position servos) then 'thrust+x' ... 'thrust-z'.
+Sensors, in this order: per arm 'ee_pos_<ARM>' (3), 'ee_quat_<ARM>' (4), 'dock_force_<ARM>' (3);
+  'body_contact' (1: number of contacts of the body box); per arm 'pad_contact_<ARM>' (1);
+  per arm and link 'link_contact_<ARM>_<link>' (1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from spacecrawl.robot.description import THRUSTER_NAMES, RobotDescription
+from spacecrawl.surface import FlatSurface, Surface
+
+ROBOT_GROUP_RGBA = [0.85, 0.75, 0.35, 1.0]
+BODY_RGBA = [0.8, 0.8, 0.85, 1.0]
+PAD_RGBA = [0.2, 0.5, 0.9, 1.0]
+
+
+def _quat_z_to(d: np.ndarray) -> list[float]:
+    """Quaternion (w, x, y, z) rotating +z onto unit vector d."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(np.dot(z, d))
+    if c > 1 - 1e-12:
+        return [1.0, 0.0, 0.0, 0.0]
+    if c < -1 + 1e-12:
+        return [0.0, 1.0, 0.0, 0.0]
+    axis = np.cross(z, d)
+    axis /= np.linalg.norm(axis)
+    half = 0.5 * math.acos(c)
+    return [math.cos(half), *(math.sin(half) * axis)]
+
+
+def _box_inertia(m: float, half: tuple[float, float, float]) -> list[float]:
+    a, b, c = (2 * h for h in half)
+    return [m / 12 * (b * b + c * c), m / 12 * (a * a + c * c), m / 12 * (a * a + b * b)]
+
+
+def build_spec(desc: RobotDescription, surface: Surface | None = None) -> mujoco.MjSpec:
+    surface = surface or FlatSurface()
+    spec = mujoco.MjSpec()
+    spec.modelname = desc.name
+    spec.option.gravity = [0.0, 0.0, 0.0]  # free flight in orbit; orbital terms are applied as forces
+    spec.option.timestep = desc.timestep
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{desc.integrator.upper()}")
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
+    spec.stat.extent, spec.stat.center = 2.5, [0.0, 0.0, 0.3]
+
+    surface.add_to_spec(spec)
+    spec.worldbody.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
+
+    body = spec.worldbody.add_body(name="body", pos=[0, 0, float(surface.height(0, 0)) + desc.initial_height])
+    body.add_freejoint(name="root")
+    body.mass = desc.body_mass
+    body.inertia = _box_inertia(desc.body_mass, desc.body_half_size)
+    body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    body.explicitinertial = True
+    body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(desc.body_half_size), rgba=BODY_RGBA,
+                  mass=0.0)
+    body.add_site(name="thrust_site", size=[0.02, 0.02, 0.02])
+
+    for mount in desc.mounts:
+        _add_arm(spec, body, desc, mount)
+
+    for th_name, fmax, axis in zip(THRUSTER_NAMES, desc.thrust_max, range(6)):
+        gear = [0.0] * 6
+        gear[axis // 2] = 1.0 if axis % 2 == 0 else -1.0
+        spec.add_actuator(name=f"thrust{th_name}", trntype=mujoco.mjtTrn.mjTRN_SITE, target="thrust_site",
+                          gear=gear, ctrllimited=True, ctrlrange=[0.0, fmax])
+    _add_sensors(spec, desc)
+    return spec
+
+
+def _add_arm(spec: mujoco.MjSpec, body, desc: RobotDescription, mount) -> None:
+    arm = mount.name
+    yaw = math.radians(mount.yaw_deg)
+    parent = body.add_body(name=f"{arm}_{desc.links[0].name}", pos=list(mount.position),
+                           quat=[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    first = True
+    offset = np.zeros(3)
+    for link in desc.links:
+        if not first:
+            parent = parent.add_body(name=f"{arm}_{link.name}", pos=offset.tolist())
+        first = False
+        d = np.array(link.direction)
+        end = link.length * d
+        parent.mass = link.mass
+        parent.ipos = (0.5 * end).tolist()
+        parent.iquat = _quat_z_to(d)
+        parent.inertia = list(link.inertia)
+        parent.explicitinertial = True
+        if link.joint is not None:
+            j = link.joint
+            parent.add_joint(name=f"{arm}_{j.name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(j.axis),
+                             range=list(j.range), limited=True, armature=desc.armature)
+            spec.add_actuator(name=f"{arm}_{j.name}", target=f"{arm}_{j.name}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                              gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                              gainprm=[desc.kp] + [0.0] * 9, biasprm=[0.0, -desc.kp, -desc.kd] + [0.0] * 7,
+                              ctrllimited=True, ctrlrange=list(j.range), forcelimited=True,
+                              forcerange=[-j.torque_limit, j.torque_limit])
+        parent.add_geom(name=f"{arm}_{link.name}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[desc.link_radius, 0, 0],
+                        fromto=[0, 0, 0, *end], rgba=ROBOT_GROUP_RGBA, mass=0.0)
+        offset = end
+    tool = np.array(desc.links[-1].direction)
+    pad = parent.add_body(name=f"{arm}_pad", pos=offset.tolist(), quat=_quat_z_to(tool))
+    if desc.pad_mass > 0:
+        pad.mass = desc.pad_mass
+        pad.inertia = [1e-4, 1e-4, 1e-4]
+        pad.ipos, pad.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+        pad.explicitinertial = True
+    pad.add_geom(name=f"{arm}_pad", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                 size=[desc.pad_radius, 0.5 * desc.pad_length, 0], pos=[0, 0, 0.5 * desc.pad_length],
+                 rgba=PAD_RGBA, mass=0.0)
+    pad.add_site(name=f"{arm}_pad_root", size=[0.01, 0.01, 0.01])
+    # The docking face: z axis of this site points out of the pad, onto the surface.
+    pad.add_site(name=f"{arm}_ee", pos=[0, 0, desc.pad_length], size=[0.015, 0.015, 0.015])
+
+    dock = spec.worldbody.add_body(name=f"{arm}_dock", mocap=True)
+    dock.add_site(name=f"{arm}_dock", size=[0.01, 0.01, 0.01], rgba=[1, 0, 0, 0.5])
+    eq = spec.add_equality(name=f"{arm}_dock", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                           name1=f"{arm}_pad", name2=f"{arm}_dock", active=False)
+    # anchor 0, relpose identity (pad frame == dock frame), torquescale 1: a rigid hold in all 6 directions
+    eq.data = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0]
+
+
+def _add_sensors(spec: mujoco.MjSpec, desc: RobotDescription) -> None:
+    S = mujoco.mjtSensor
+    for arm in desc.arm_names:
+        spec.add_sensor(name=f"ee_pos_{arm}", type=S.mjSENS_FRAMEPOS, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                        objname=f"{arm}_ee")
+        spec.add_sensor(name=f"ee_quat_{arm}", type=S.mjSENS_FRAMEQUAT, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                        objname=f"{arm}_ee")
+        # Force between wrist and pad, in the pad frame: with a massless pad this is the dock's hold
+        # force plus any pad contact, i.e. what the surface exerts on the robot through this EE.
+        spec.add_sensor(name=f"dock_force_{arm}", type=S.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                        objname=f"{arm}_pad_root")
+    # contact sensors: intprm = [data spec (1 = found: number of contacts), reduce (0), one slot]
+    spec.add_sensor(name="body_contact", type=S.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                    objname="body", intprm=[1, 0, 1])
+    for arm in desc.arm_names:
+        spec.add_sensor(name=f"pad_contact_{arm}", type=S.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                        objname=f"{arm}_pad", intprm=[1, 0, 1])
+    for arm in desc.arm_names:
+        for link in desc.links:
+            spec.add_sensor(name=f"link_contact_{arm}_{link.name}", type=S.mjSENS_CONTACT,
+                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"{arm}_{link.name}", intprm=[1, 0, 1])
+
+
+def build_model(desc: RobotDescription, surface: Surface | None = None) -> mujoco.MjModel:
+    model = build_spec(desc, surface).compile()
+    return model
+
+
+def nominal_qpos(model: mujoco.MjModel, desc: RobotDescription) -> np.ndarray:
+    """qpos with every arm at its nominal joints and the body at its initial pose."""
+    q = model.qpos0.copy()
+    for arm in desc.arm_names:
+        for j, val in zip(desc.joints, desc.nominal_joints):
+            q[model.jnt_qposadr[model.joint(f"{arm}_{j.name}").id]] = val
+    return q
