@@ -6,7 +6,7 @@ Naming (used by the simulator, controllers and tests):
   mocap body '<ARM>_dock' and weld equality '<ARM>_dock' (inactive until docked),
   actuators '<ARM>_<joint>' (PD position servos) then 'thrust+x' ... 'thrust-z'.
 Sensors, in this order: per arm 'ee_pos_<ARM>' (3), 'ee_quat_<ARM>' (4), 'dock_force_<ARM>' (3);
-  'body_contact' (1: number of contacts of the body box); per arm 'pad_contact_<ARM>' (1);
+  'com' (3), 'com_vel' (3) of the whole robot; 'body_contact' (1: number of contacts of the body box); per arm 'pad_contact_<ARM>' (1);
   per arm and link 'link_contact_<ARM>_<link>' (1).
 """
 
@@ -48,6 +48,7 @@ def build_spec(desc: RobotDescription, surface: Surface | None = None) -> mujoco
     surface = surface or FlatSurface()
     spec = mujoco.MjSpec()
     spec.modelname = desc.name
+    spec.compiler.degree = False  # every angle in the config is in radians
     spec.option.gravity = [0.0, 0.0, 0.0]  # free flight in orbit; orbital terms are applied as forces
     spec.option.timestep = desc.timestep
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{desc.integrator.upper()}")
@@ -142,6 +143,9 @@ def _add_sensors(spec: mujoco.MjSpec, desc: RobotDescription) -> None:
         # force plus any pad contact, i.e. what the surface exerts on the robot through this EE.
         spec.add_sensor(name=f"dock_force_{arm}", type=S.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
                         objname=f"{arm}_pad_root")
+    # whole-robot centre of mass and its velocity (momentum / mass), for tests and rewards
+    spec.add_sensor(name="com", type=S.mjSENS_SUBTREECOM, objtype=mujoco.mjtObj.mjOBJ_BODY, objname="body")
+    spec.add_sensor(name="com_vel", type=S.mjSENS_SUBTREELINVEL, objtype=mujoco.mjtObj.mjOBJ_BODY, objname="body")
     # contact sensors: intprm = [data spec (1 = found: number of contacts), reduce (0), one slot]
     spec.add_sensor(name="body_contact", type=S.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
                     objname="body", intprm=[1, 0, 1])

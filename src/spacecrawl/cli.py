@@ -1,0 +1,53 @@
+"""The `spacecrawl` command. Each pipeline stage registers its own sub-commands in its
+`commands.py` (robot, planner, evaluate, learn); this file only dispatches and turns
+user-facing errors into one line and a non-zero exit."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from spacecrawl.errors import SpacecrawlError
+
+# module -> provides register(subparsers)
+COMMAND_MODULES = (
+    "spacecrawl.robot.commands",
+    "spacecrawl.planner.commands",
+    "spacecrawl.evaluate.commands",
+    "spacecrawl.learn.commands",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spacecrawl", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:  # stage not built yet
+                continue
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except SpacecrawlError as e:
+        print(f"spacecrawl: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("spacecrawl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

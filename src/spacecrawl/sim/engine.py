@@ -1,0 +1,270 @@
+"""Batched full-dynamics simulation of N robots (MuJoCo's `mujoco.batch`, C threads).
+
+One `step()` is one policy step (1/policy_hz s): it applies joint position targets (PD servos),
+thrust commands (split into the six thrusters) and dock commands, advances the physics, and
+updates the state and events a controller or reward reads. All arrays are (N, ...) NumPy views
+or copies; nothing loops over environments in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from spacecrawl.robot.description import RobotDescription
+from spacecrawl.robot.model_builder import build_model, nominal_qpos
+from spacecrawl.sim import perturbations
+from spacecrawl.sim.docking import DockState
+from spacecrawl.sim.thrusters import split_thrust
+from spacecrawl.surface import FlatSurface, Surface
+
+
+@dataclass
+class StepEvents:
+    """What happened during the last step, per environment."""
+
+    body_collision: np.ndarray  # (N,) bool: the body box touched anything
+    link_contacts: np.ndarray  # (N,) int: arm links (not EE pads) touching anything
+    dock_engaged: np.ndarray  # (N, zeta) bool: a dock engaged this step
+    dock_broken: np.ndarray  # (N, zeta) bool: a dock broke away this step (force over the limit)
+    dock_released: np.ndarray  # (N, zeta) bool: a dock released on command this step
+
+
+class BatchSim:
+    """N robots of one description on one surface, stepped together on `n_threads` threads."""
+
+    def __init__(self, desc: RobotDescription, surface: Surface | None = None, n_envs: int = 1,
+                 n_threads: int = 2, orbit: bool | None = None):
+        self.desc = desc
+        self.surface = surface or FlatSurface()
+        self.model = build_model(desc, self.surface)
+        self.n = n_envs
+        self.batch = mjbatch.Batch(self.model, nsim=n_envs, nthread=n_threads)
+        m = self.model
+        self.zeta, self.nj = desc.n_arms, desc.n_joints
+        self.n_arm_dof = self.zeta * self.nj
+        self.substeps = desc.substeps
+        self.dt = self.substeps * m.opt.timestep
+        self.thrust_max = np.array(desc.thrust_max)
+
+        b = self.batch
+        self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        self._eq_active, self._mocap_pos, self._mocap_quat = b.bind("eq_active"), b.bind("mocap_pos"), b.bind("mocap_quat")
+        self._xfrc = b.bind("xfrc_applied")
+        self._time = b.bind("time")
+        self._sens = b.bind("sensordata")
+
+        self.body_id = m.body("body").id
+        self.arm_qadr = np.array([m.jnt_qposadr[m.joint(f"{a}_{j.name}").id]
+                                  for a in desc.arm_names for j in desc.joints])
+        self.arm_vadr = np.array([m.jnt_dofadr[m.joint(f"{a}_{j.name}").id]
+                                  for a in desc.arm_names for j in desc.joints])
+        self.eq_ids = np.array([m.equality(f"{a}_dock").id for a in desc.arm_names])
+        self.mocap_ids = np.array([m.body_mocapid[m.body(f"{a}_dock").id] for a in desc.arm_names])
+        self.pad_offset = desc.pad_length  # pad body origin lies this far behind the EE site, along its z
+
+        def sens(name: str) -> slice:
+            s = m.sensor(name)
+            return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
+
+        self._s_ee_pos = [sens(f"ee_pos_{a}") for a in desc.arm_names]
+        self._s_ee_quat = [sens(f"ee_quat_{a}") for a in desc.arm_names]
+        self._s_dock_f = [sens(f"dock_force_{a}") for a in desc.arm_names]
+        self._s_body_c = sens("body_contact")
+        self._s_com, self._s_com_vel = sens("com"), sens("com_vel")
+        self._s_pad_c = [sens(f"pad_contact_{a}") for a in desc.arm_names]
+        self._s_link_c = np.array([sens(f"link_contact_{a}_{link.name}").start
+                                   for a in desc.arm_names for link in desc.links])
+
+        self.docks = DockState(n_envs, self.zeta, desc.capture_distance, desc.break_force)
+        self.orbit = desc.orbit_enabled if orbit is None else orbit
+        self._n_orbit = perturbations.mean_motion(desc.orbit_altitude_km)
+        self._inertia_body = None  # filled lazily from the centroidal model when the orbit is on
+        self.q_nominal = nominal_qpos(m, desc)
+        self.reset()
+
+    # ---------------------------------------------------------------- reset
+    def reset(self, ids: np.ndarray | None = None, qpos: np.ndarray | None = None,
+              qvel: np.ndarray | None = None, docked: np.ndarray | None = None) -> None:
+        """Reset environments `ids` (all if None) to qpos (default: nominal stance), qvel (default 0).
+
+        docked: (len(ids), zeta) bool, docks to engage at the reset pose (default: none).
+        """
+        ids = np.arange(self.n) if ids is None else np.asarray(ids)
+        self._qpos[ids] = self.q_nominal if qpos is None else qpos
+        self._qvel[ids] = 0.0 if qvel is None else qvel
+        self._ctrl[ids] = 0.0
+        self._ctrl[np.ix_(ids, np.arange(self.n_arm_dof))] = self._qpos[ids][:, self.arm_qadr]
+        self._eq_active[ids] = 0.0
+        self._xfrc[ids] = 0.0
+        self._time[ids] = 0.0
+        self.docks.reset(ids)
+        self.batch.forward(ids, stage=mujoco.mjtStage.mjSTAGE_ACC.value)
+        if docked is not None:
+            self._engage(np.asarray(docked, bool), ids=ids, force=True)
+        self._events = StepEvents(np.zeros(self.n, bool), np.zeros(self.n, int),
+                                  np.zeros((self.n, self.zeta), bool), np.zeros((self.n, self.zeta), bool),
+                                  np.zeros((self.n, self.zeta), bool))
+
+    # ---------------------------------------------------------------- step
+    def step(self, joint_targets: np.ndarray, thrust_cmd: np.ndarray, dock_cmd: np.ndarray | None = None) -> StepEvents:
+        """Advance one policy step.
+
+        joint_targets: (N, zeta*n) rad, PD position targets (clipped to the joint ranges).
+        thrust_cmd: (N, 3) N, signed force per body axis (split into the six, clipped to limits).
+        dock_cmd: (N, zeta) bool, True = this EE should be docked. None keeps the docks as they are.
+        """
+        ctrl = self._ctrl
+        ctrl[:, : self.n_arm_dof] = joint_targets
+        ctrl[:, self.n_arm_dof:] = split_thrust(thrust_cmd, self.thrust_max)
+        engaged = np.zeros((self.n, self.zeta), bool)
+        released = np.zeros((self.n, self.zeta), bool)
+        if dock_cmd is not None:
+            dock_cmd = np.asarray(dock_cmd, bool)
+            released = self.docks.docked & ~dock_cmd
+            self.docks.release(released)
+            engaged = self._engage(dock_cmd)
+        self._eq_active[:, self.eq_ids] = self.docks.docked
+        if self.orbit:
+            self._apply_orbit()
+        self.batch.step(nstep=self.substeps, stage=mujoco.mjtStage.mjSTAGE_ACC.value)
+        broken = self.docks.check_break(self.dock_force_norm())
+        self._eq_active[:, self.eq_ids] = self.docks.docked
+        s = self._sens
+        self._events = StepEvents(
+            body_collision=s[:, self._s_body_c.start] > 0,
+            link_contacts=(s[:, self._s_link_c] > 0).sum(axis=1),
+            dock_engaged=engaged, dock_broken=broken, dock_released=released)
+        return self._events
+
+    def _engage(self, want: np.ndarray, ids: np.ndarray | None = None, force: bool = False) -> np.ndarray:
+        """Engage docks that are wanted, free, and (unless force) within capture distance of the surface."""
+        ids = np.arange(self.n) if ids is None else ids
+        ee = self.ee_pos[ids]
+        gap = ee[..., 2] - self.surface.height(ee[..., 0], ee[..., 1])
+        new = self.docks.engage(ids, want, gap, force)
+        if new.any():
+            e, a = np.nonzero(new)
+            env = ids[e]
+            quat = self.ee_quat[env, a]
+            zaxis = _quat_zaxis(quat)
+            self._mocap_pos[env, self.mocap_ids[a]] = self.ee_pos[env, a] - self.pad_offset * zaxis
+            self._mocap_quat[env, self.mocap_ids[a]] = quat
+            self._eq_active[:, self.eq_ids] = self.docks.docked
+        full = np.zeros((self.n, self.zeta), bool)
+        full[ids] = new
+        return full
+
+    def _apply_orbit(self) -> None:
+        if self._inertia_body is None:
+            from spacecrawl.robot.centroidal import centroidal_model
+            self._inertia_body = centroidal_model(self.desc).inertia
+        mass = float(self.model.body_mass.sum())
+        R = self.base_rotation
+        f = perturbations.cw_force(mass, self.base_pos, self.base_lin_vel, self._n_orbit)
+        tau = perturbations.gravity_gradient_torque(self._inertia_body, R, self._n_orbit)
+        self._xfrc[:, self.body_id, :3] = f
+        self._xfrc[:, self.body_id, 3:] = tau
+
+    # ---------------------------------------------------------------- state
+    @property
+    def events(self) -> StepEvents:
+        return self._events
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._time.copy()
+
+    @property
+    def base_pos(self) -> np.ndarray:
+        return self._qpos[:, 0:3].copy()
+
+    @property
+    def base_quat(self) -> np.ndarray:
+        """(N, 4) w, x, y, z: body frame to target frame."""
+        return self._qpos[:, 3:7].copy()
+
+    @property
+    def base_rotation(self) -> np.ndarray:
+        return quat_to_mat(self._qpos[:, 3:7])
+
+    @property
+    def base_lin_vel(self) -> np.ndarray:
+        """(N, 3) world frame (the free joint's linear velocity)."""
+        return self._qvel[:, 0:3].copy()
+
+    @property
+    def base_ang_vel(self) -> np.ndarray:
+        """(N, 3) world frame (MuJoCo stores the free joint's angular velocity in the body frame)."""
+        return np.einsum("nij,nj->ni", self.base_rotation, self._qvel[:, 3:6])
+
+    @property
+    def joint_pos(self) -> np.ndarray:
+        """(N, zeta*n) arm joints, arm-major."""
+        return self._qpos[:, self.arm_qadr]
+
+    @property
+    def joint_vel(self) -> np.ndarray:
+        return self._qvel[:, self.arm_vadr]
+
+    @property
+    def qpos(self) -> np.ndarray:
+        return self._qpos.copy()
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return self._qvel.copy()
+
+    @property
+    def ee_pos(self) -> np.ndarray:
+        """(N, zeta, 3) docking-face positions in the target frame."""
+        return np.stack([self._sens[:, s] for s in self._s_ee_pos], axis=1)
+
+    @property
+    def ee_quat(self) -> np.ndarray:
+        return np.stack([self._sens[:, s] for s in self._s_ee_quat], axis=1)
+
+    @property
+    def dock_force(self) -> np.ndarray:
+        """(N, zeta, 3) force between wrist and pad, pad frame: the dock hold plus pad contact."""
+        return np.stack([self._sens[:, s] for s in self._s_dock_f], axis=1)
+
+    def dock_force_norm(self) -> np.ndarray:
+        return np.linalg.norm(self.dock_force, axis=-1)
+
+    @property
+    def pad_contact(self) -> np.ndarray:
+        return np.stack([self._sens[:, s.start] > 0 for s in self._s_pad_c], axis=1)
+
+    @property
+    def docked(self) -> np.ndarray:
+        return self.docks.docked.copy()
+
+    @property
+    def com(self) -> np.ndarray:
+        """(N, 3) whole-robot centre of mass."""
+        return self._sens[:, self._s_com].copy()
+
+    @property
+    def com_vel(self) -> np.ndarray:
+        """(N, 3) whole-robot centre-of-mass velocity (linear momentum / mass)."""
+        return self._sens[:, self._s_com_vel].copy()
+
+    def get_data(self, env: int = 0) -> mujoco.MjData:
+        """One environment as an MjData (for rendering or MuJoCo functions)."""
+        return self.batch.get_data(env)
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = (q[..., i] for i in range(4))
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def _quat_zaxis(q: np.ndarray) -> np.ndarray:
+    return quat_to_mat(q)[..., :, 2]
