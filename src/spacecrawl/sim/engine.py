@@ -54,6 +54,7 @@ class BatchSim:
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._eq_active, self._mocap_pos, self._mocap_quat = b.bind("eq_active"), b.bind("mocap_pos"), b.bind("mocap_quat")
         self._xfrc = b.bind("xfrc_applied")
+        self._qfrc = b.bind("qfrc_applied")
         self._time = b.bind("time")
         self._sens = b.bind("sensordata")
 
@@ -100,6 +101,7 @@ class BatchSim:
         self._ctrl[np.ix_(ids, np.arange(self.n_arm_dof))] = self._qpos[ids][:, self.arm_qadr]
         self._eq_active[ids] = 0.0
         self._xfrc[ids] = 0.0
+        self._qfrc[ids] = 0.0
         self._time[ids] = 0.0
         self.docks.reset(ids)
         self.batch.forward(ids, stage=mujoco.mjtStage.mjSTAGE_ACC.value)
@@ -110,13 +112,17 @@ class BatchSim:
                                   np.zeros((self.n, self.zeta), bool))
 
     # ---------------------------------------------------------------- step
-    def step(self, joint_targets: np.ndarray, thrust_cmd: np.ndarray, dock_cmd: np.ndarray | None = None) -> StepEvents:
+    def step(self, joint_targets: np.ndarray, thrust_cmd: np.ndarray, dock_cmd: np.ndarray | None = None,
+             joint_torque: np.ndarray | None = None) -> StepEvents:
         """Advance one policy step.
 
         joint_targets: (N, zeta*n) rad, PD position targets (clipped to the joint ranges).
         thrust_cmd: (N, 3) N, signed force per body axis (split into the six, clipped to limits).
         dock_cmd: (N, zeta) bool, True = this EE should be docked. None keeps the docks as they are.
+        joint_torque: (N, zeta*n) N m, feed-forward torque added to the PD servos (impedance control);
+            held over the step. None: zero.
         """
+        self._qfrc[:, self.arm_vadr] = 0.0 if joint_torque is None else joint_torque
         ctrl = self._ctrl
         ctrl[:, : self.n_arm_dof] = joint_targets
         ctrl[:, self.n_arm_dof:] = split_thrust(thrust_cmd, self.thrust_max)

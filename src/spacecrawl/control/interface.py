@@ -1,0 +1,66 @@
+"""The contract every tracking controller follows (diff IK, impedance, learned policy).
+
+At the policy rate (50 Hz) a controller receives the simulated robot state and the plan's
+targets for the current time, and returns joint position targets for every arm joint, a
+signed thrust per body axis, and dock commands. Everything is batched over N environments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass
+class RobotState:
+    """What a controller may read of the robot (all in the target frame O unless noted)."""
+
+    t: float  # s since the start of the maneuver
+    base_pos: np.ndarray  # (N, 3)
+    base_quat: np.ndarray  # (N, 4) w, x, y, z, body -> O
+    base_lin_vel: np.ndarray  # (N, 3)
+    base_ang_vel: np.ndarray  # (N, 3) in O
+    joint_pos: np.ndarray  # (N, zeta*n) arm-major
+    joint_vel: np.ndarray  # (N, zeta*n)
+    ee_pos: np.ndarray  # (N, zeta, 3)
+    ee_quat: np.ndarray  # (N, zeta, 4)
+    docked: np.ndarray  # (N, zeta) bool
+
+    @classmethod
+    def from_sim(cls, sim, t: float) -> "RobotState":
+        return cls(t, sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos,
+                   sim.joint_vel, sim.ee_pos, sim.ee_quat, sim.docked)
+
+
+@dataclass
+class Targets:
+    """The plan at the current time (and, for controllers that want it, a short preview)."""
+
+    t: float
+    base_pos: np.ndarray  # (N, 3)
+    base_euler: np.ndarray  # (N, 3) roll, pitch, yaw; R = Rz Ry Rx
+    base_vel: np.ndarray  # (N, 3)
+    base_omega: np.ndarray  # (N, 3) in O
+    ee_pos: np.ndarray  # (N, zeta, 3)
+    contact: np.ndarray  # (N, zeta) bool: the plan's gait (dock where True)
+    thrust_body: np.ndarray  # (N, 3) planned net thrust, body frame
+
+
+@dataclass
+class Command:
+    joint_targets: np.ndarray  # (N, zeta*n) rad, PD position targets
+    thrust: np.ndarray  # (N, 3) N, signed force per body axis
+    dock: np.ndarray  # (N, zeta) bool: True = keep/engage the dock
+    joint_torque: np.ndarray | None = None  # (N, zeta*n) N m feed-forward (impedance); None = 0
+
+
+class Controller(Protocol):
+    name: str
+
+    def reset(self, sim, plan) -> None:
+        """Called once before a run with the simulator (BatchSim) and the plan being tracked."""
+
+    def act(self, state: RobotState, targets: Targets) -> Command:
+        """One control decision at the policy rate."""
