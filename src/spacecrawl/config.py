@@ -16,7 +16,7 @@ def resolve_config(name_or_path: str | Path, kind: str) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or len(p.parts) > 1:
         if not p.is_file():
-            raise ConfigError(f"{kind} config file not found: {p}")
+            raise ConfigError(f"{kind[:-1]} config file not found: {p}")
         return p
     builtin = config_dir() / kind / f"{p.name}.toml"
     if not builtin.is_file():

@@ -46,6 +46,8 @@ class Targets:
     ee_pos: np.ndarray  # (N, zeta, 3)
     contact: np.ndarray  # (N, zeta) bool: the plan's gait (dock where True)
     thrust_body: np.ndarray  # (N, 3) planned net thrust, body frame
+    ee_force: np.ndarray | None = None  # (N, zeta, 3) planned force of the surface on each EE (O frame)
+    base_acc: np.ndarray | None = None  # (N, 3) planned body acceleration (O frame)
 
 
 @dataclass

@@ -71,12 +71,14 @@ class BatchSim:
             s = m.sensor(name)
             return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
 
-        self._s_ee_pos = [sens(f"ee_pos_{a}") for a in desc.arm_names]
-        self._s_ee_quat = [sens(f"ee_quat_{a}") for a in desc.arm_names]
-        self._s_dock_f = [sens(f"dock_force_{a}") for a in desc.arm_names]
+        def gather(prefix: str) -> np.ndarray:  # (zeta, dim) sensordata indices, one fancy-index per read
+            return np.array([np.arange(sens(f"{prefix}_{a}").start, sens(f"{prefix}_{a}").stop)
+                             for a in desc.arm_names])
+
+        self._s_ee_pos, self._s_ee_quat, self._s_dock_f = gather("ee_pos"), gather("ee_quat"), gather("dock_force")
         self._s_body_c = sens("body_contact")
         self._s_com, self._s_com_vel = sens("com"), sens("com_vel")
-        self._s_pad_c = [sens(f"pad_contact_{a}") for a in desc.arm_names]
+        self._s_pad_c = gather("pad_contact")[:, 0]
         self._s_link_c = np.array([sens(f"link_contact_{a}_{link.name}").start
                                    for a in desc.arm_names for link in desc.links])
 
@@ -136,7 +138,9 @@ class BatchSim:
         self._eq_active[:, self.eq_ids] = self.docks.docked
         if self.orbit:
             self._apply_orbit()
-        self.batch.step(nstep=self.substeps, stage=mujoco.mjtStage.mjSTAGE_ACC.value)
+        # VEL stage: positions, velocities and their sensors are current after the step; force
+        # sensors (dock hold) report the last substep's constraint forces, i.e. what just acted.
+        self.batch.step(nstep=self.substeps, stage=mujoco.mjtStage.mjSTAGE_VEL.value)
         broken = self.docks.check_break(self.dock_force_norm())
         self._eq_active[:, self.eq_ids] = self.docks.docked
         s = self._sens
@@ -227,23 +231,23 @@ class BatchSim:
     @property
     def ee_pos(self) -> np.ndarray:
         """(N, zeta, 3) docking-face positions in the target frame."""
-        return np.stack([self._sens[:, s] for s in self._s_ee_pos], axis=1)
+        return self._sens[:, self._s_ee_pos]
 
     @property
     def ee_quat(self) -> np.ndarray:
-        return np.stack([self._sens[:, s] for s in self._s_ee_quat], axis=1)
+        return self._sens[:, self._s_ee_quat]
 
     @property
     def dock_force(self) -> np.ndarray:
         """(N, zeta, 3) force between wrist and pad, pad frame: the dock hold plus pad contact."""
-        return np.stack([self._sens[:, s] for s in self._s_dock_f], axis=1)
+        return self._sens[:, self._s_dock_f]
 
     def dock_force_norm(self) -> np.ndarray:
         return np.linalg.norm(self.dock_force, axis=-1)
 
     @property
     def pad_contact(self) -> np.ndarray:
-        return np.stack([self._sens[:, s.start] > 0 for s in self._s_pad_c], axis=1)
+        return self._sens[:, self._s_pad_c] > 0
 
     @property
     def docked(self) -> np.ndarray:

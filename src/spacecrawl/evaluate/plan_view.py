@@ -1,0 +1,124 @@
+"""The part of a plan the tracking harness reads, and the one adapter from the planner's plan file.
+
+`TrackPlan` holds the sampled arrays of the plan contract (issue 3: `t`, `base_pos`, `base_euler`,
+`base_vel`, `base_omega`, `thrust_body`, `ee_pos`, `ee_force`, `contact`, `arm_names`) plus the
+robot and surface objects they refer to. Tests build one directly; `load_track_plan` reads a plan
+directory through `spacecrawl.planner.plan_io` and converts it here, in one place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from spacecrawl.control.interface import Targets
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.robot.description import RobotDescription
+from spacecrawl.surface import FlatSurface, Surface
+
+
+@dataclass(frozen=True)
+class TrackPlan:
+    t: np.ndarray  # (K,) s, uniform
+    base_pos: np.ndarray  # (K, 3) body origin, target frame
+    base_euler: np.ndarray  # (K, 3) roll, pitch, yaw; R = Rz Ry Rx
+    base_vel: np.ndarray  # (K, 3)
+    base_omega: np.ndarray  # (K, 3) target frame
+    thrust_body: np.ndarray  # (K, 3) N, body frame
+    ee_pos: np.ndarray  # (K, zeta, 3)
+    ee_force: np.ndarray  # (K, zeta, 3) N, force of the surface on the robot
+    contact: np.ndarray  # (K, zeta) bool
+    arm_names: tuple[str, ...]
+    robot: RobotDescription
+    surface: Surface
+    name: str = "plan"
+    base_acc: np.ndarray | None = None  # (K, 3)
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.t)
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    def validate(self) -> None:
+        """Shapes, finiteness, uniform time and arms that match the robot: one-line errors."""
+        K, zeta = len(self.t), len(self.arm_names)
+        if K < 2:
+            raise SpacecrawlError(f"plan '{self.name}' has {K} samples; need at least 2")
+        shapes = {"base_pos": (K, 3), "base_euler": (K, 3), "base_vel": (K, 3), "base_omega": (K, 3),
+                  "thrust_body": (K, 3), "ee_pos": (K, zeta, 3), "ee_force": (K, zeta, 3), "contact": (K, zeta)}
+        for key, shape in shapes.items():
+            a = np.asarray(getattr(self, key))
+            if a.shape != shape:
+                raise SpacecrawlError(f"plan '{self.name}': {key} has shape {a.shape}, expected {shape}")
+            if a.dtype != bool and not np.all(np.isfinite(a)):
+                raise SpacecrawlError(f"plan '{self.name}': {key} contains NaN or infinity")
+        steps = np.diff(self.t)
+        if np.any(steps <= 0) or np.ptp(steps) > 1e-6 * max(1.0, float(steps.mean())):
+            raise SpacecrawlError(f"plan '{self.name}': time samples are not uniform and increasing")
+        if tuple(self.arm_names) != tuple(self.robot.arm_names):
+            raise SpacecrawlError(f"plan '{self.name}' has arms {list(self.arm_names)} but its robot "
+                                  f"'{self.robot.name}' has {list(self.robot.arm_names)}")
+
+    def subsampled(self, hz: float) -> "TrackPlan":
+        """Every k-th sample so that samples are 1/hz apart (the paper plays 100 Hz plans at 50 Hz)."""
+        stride = (1.0 / hz) / self.dt
+        if abs(stride - round(stride)) > 1e-6 or round(stride) < 1:
+            raise SpacecrawlError(f"plan '{self.name}' is sampled every {self.dt:g} s, which does not divide "
+                                  f"the control period 1/{hz:g} s")
+        s = int(round(stride))
+        if s == 1:
+            return self
+        cut = {k: getattr(self, k)[::s] for k in ("t", "base_pos", "base_euler", "base_vel", "base_omega",
+                                                    "thrust_body", "ee_pos", "ee_force", "contact")}
+        if self.base_acc is not None:
+            cut["base_acc"] = self.base_acc[::s]
+        return replace(self, **cut)
+
+    def targets(self, k: int, n_envs: int = 1) -> Targets:
+        """The plan at sample k as controller targets, repeated over n_envs environments."""
+        def rep(a):
+            return np.repeat(np.asarray(a[k])[None], n_envs, axis=0)
+        return Targets(t=float(self.t[k]), base_pos=rep(self.base_pos), base_euler=rep(self.base_euler),
+                       base_vel=rep(self.base_vel), base_omega=rep(self.base_omega), ee_pos=rep(self.ee_pos),
+                       contact=rep(self.contact).astype(bool), thrust_body=rep(self.thrust_body),
+                       ee_force=rep(self.ee_force), base_acc=None if self.base_acc is None else rep(self.base_acc))
+
+
+def load_track_plan(path: str | Path) -> TrackPlan:
+    """Read a plan directory written by `spacecrawl plan` (through planner/plan_io.py)."""
+    p = Path(path)
+    if not p.is_dir():
+        raise SpacecrawlError(f"plan directory not found: {p}")
+    try:
+        from spacecrawl.planner import plan_io
+    except ImportError as e:  # the planner stage is not installed in this checkout
+        raise SpacecrawlError(f"cannot read plans: the planner's plan_io is unavailable ({e})") from None
+    plan = plan_io.load_plan(p)
+    return from_planner_plan(plan, name=p.name)
+
+
+def from_planner_plan(plan, name: str = "plan") -> TrackPlan:
+    """Convert a `planner.plan_io.Plan` (or anything with the same attributes) to a TrackPlan."""
+    from spacecrawl.robot import load_robot
+
+    robot = getattr(plan, "robot", None)
+    if not isinstance(robot, RobotDescription):
+        robot = load_robot(robot or "reference")
+    surface = getattr(plan, "surface", None)
+    if not isinstance(surface, Surface):
+        surface = FlatSurface()
+    tp = TrackPlan(
+        t=np.asarray(plan.t, float), base_pos=np.asarray(plan.base_pos, float),
+        base_euler=np.asarray(plan.base_euler, float), base_vel=np.asarray(plan.base_vel, float),
+        base_omega=np.asarray(plan.base_omega, float), thrust_body=np.asarray(plan.thrust_body, float),
+        ee_pos=np.asarray(plan.ee_pos, float), ee_force=np.asarray(plan.ee_force, float),
+        contact=np.asarray(plan.contact, bool), arm_names=tuple(str(a) for a in plan.arm_names),
+        robot=robot, surface=surface, name=name,
+        base_acc=None if getattr(plan, "base_acc", None) is None else np.asarray(plan.base_acc, float))
+    tp.validate()
+    return tp

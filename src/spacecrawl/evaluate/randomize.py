@@ -1,0 +1,83 @@
+"""Per-run domain randomization and observation noise of the paper's Appendix A.3 (optional).
+
+Tables A.3: initial body position U(-0.2, 0.2) m per axis, initial joint positions U(-0.1, 0.1) rad,
+system mass U(-10 %, +10 %); observation noise on body position U(±0.025) m, orientation U(±0.02) rad,
+linear velocity U(±0.05) m/s, angular velocity U(±0.05) rad/s, joints U(±0.02) rad, joint rates
+U(±0.1) rad/s. The mass change goes to the body (it is the fuel that varies, paper §5.1), so the arm
+links keep the masses of Appendix A.1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from spacecrawl.control.frames import matrix_to_quat, quat_to_matrix
+from spacecrawl.control.interface import RobotState
+from spacecrawl.robot.description import RobotDescription
+
+
+@dataclass(frozen=True)
+class Randomization:
+    base_pos: float = 0.2  # m, half-width of the initial body position offset, per axis
+    joint_pos: float = 0.1  # rad, initial joint offsets
+    mass_frac: float = 0.1  # relative system-mass change
+    noise_base_pos: float = 0.025
+    noise_base_rot: float = 0.02
+    noise_lin_vel: float = 0.05
+    noise_ang_vel: float = 0.05
+    noise_joint_pos: float = 0.02
+    noise_joint_vel: float = 0.1
+
+
+PAPER_A3 = Randomization()
+
+
+@dataclass(frozen=True)
+class RunPerturbation:
+    """The draws of one run: applied once at reset (offsets, mass) and at every step (noise)."""
+
+    base_offset: np.ndarray  # (3,) m
+    joint_offset: np.ndarray  # (zeta*n,) rad
+    mass_scale: float
+    spec: Randomization | None  # None: no observation noise
+
+    def robot(self, desc: RobotDescription) -> RobotDescription:
+        if self.mass_scale == 1.0:
+            return desc
+        return desc.with_changes(total_mass=desc.total_mass * self.mass_scale)
+
+    def observe(self, state: RobotState, rng: np.random.Generator) -> RobotState:
+        """The state a controller sees: the true state plus uniform sensor noise."""
+        s = self.spec
+        if s is None:
+            return state
+        N = state.base_pos.shape[0]
+
+        def u(width, shape):
+            return rng.uniform(-width, width, shape)
+
+        # orientation noise as a small rotation vector of up to noise_base_rot per axis
+        w = u(s.noise_base_rot, (N, 3))
+        ang = np.linalg.norm(w, axis=-1, keepdims=True)
+        axis = np.divide(w, ang, out=np.zeros_like(w), where=ang > 0)
+        dq = np.concatenate([np.cos(ang / 2), axis * np.sin(ang / 2)], axis=-1)
+        quat = matrix_to_quat(quat_to_matrix(dq) @ quat_to_matrix(state.base_quat))
+        nq = state.joint_pos.shape[1]
+        return RobotState(
+            t=state.t, base_pos=state.base_pos + u(s.noise_base_pos, (N, 3)), base_quat=quat,
+            base_lin_vel=state.base_lin_vel + u(s.noise_lin_vel, (N, 3)),
+            base_ang_vel=state.base_ang_vel + u(s.noise_ang_vel, (N, 3)),
+            joint_pos=state.joint_pos + u(s.noise_joint_pos, (N, nq)),
+            joint_vel=state.joint_vel + u(s.noise_joint_vel, (N, nq)),
+            ee_pos=state.ee_pos, ee_quat=state.ee_quat, docked=state.docked)
+
+
+def draw(rng: np.random.Generator, n_joints_total: int, spec: Randomization | None) -> RunPerturbation:
+    """One run's perturbation; spec None gives the unperturbed run (reproducible numbers)."""
+    if spec is None:
+        return RunPerturbation(np.zeros(3), np.zeros(n_joints_total), 1.0, None)
+    return RunPerturbation(base_offset=rng.uniform(-spec.base_pos, spec.base_pos, 3),
+                           joint_offset=rng.uniform(-spec.joint_pos, spec.joint_pos, n_joints_total),
+                           mass_scale=1.0 + rng.uniform(-spec.mass_frac, spec.mass_frac), spec=spec)

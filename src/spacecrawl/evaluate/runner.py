@@ -1,0 +1,180 @@
+"""The tracking harness: play a plan in the full-dynamics simulator under a controller.
+
+One harness for every controller (diff IK, impedance, the learned policy): the plan is subsampled
+to the policy rate (100 Hz -> 50 Hz, as the paper deploys it), the robot starts in the plan's
+initial pose with the arms that the plan has in contact docked, and at every control step the
+controller gets the state and the plan at the current time t_k and returns joint targets, thrust
+and dock commands (which follow the plan's contact flags). The state after the step is compared
+with the plan at t_(k+1). Controllers are looked up by name in CONTROLLERS: add a new one there
+(or with `register_controller`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from spacecrawl.control.arm_ik import ArmKinematics
+from spacecrawl.control.diffik import DiffIKController
+from spacecrawl.control.frames import align, euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
+from spacecrawl.control.impedance import ImpedanceController
+from spacecrawl.control.interface import Controller, RobotState
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate import randomize as rnd
+from spacecrawl.evaluate.metrics import tracking_errors
+from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.sim.engine import BatchSim
+
+# name -> factory(**options) returning a fresh Controller. The one place controllers are registered.
+CONTROLLERS: dict[str, Callable[..., Controller]] = {
+    "diffik": DiffIKController,
+    "impedance": ImpedanceController,
+}
+
+
+def register_controller(name: str, factory: Callable[..., Controller]) -> None:
+    """Make a controller available to `track` (e.g. the learned policy, or a test's replay)."""
+    CONTROLLERS[name] = factory
+
+
+def make_controller(name: str, **options) -> Controller:
+    if name not in CONTROLLERS:
+        raise SpacecrawlError(f"unknown controller '{name}' (available: {', '.join(sorted(CONTROLLERS))})")
+    return CONTROLLERS[name](**options)
+
+
+@dataclass
+class TrackingResult:
+    controller: str
+    plan: str
+    seed: int
+    randomized: bool
+    completed: bool  # False: the run stopped early because the simulation state became non-finite
+    arm_names: tuple[str, ...]
+    series: dict[str, np.ndarray] = field(default_factory=dict)  # planned_*, achieved_*, commands, events
+    summary: dict = field(default_factory=dict)  # the tracking.json content
+
+
+# ---------------------------------------------------------------------- initial pose
+def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> tuple[np.ndarray, np.ndarray]:
+    """qpos and docked flags of the plan's t=0 pose (plus the run's perturbation).
+
+    Arms in contact at t=0 are solved by IK onto their planned EE positions from the (perturbed)
+    body pose, so they start docked on the surface; the joint offsets only seed that IK. Free arms
+    take the IK pose of their planned EE positions relative to the planned body, plus the offsets.
+    """
+    desc, model = sim.desc, sim.model
+    kin = ArmKinematics(model, desc)
+    zeta, nj = desc.n_arms, desc.n_joints
+    R0 = euler_to_matrix(plan.base_euler[0])
+    p_plan = np.asarray(plan.base_pos[0], float)
+    p0 = p_plan + pert.base_offset
+    q_nom = np.tile(np.asarray(desc.nominal_joints, float), zeta)
+    _, face_body = kin.fk(q_nom)
+    rot_w = np.einsum("ij,ajk->aik", R0, face_body)
+    if not sim.surface.is_flat():
+        for i in range(zeta):
+            n = sim.surface.normal(plan.ee_pos[0, i, 0], plan.ee_pos[0, i, 1])
+            rot_w[i] = align(rot_w[i][:, 2], -n) @ rot_w[i]
+    rot_b = np.einsum("ji,ajk->aik", R0, rot_w)
+    docked = np.asarray(plan.contact[0], bool)
+
+    def solve(base: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pos_b = (plan.ee_pos[0] - base) @ R0  # R0^T (p - base), row-wise
+        return kin.solve(seed, pos_b, rot_b, iterations=100)
+
+    q_free, _ = solve(p_plan, q_nom)
+    q_free = q_free + pert.joint_offset
+    q_dock, res = solve(p0, q_nom + pert.joint_offset)
+    q = np.empty(zeta * nj)
+    for i in range(zeta):
+        sl = slice(i * nj, (i + 1) * nj)
+        q[sl] = q_dock[sl] if docked[i] else q_free[sl]
+        if docked[i] and res[i] > 5e-3:
+            raise SpacecrawlError(f"arm {desc.arm_names[i]} cannot reach its planned initial EE position "
+                                  f"from the initial body pose (IK residual {res[i]:.3f})")
+    qpos = sim.q_nominal.copy()
+    qpos[0:3] = p0
+    qpos[3:7] = matrix_to_quat(R0)
+    qpos[sim.arm_qadr] = q
+    return qpos, docked
+
+
+# ---------------------------------------------------------------------- the run
+def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed: int = 0,
+                 randomize: bool | rnd.Randomization = False, n_threads: int = 1) -> TrackingResult:
+    """Track `plan` with one simulated robot; returns the series and the tracking.json summary."""
+    plan.validate()
+    ctrl = make_controller(controller) if isinstance(controller, str) else controller
+    rng = np.random.default_rng(seed)
+    spec = rnd.PAPER_A3 if randomize is True else (randomize or None)
+    desc0 = plan.robot
+    pert = rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec)
+    desc = pert.robot(desc0)
+    sub = plan.subsampled(desc.policy_hz)
+    K, zeta = sub.n_samples, desc.n_arms
+
+    sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads)
+    qpos, docked0 = initial_pose(sim, sub, pert)
+    sim.reset(qpos=qpos[None], docked=docked0[None])
+
+    rec = {k: np.full((K,) + s, np.nan) for k, s in (
+        ("achieved_base_pos", (3,)), ("achieved_base_quat", (4,)), ("achieved_ee_pos", (zeta, 3)),
+        ("joint_pos", (desc.n_arms * desc.n_joints,)), ("dock_force_norm", (zeta,)))}
+    docked = np.zeros((K, zeta), bool)
+    cmd_q = np.full((K - 1, desc.n_arms * desc.n_joints), np.nan)
+    cmd_thrust = np.full((K - 1, 3), np.nan)
+    cmd_dock = np.zeros((K - 1, zeta), bool)
+    engaged, released, broken = (np.zeros((K - 1, zeta), bool) for _ in range(3))
+    collision = np.zeros(K - 1, bool)
+
+    def record(k: int) -> bool:
+        rec["achieved_base_pos"][k] = sim.base_pos[0]
+        rec["achieved_base_quat"][k] = sim.base_quat[0]
+        rec["achieved_ee_pos"][k] = sim.ee_pos[0]
+        rec["joint_pos"][k] = sim.joint_pos[0]
+        rec["dock_force_norm"][k] = sim.dock_force_norm()[0]
+        docked[k] = sim.docked[0]
+        return bool(np.all(np.isfinite(sim.qpos)))
+
+    ok = record(0)
+    ctrl.reset(sim, sub)
+    n_done = 0
+    wall0 = time.perf_counter()
+    for k in range(K - 1):
+        state = pert.observe(RobotState.from_sim(sim, float(sub.t[k])), rng)
+        cmd = ctrl.act(state, sub.targets(k))
+        ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
+        cmd_q[k], cmd_thrust[k], cmd_dock[k] = cmd.joint_targets[0], cmd.thrust[0], cmd.dock[0]
+        engaged[k], released[k], broken[k] = ev.dock_engaged[0], ev.dock_released[0], ev.dock_broken[0]
+        collision[k] = ev.body_collision[0]
+        ok = record(k + 1)
+        n_done = k + 1
+        if not ok:
+            break
+    wall = time.perf_counter() - wall0
+
+    n = n_done + 1  # samples t_0 .. t_n_done hold data
+    name = getattr(ctrl, "name", type(ctrl).__name__)
+    ach_R = quat_to_matrix(rec["achieved_base_quat"][:n])
+    series = {
+        "t": sub.t, "planned_base_pos": sub.base_pos, "planned_base_euler": sub.base_euler,
+        "planned_ee_pos": sub.ee_pos, "planned_contact": sub.contact, "planned_thrust_body": sub.thrust_body,
+        **rec, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
+        "docked": docked, "cmd_joint_targets": cmd_q, "cmd_thrust": cmd_thrust, "cmd_dock": cmd_dock,
+        "dock_engaged": engaged, "dock_released": released, "dock_broken": broken, "body_collision": collision,
+    }
+    errs = tracking_errors(desc.arm_names, sub.base_pos[:n], rec["achieved_base_pos"][:n], sub.ee_pos[:n],
+                           rec["achieved_ee_pos"][:n], sub.base_euler[:n], rec["achieved_base_quat"][:n])
+    summary = {
+        "controller": name, "plan": plan.name, **errs,
+        "body_collision": bool(collision.any()), "dock_breakaways": int(broken.sum()),
+        "peak_dock_force_N": float(sim.docks.peak_force.max()),
+        "sim_time_s": float(n_done * sim.dt), "wall_time_s": float(wall),
+    }
+    return TrackingResult(controller=name, plan=plan.name, seed=seed, randomized=spec is not None,
+                          completed=n_done == K - 1 and ok, arm_names=desc.arm_names, series=series,
+                          summary=summary)

@@ -1,0 +1,158 @@
+"""Training configuration: plain frozen dataclasses read strictly from TOML
+(configs/training/<name>.toml); variants are functions returning modified copies.
+
+Every default below is the paper's value where the paper gives one (Appendix A.2-A.4, §5.1.2);
+the TOML files state the values actually used and why they differ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+from spacecrawl.config import Section, load_toml, resolve_config
+from spacecrawl.learn.targets import CrawlParams
+
+# Paper Appendix A.2 (w_body, w_ee split into position and orientation halves of the same weight).
+PAPER_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType({
+    "body_pos": 20.0, "body_rot": 20.0, "ee_pos": 15.0, "ee_rot": 15.0,
+    "joint_power": -2.5e-2, "joint_acc": -1e-6, "body_acc": -1e-2, "action_rate": -1e-2, "thrust": -1e-2,
+    "link_contact": -1.0, "body_collision": -200.0, "dock_break": 0.0,
+})
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    init_body_pos: tuple[float, float, float] = (0.2, 0.2, 0.0)  # m, U(-v, v) per axis (A.3)
+    init_joint: float = 0.1  # rad, U(-v, v) (A.3)
+    init_joint_scale: float = 0.0  # relative spread of the joints (§5.1.2's +-25 %: 0.25), 0 = off
+    mass: float = 0.1  # relative system mass change U(-v, v) (A.3)
+
+
+@dataclass(frozen=True)
+class NoiseConfig:  # uniform U(-v, v) on the actor's observations (A.3)
+    base_pos: float = 0.025
+    base_rot: float = 0.02
+    lin_vel: float = 0.05
+    ang_vel: float = 0.05
+    joint_pos: float = 0.02
+    joint_vel: float = 0.1
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:  # §5.1.2: body range grows by `step` whenever the mean body error < threshold
+    start: float = 0.0
+    step: float = 0.1
+    error_threshold: float = 0.05
+    min_episodes: int = 32  # episodes averaged before a decision
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    episode_s: float = 15.0
+    joint_action_scale: float = 0.25  # rad per unit action, around the IK reference
+    thrust_action_scale: float = 20.0  # N per unit action
+    residual: bool = True  # joint targets = IK reference + scaled action (False: nominal + action)
+    preview_s: tuple[float, ...] = (0.2, 0.5)
+    ik_iters: int = 3
+    epsilon: float = 1e-5  # inside the log tracking terms (A.2)
+    reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_REWARD_WEIGHTS))
+    crawl: CrawlParams = CrawlParams()
+    randomization: RandomizationConfig = RandomizationConfig()
+    noise: NoiseConfig = NoiseConfig()
+    curriculum: CurriculumConfig = CurriculumConfig()
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    actor_hidden: tuple[int, ...] = (512, 512, 512)
+    critic_hidden: tuple[int, ...] = (512, 512, 512)
+    activation: str = "elu"
+    init_std: float = 1.0
+    obs_normalization: bool = True
+
+
+@dataclass(frozen=True)
+class PPOConfig:  # Appendix A.4
+    epochs: int = 8
+    mini_batches: int = 4
+    clip: float = 0.2
+    entropy: float = 0.01
+    gamma: float = 0.99
+    lam: float = 0.95
+    desired_kl: float = 0.01
+    learning_rate: float = 1e-3
+    value_loss_coef: float = 1.0
+    max_grad_norm: float = 1.0
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    name: str
+    envs: int = 8192
+    steps_per_env: int = 24
+    iterations: int = 25000
+    save_interval: int = 50
+    n_threads: int = 2
+    seed: int = 1
+    env: EnvConfig = EnvConfig()
+    policy: PolicyConfig = PolicyConfig()
+    ppo: PPOConfig = PPOConfig()
+
+
+def with_overrides(cfg: TrainConfig, *, envs: int | None = None, iterations: int | None = None,
+                   seed: int | None = None, n_threads: int | None = None) -> TrainConfig:
+    """A copy with the command-line overrides applied (None keeps the config's value)."""
+    kw = {k: v for k, v in dict(envs=envs, iterations=iterations, seed=seed, n_threads=n_threads).items()
+          if v is not None}
+    return replace(cfg, **kw)
+
+
+def _read(cls, sec: Section, **nested):
+    """Fill dataclass `cls` from a section, defaults for absent keys; nested dataclasses given."""
+    kw = dict(nested)
+    for name, f in cls.__dataclass_fields__.items():
+        if name in kw or not sec.has(name):
+            continue
+        default = f.default if f.default is not MISSING else (
+            f.default_factory() if f.default_factory is not MISSING else None)
+        if isinstance(default, bool):
+            kw[name] = sec.boolean(name)
+        elif isinstance(default, int):
+            kw[name] = sec.integer(name, minimum=0)
+        elif isinstance(default, float):
+            kw[name] = sec.number(name)
+        elif isinstance(default, str):
+            kw[name] = sec.string(name)
+        elif isinstance(default, tuple):
+            v = sec.vector(name, len(default) if name.startswith("init_body") else None)
+            kw[name] = tuple(int(x) for x in v) if default and isinstance(default[0], int) else v
+    sec.done()
+    return cls(**kw)
+
+
+def load_train_config(name_or_path: str | Path) -> TrainConfig:
+    path = resolve_config(name_or_path, "training")
+    root = Section(load_toml(path), "", str(path))
+    env_sec = root.section("env")
+    weights = dict(PAPER_REWARD_WEIGHTS)
+    if env_sec.has("rewards"):
+        rs = env_sec.section("rewards")
+        for k in rs.data:
+            if k not in weights:
+                rs.fail(f"env.rewards.{k}", f"is not a reward term (terms: {', '.join(weights)})")
+            weights[k] = rs.number(k)
+        rs.done()
+    env = _read(EnvConfig, env_sec, reward_weights=weights,
+                crawl=_read(CrawlParams, env_sec.section("crawl")),
+                randomization=_read(RandomizationConfig, env_sec.section("randomization")),
+                noise=_read(NoiseConfig, env_sec.section("noise")),
+                curriculum=_read(CurriculumConfig, env_sec.section("curriculum")))
+    env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))
+    cfg = _read(TrainConfig, root, name=Path(path).stem, env=env,
+                policy=_read(PolicyConfig, root.section("policy")), ppo=_read(PPOConfig, root.section("ppo")))
+    if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:
+        root.fail("envs/steps_per_env/ppo.mini_batches", "must be >= 1")
+    return cfg

@@ -1,0 +1,103 @@
+"""The reward as a table of named terms (paper §4: R = R_task + R_norm + R_pen).
+
+Each term is written once, as a function of a `RewardInputs` snapshot, and returns its raw
+per-environment value; `compute` multiplies it by its weight from config (Appendix A.2) and by
+the policy step dt (as Isaac Lab's reward manager, the paper's stack, does, so that weights
+are per second), and returns every weighted term for logging as `reward/<name>`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass
+class RewardInputs:
+    body_pos_err: np.ndarray  # (N,) m, |d_b* - d_b|
+    body_rot_err: np.ndarray  # (N,) rad, |Psi| (axis-angle of R* R^T)
+    ee_pos_err: np.ndarray  # (N, zeta) m
+    ee_rot_err: np.ndarray  # (N, zeta) rad, docking-face normal vs its target (the pad is round)
+    joint_vel: np.ndarray  # (N, zeta*n)
+    joint_torque: np.ndarray  # (N, zeta*n) actuator torques
+    joint_acc: np.ndarray  # (N, zeta*n)
+    base_lin_acc: np.ndarray  # (N, 3)
+    base_ang_acc: np.ndarray  # (N, 3)
+    joint_target: np.ndarray  # (N, zeta*n) q*_t
+    prev_joint_target: np.ndarray  # (N, zeta*n) q*_{t-1}
+    thrust: np.ndarray  # (N, 3) N, commanded
+    link_contacts: np.ndarray  # (N,) arm links touching anything
+    body_collision: np.ndarray  # (N,) bool
+    dock_broken: np.ndarray  # (N, zeta) bool
+    n_arms: int
+    epsilon: float
+
+
+def _log_err(e: np.ndarray, eps: float) -> np.ndarray:
+    return -np.log(e + eps)
+
+
+def body_pos(r: RewardInputs) -> np.ndarray:
+    return _log_err(r.body_pos_err, r.epsilon)
+
+
+def body_rot(r: RewardInputs) -> np.ndarray:
+    return _log_err(r.body_rot_err, r.epsilon)
+
+
+def ee_pos(r: RewardInputs) -> np.ndarray:
+    return _log_err(r.ee_pos_err, r.epsilon).sum(-1)
+
+
+def ee_rot(r: RewardInputs) -> np.ndarray:
+    return _log_err(r.ee_rot_err, r.epsilon).sum(-1)
+
+
+def joint_power(r: RewardInputs) -> np.ndarray:
+    """sum over arms of (qdot_i . tau_i)^2."""
+    p = (r.joint_vel * r.joint_torque).reshape(len(r.joint_vel), r.n_arms, -1).sum(-1)
+    return (p * p).sum(-1)
+
+
+def joint_acc(r: RewardInputs) -> np.ndarray:
+    return (r.joint_acc ** 2).sum(-1)
+
+
+def body_acc(r: RewardInputs) -> np.ndarray:
+    return np.linalg.norm(r.base_lin_acc, axis=-1) + np.linalg.norm(r.base_ang_acc, axis=-1)
+
+
+def action_rate(r: RewardInputs) -> np.ndarray:
+    return ((r.joint_target - r.prev_joint_target) ** 2).sum(-1)
+
+
+def thrust(r: RewardInputs) -> np.ndarray:
+    return np.linalg.norm(r.thrust, axis=-1)
+
+
+def link_contact(r: RewardInputs) -> np.ndarray:
+    return r.link_contacts.astype(float)
+
+
+def body_collision(r: RewardInputs) -> np.ndarray:
+    return r.body_collision.astype(float)
+
+
+def dock_break(r: RewardInputs) -> np.ndarray:
+    """Not in the paper: a dock torn away (deployment's failure criterion). Weight 0 = paper."""
+    return r.dock_broken.sum(-1).astype(float)
+
+
+TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
+    f.__name__: f for f in (body_pos, body_rot, ee_pos, ee_rot, joint_power, joint_acc, body_acc,
+                            action_rate, thrust, link_contact, body_collision, dock_break)
+}
+
+
+def compute(r: RewardInputs, weights: dict[str, float], dt: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Total reward (N,) and each weighted term (N,) (terms with weight 0 are skipped)."""
+    terms = {name: weights[name] * dt * TERMS[name](r) for name in TERMS if weights.get(name, 0.0) != 0.0}
+    total = np.sum(list(terms.values()), axis=0) if terms else np.zeros(len(r.body_pos_err))
+    return total, terms

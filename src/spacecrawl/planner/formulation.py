@@ -1,0 +1,193 @@
+"""The one formulation: assembles the NLP of paper §3 from named variable, constraint and cost
+families. Adding a constraint is one file in constraints/ and one entry in CONSTRAINTS.
+
+Where each constraint is sampled (the one place that says it):
+  dynamics        at both ends of every body-spline piece (knots every disc.dynamics_dt, default
+                  0.1 s): sampling each knot from both sides makes the body acceleration
+                  continuous, so m a matches the (smooth) forces between the samples too
+  kinematic box   every disc.box_dt s (default 0.2 s, on the knots)
+  thruster bounds at the nodes (bounds) and every disc.thrust_dt s (default 0.5 s)
+  swing clearance                           disc.swing_samples per swing piece, in phase-local time
+  contact on surface                        once per contact phase (the EE is constant there)
+  start / goal pose, rest at both ends      bounds on the body spline's first and last nodes
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from spacecrawl.errors import ConfigError
+from spacecrawl.planner import constraints as _c  # noqa: F401
+from spacecrawl.planner.constraints import contact_surface, dynamics, kinematic_box, swing_clearance, thrusters
+from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, thrust
+from spacecrawl.planner.kinematics import rotation_np
+from spacecrawl.planner.nlp import Problem
+from spacecrawl.planner.scenario import Costs, Discretization, Scenario
+from spacecrawl.planner.splines import Spline
+from spacecrawl.planner.timing import Timeline, gait_timelines, thrust_timeline
+from spacecrawl.planner.variables.base import body_spline, knots, smoothstep
+from spacecrawl.planner.variables.durations import switch_times
+from spacecrawl.planner.variables.ee import ArmSplines, arm_splines
+from spacecrawl.planner.variables.thrust import thrust_spline
+from spacecrawl.robot import load_robot
+from spacecrawl.robot.centroidal import CentroidalModel, centroidal_model
+from spacecrawl.surface import Surface
+
+CONSTRAINTS = (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters)
+COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"))
+
+
+@lru_cache(maxsize=8)
+def robot_model(robot: str) -> CentroidalModel:
+    """Centroidal model per robot config (building it compiles a MuJoCo model, so cache it)."""
+    return centroidal_model(load_robot(robot))
+
+
+@dataclass
+class Parts:
+    """Everything the constraint and cost families read."""
+    model: CentroidalModel
+    surface: Surface
+    costs: Costs
+    disc: Discretization
+    clearance: float
+    thrusters_on: bool
+    base_pos: Spline
+    base_euler: Spline
+    thrust: Spline
+    arms: list[ArmSplines]
+    thrust_switch: list[Any]
+    knots: np.ndarray  # body spline knots = dynamics sample times
+    box_times: np.ndarray
+    thrust_times: np.ndarray
+    timelines: dict[str, Timeline] = field(default_factory=dict)
+    thrust_timeline: Timeline | None = None
+
+
+@dataclass
+class Formulation:
+    scenario: Scenario
+    prob: Problem
+    parts: Parts
+    build_s: float
+
+
+def build(sc: Scenario, families: tuple | None = None) -> Formulation:
+    """Assemble the NLP for scenario `sc` (all constraint families unless `families` is given)."""
+    t0 = time.perf_counter()
+    model = robot_model(sc.robot)
+    validate(sc, model)
+    prob = Problem()
+    T = sc.duration
+    g = sc.gait
+    tls = gait_timelines(model.arm_names, T, g.contacts, sc.docked, g.order, g.lead_in, g.lead_out,
+                         g.approach, g.window, g.min_phase)
+    ttl = thrust_timeline(T, sc.thrusters.segments, sc.thrusters.window, g.min_phase)
+
+    # body splines with a smooth initial guess (descent first when starting free)
+    tk = knots(T, sc.disc.dynamics_dt)
+    p_guess, v_guess, e_guess, ed_guess = body_guess(sc, tk)
+    base_pos = body_spline(prob, "base_pos", tk, p_guess, v_guess, np.array(sc.start_pos), np.array(sc.goal_pos))
+    base_eul = body_spline(prob, "base_euler", tk, e_guess, ed_guess, np.array(sc.start_euler),
+                           np.array(sc.goal_euler))
+
+    lo, hi = thrusters.axis_bounds(model.thrust_max)
+    th_switch = switch_times(prob, "thrust.switch", ttl, fixed=not sc.thrusters.enabled)
+    th = thrust_spline(prob, ttl, th_switch, sc.thrusters.enabled, lo, hi)
+
+    arms = []
+    R0 = rotation_np(np.array([sc.start_euler]))[0]
+    for i, a in enumerate(model.arm_names):
+        tl = tls[a]
+        sw = switch_times(prob, f"ee.{a}.switch", tl)
+        start_ee = np.array(sc.start_pos) + R0 @ model.nominal_ee[i]
+        guesses = []
+        for j, c in enumerate(tl.contact):
+            if c:
+                tm = 0.5 * (tl.guess[j] + tl.guess[j + 1])
+                guesses.append(_stance_point(sc, model, tk, p_guess, e_guess, i, tm))
+        first_fixed = None
+        if sc.docked:
+            first_fixed = start_ee.copy()
+            first_fixed[2] = float(sc.surface.height(start_ee[0], start_ee[1]))
+        arms.append(arm_splines(prob, a, tl, sw, g.polys_per_phase, guesses, first_fixed,
+                                None if sc.docked else start_ee, lift=1.5 * sc.clearance + 0.02))
+
+    every = max(1, int(round(sc.disc.box_dt / sc.disc.dynamics_dt)))
+    box_t = tk[::every] if (len(tk) - 1) % every == 0 else np.append(tk[::every], tk[-1])
+    n_th = max(1, int(np.ceil(T / sc.disc.thrust_dt - 1e-9)))
+    parts = Parts(model, sc.surface, sc.costs, sc.disc, sc.clearance, sc.thrusters.enabled, base_pos, base_eul,
+                  th, arms, th_switch, tk, box_t, np.linspace(0.0, T, n_th + 1), tls, ttl)
+    for fam in (families if families is not None else CONSTRAINTS):
+        fam.add(prob, parts)
+    for mod, key in COSTS:
+        w = getattr(sc.costs, key)
+        w = 1.0 if isinstance(w, tuple) and any(w) else w  # per-axis weights live inside the term
+        if key == "thrust" and not sc.thrusters.enabled:
+            continue
+        prob.cost(mod.NAME, w, mod.term(parts))
+    return Formulation(sc, prob, parts, time.perf_counter() - t0)
+
+
+def body_guess(sc: Scenario, tk: np.ndarray):
+    """Initial guess: quintic blend start -> goal; a free start first descends over the approach swing."""
+    T = sc.duration
+    p0, p1 = np.array(sc.start_pos), np.array(sc.goal_pos)
+    e0, e1 = np.array(sc.start_euler), np.array(sc.goal_euler)
+    if sc.docked:
+        s, sd = smoothstep(tk / T)
+        P = p0 + np.outer(s, p1 - p0)
+        V = np.outer(sd / T, p1 - p0)
+    else:
+        ta = sc.gait.approach
+        z_target = float(sc.surface.height(p0[0], p0[1])) + robot_model(sc.robot).initial_height
+        sz, szd = smoothstep(tk / ta)
+        sx, sxd = smoothstep((tk - ta) / (T - ta))
+        P = np.empty((len(tk), 3))
+        V = np.empty((len(tk), 3))
+        P[:, :2] = p0[:2] + np.outer(sx, p1[:2] - p0[:2])
+        V[:, :2] = np.outer(sxd / (T - ta), p1[:2] - p0[:2])
+        P[:, 2] = p0[2] + sz * (z_target - p0[2]) + sx * (p1[2] - z_target)
+        V[:, 2] = szd / ta * (z_target - p0[2]) + sxd / (T - ta) * (p1[2] - z_target)
+    s, sd = smoothstep(tk / T)
+    return P, V, e0 + np.outer(s, e1 - e0), np.outer(sd / T, e1 - e0)
+
+
+def _stance_point(sc, model, tk, P, E, i, t):
+    d = np.array([np.interp(t, tk, P[:, k]) for k in range(3)])
+    e = np.array([np.interp(t, tk, E[:, k]) for k in range(3)])
+    p = d + rotation_np(e[None])[0] @ model.nominal_ee[i]
+    p[2] = float(sc.surface.height(p[0], p[1]))
+    return p
+
+
+def validate(sc: Scenario, model: CentroidalModel) -> None:
+    """Physical consistency of start and goal with the robot and surface (one-line errors)."""
+    src = sc.source
+    for what, pos in (("start", sc.start_pos), ("goal", sc.goal_pos)):
+        h = float(sc.surface.height(pos[0], pos[1]))
+        if pos[2] <= h:
+            raise ConfigError(f"{src}: {what}.base_pos is below the surface (z = {pos[2]:g} m, "
+                              f"surface at {h:.3f} m)")
+    for what, pos, eul, must_reach in (("start", sc.start_pos, sc.start_euler, sc.docked),
+                                       ("goal", sc.goal_pos, sc.goal_euler, True)):
+        R = rotation_np(np.array([eul]))[0]
+        for i, a in enumerate(model.arm_names):
+            ee = np.array(pos) + R @ model.nominal_ee[i]
+            h = float(sc.surface.height(ee[0], ee[1]))
+            # the EE may sit up to xi_z below its nominal point (minus a margin for the box's x/y)
+            if must_reach and not (ee[2] - model.box_half_size[i][2] * 0.9 <= h <= ee[2] + model.box_half_size[i][2] * 0.9):
+                raise ConfigError(f"{src}: at the {what} pose arm {a} cannot reach the surface "
+                                  f"(nominal EE at z = {ee[2]:.3f} m, surface at {h:.3f} m, box +-{model.box_half_size[i][2]:g} m)")
+            if not must_reach and ee[2] < h:
+                raise ConfigError(f"{src}: at the free start arm {a}'s EE is below the surface")
+    if not sc.docked and not sc.thrusters.enabled:
+        raise ConfigError(f"{src}: a free-floating start needs thrusters (thrusters.enabled = false)")
+    if np.linalg.norm(np.array(sc.goal_pos[:2]) - np.array(sc.start_pos[:2])) / sc.duration > 0.5:
+        raise ConfigError(f"{src}: duration T = {sc.duration:g} s is too short for the distance "
+                          f"(average body speed above 0.5 m/s)")

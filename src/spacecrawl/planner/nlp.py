@@ -1,0 +1,91 @@
+"""A small NLP container: named variable blocks, named constraint families, named weighted costs.
+
+Every part of the formulation adds to one `Problem`; names given here are the labels used in
+solver reports (worst violated constraint), the plan file and the plots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass
+class Block:
+    name: str
+    offset: int
+    shape: tuple[int, ...]
+
+
+@dataclass
+class Problem:
+    x: list[Any] = field(default_factory=list)
+    lbx: list[np.ndarray] = field(default_factory=list)
+    ubx: list[np.ndarray] = field(default_factory=list)
+    x0: list[np.ndarray] = field(default_factory=list)
+    blocks: dict[str, Block] = field(default_factory=dict)
+    g: list[Any] = field(default_factory=list)
+    lbg: list[np.ndarray] = field(default_factory=list)
+    ubg: list[np.ndarray] = field(default_factory=list)
+    g_names: list[tuple[str, int, int]] = field(default_factory=list)  # (family, first row, rows)
+    costs: list[tuple[str, float, Any]] = field(default_factory=list)
+    n_x: int = 0
+    n_g: int = 0
+
+    def variable(self, name: str, shape: tuple[int, ...], x0: Any = 0.0, lb: Any = -np.inf,
+                 ub: Any = np.inf) -> Any:
+        """A block of decision variables, returned as an SX of `shape` (vector or matrix rows)."""
+        n = int(np.prod(shape))
+        sym = ca.SX.sym(name, n)
+        self.blocks[name] = Block(name, self.n_x, shape)
+        self.n_x += n
+        self.x.append(sym)
+        for lst, v in ((self.x0, x0), (self.lbx, lb), (self.ubx, ub)):
+            lst.append(np.broadcast_to(np.asarray(v, float), shape).reshape(-1).copy())
+        if len(shape) == 1:
+            return sym
+        # row-major matrix view: row r is sym[r*cols:(r+1)*cols]
+        return ca.reshape(sym, shape[1], shape[0]).T
+
+    def constrain(self, family: str, expr: Any, lb: Any, ub: Any) -> None:
+        expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
+        n = expr.numel()
+        if n == 0:
+            return
+        self.g.append(expr)
+        self.lbg.append(np.broadcast_to(np.asarray(lb, float).reshape(-1) if np.ndim(lb) else lb, (n,)).astype(float))
+        self.ubg.append(np.broadcast_to(np.asarray(ub, float).reshape(-1) if np.ndim(ub) else ub, (n,)).astype(float))
+        self.g_names.append((family, self.n_g, n))
+        self.n_g += n
+
+    def cost(self, name: str, weight: float, expr: Any) -> None:
+        if weight:
+            self.costs.append((name, float(weight), expr))
+
+    # -- assembled views ------------------------------------------------------------------------
+    def xvec(self) -> Any:
+        return ca.vertcat(*self.x)
+
+    def gvec(self) -> Any:
+        return ca.vertcat(*self.g) if self.g else ca.SX(0, 1)
+
+    def objective(self) -> Any:
+        return sum((w * e for _, w, e in self.costs), ca.SX(0))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        cat = lambda a: np.concatenate(a) if a else np.zeros(0)  # noqa: E731
+        return dict(x0=cat(self.x0), lbx=cat(self.lbx), ubx=cat(self.ubx), lbg=cat(self.lbg), ubg=cat(self.ubg))
+
+    def row_family(self, row: int) -> tuple[str, int]:
+        for fam, first, n in self.g_names:
+            if first <= row < first + n:
+                return fam, row - first
+        return "?", row
+
+    def block_values(self, x: np.ndarray, name: str) -> np.ndarray:
+        b = self.blocks[name]
+        n = int(np.prod(b.shape))
+        return np.asarray(x[b.offset:b.offset + n]).reshape(b.shape)

@@ -1,0 +1,196 @@
+"""A planning scenario: robot, surface, duration, start and goal, gait, discretization, costs, solver.
+
+Read strictly from a TOML file (unknown keys, NaN, T <= 0 are one-line ConfigErrors). Physical
+consistency (goal below the surface, arms that cannot reach it, a duration too short for the gait)
+is checked in `validate`, which needs the robot model.
+Variants (--no-thrusters, --polys-per-phase, --contacts) are made by `with_changes`, which returns
+a modified copy: a parsed scenario is never mutated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from spacecrawl.config import Section, load_toml, resolve_config
+from spacecrawl.errors import ConfigError
+from spacecrawl.surface import Surface, parse_surface
+
+
+@dataclass(frozen=True)
+class Costs:
+    """Weights of the cost terms (paper eq. 9 plus optional extras), per second of the maneuver."""
+    force: tuple[float, float, float] = (1e-2, 1e-2, 1e-2)  # sigma_i1..3 on f_i^x,y,z (1/N^2 s)
+    base_vel: tuple[float, float, float] = (10.0, 10.0, 10.0)  # sigma_4..6 on body velocity
+    thrust: float = 1e-3  # optional fuel term on |u|^2 (0 disables)
+    base_rate: float = 0.0  # optional term on Euler-angle rates (not in the paper; 0 disables)
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """How often each constraint is sampled: the one place these choices live."""
+    dynamics_dt: float = 0.1  # body spline knot spacing = dynamics sample spacing (s), as TOWR
+    box_dt: float = 0.2  # kinematic box sample spacing (s), a multiple of dynamics_dt
+    thrust_dt: float = 0.5  # thrust bound sample spacing between nodes (s)
+    swing_samples: int = 4  # clearance samples per swing polynomial
+
+
+@dataclass(frozen=True)
+class Gait:
+    contacts: int = 4  # contact phases per arm, N_i
+    polys_per_phase: int = 3  # cubic pieces per swing (EE motion) and per contact (EE force)
+    order: tuple[str, ...] = ()  # swing order of the initial-guess crawl gait (default: LH LF RH RF)
+    lead_in: float = 1.0  # s with all arms in contact before the first swing (docked start)
+    lead_out: float = 1.0  # s with all arms in contact at the end
+    approach: float = 6.0  # s of the first (approach) swing when arms start free
+    window: float = 0.4  # s each gait switch time may move away from its initial guess
+    min_phase: float = 0.3  # s, shortest phase
+
+
+@dataclass(frozen=True)
+class Thrusters:
+    enabled: bool = True
+    segments: int = 6  # N_b, each made of three cubic pieces
+    window: float = 1.0  # s each segment switch time may move from its initial guess
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    max_iter: int = 500
+    tol: float = 1e-6
+    hessian: str = "exact"  # or "limited-memory"
+    print_level: int = 5
+    mumps_pivot_order: int = 7  # IPOPT's default (auto); 5 = METIS
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    robot: str
+    surface: Surface
+    surface_table: dict
+    duration: float
+    start_pos: tuple[float, float, float]
+    start_euler: tuple[float, float, float]
+    docked: bool
+    goal_pos: tuple[float, float, float]
+    goal_euler: tuple[float, float, float]
+    clearance: float
+    gait: Gait = field(default_factory=Gait)
+    thrusters: Thrusters = field(default_factory=Thrusters)
+    costs: Costs = field(default_factory=Costs)
+    disc: Discretization = field(default_factory=Discretization)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+
+    def with_changes(self, *, thrusters: bool | None = None, polys_per_phase: int | None = None,
+                     contacts: int | None = None, duration: float | None = None,
+                     print_level: int | None = None) -> "Scenario":
+        """A modified copy (the CLI's variant flags and the studies)."""
+        s = self
+        if thrusters is not None:
+            s = dataclasses.replace(s, thrusters=dataclasses.replace(s.thrusters, enabled=thrusters))
+        if polys_per_phase is not None:
+            if not 2 <= polys_per_phase <= 5:
+                raise ConfigError(f"polys per phase must be 2..5 (got {polys_per_phase})")
+            s = dataclasses.replace(s, gait=dataclasses.replace(s.gait, polys_per_phase=polys_per_phase))
+        if contacts is not None:
+            if contacts < (1 if not s.docked else 2):
+                raise ConfigError(f"contacts must be >= {1 if not s.docked else 2} (got {contacts})")
+            s = dataclasses.replace(s, gait=dataclasses.replace(s.gait, contacts=contacts))
+        if duration is not None:
+            if not np.isfinite(duration) or duration <= 0:
+                raise ConfigError(f"duration must be > 0 (got {duration})")
+            s = dataclasses.replace(s, duration=float(duration))
+        if print_level is not None:
+            s = dataclasses.replace(s, solver=dataclasses.replace(s.solver, print_level=print_level))
+        return s
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    path = resolve_config(name_or_path, "scenarios")
+    return parse_scenario(load_toml(path), source=str(path), base_dir=path.parent,
+                          name=Path(path).stem)
+
+
+def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None = None,
+                   name: str = "scenario") -> Scenario:
+    top = Section(data, "", source)
+    robot = top.string("robot", "reference")
+    duration = top.number("duration", positive=True)
+    surf_sec = top.section("surface", {})
+    surface = parse_surface(surf_sec, base_dir)
+    start = top.section("start")
+    start_pos = start.vector("base_pos", 3)
+    start_euler = start.vector("base_euler", 3, (0.0, 0.0, 0.0))
+    docked = start.boolean("docked", True)
+    start.done()
+    goal = top.section("goal")
+    goal_pos = goal.vector("base_pos", 3)
+    goal_euler = goal.vector("base_euler", 3, (0.0, 0.0, 0.0))
+    goal.done()
+    con = top.section("constraints", {})
+    clearance = con.number("clearance", 0.05, nonneg=True)
+    con.done()
+
+    g = top.section("gait", {})
+    d = Gait()
+    gait = Gait(contacts=g.integer("contacts", d.contacts, minimum=1),
+                polys_per_phase=g.integer("polys_per_phase", d.polys_per_phase, minimum=1),
+                order=tuple(_strings(g, "order")), lead_in=g.number("lead_in", d.lead_in, nonneg=True),
+                lead_out=g.number("lead_out", d.lead_out, nonneg=True),
+                approach=g.number("approach", d.approach, positive=True),
+                window=g.number("window", d.window, nonneg=True),
+                min_phase=g.number("min_phase", d.min_phase, positive=True))
+    if not 2 <= gait.polys_per_phase <= 5:
+        g.fail("gait.polys_per_phase", f"must be 2..5 (got {gait.polys_per_phase})")
+    if docked and gait.contacts < 2:
+        g.fail("gait.contacts", "must be >= 2 when the arms start docked (one step needs two contacts)")
+    g.done()
+
+    th = top.section("thrusters", {})
+    dt = Thrusters()
+    thrusters = Thrusters(enabled=th.boolean("enabled", dt.enabled),
+                          segments=th.integer("segments", dt.segments, minimum=1),
+                          window=th.number("window", dt.window, nonneg=True))
+    th.done()
+
+    c = top.section("cost", {})
+    dc = Costs()
+    costs = Costs(force=c.vector("force", 3, dc.force, nonneg=True),
+                  base_vel=c.vector("base_vel", 3, dc.base_vel, nonneg=True),
+                  thrust=c.number("thrust", dc.thrust, nonneg=True),
+                  base_rate=c.number("base_rate", dc.base_rate, nonneg=True))
+    c.done()
+
+    ds = top.section("discretization", {})
+    dd = Discretization()
+    disc = Discretization(dynamics_dt=ds.number("dynamics_dt", dd.dynamics_dt, positive=True),
+                          box_dt=ds.number("box_dt", dd.box_dt, positive=True),
+                          thrust_dt=ds.number("thrust_dt", dd.thrust_dt, positive=True),
+                          swing_samples=ds.integer("swing_samples", dd.swing_samples, minimum=1))
+    ds.done()
+
+    so = top.section("solver", {})
+    dso = SolverOptions()
+    solver = SolverOptions(max_iter=so.integer("max_iter", dso.max_iter, minimum=1),
+                           tol=so.number("tol", dso.tol, positive=True),
+                           hessian=so.string("hessian", dso.hessian, choices=("exact", "limited-memory")),
+                           print_level=so.integer("print_level", dso.print_level, minimum=0),
+                           mumps_pivot_order=so.integer("mumps_pivot_order", dso.mumps_pivot_order, minimum=0))
+    so.done()
+    top.done()
+    return Scenario(name=name, source=source, robot=robot, surface=surface, surface_table=dict(data.get("surface", {})),
+                    duration=duration, start_pos=start_pos, start_euler=start_euler, docked=docked,
+                    goal_pos=goal_pos, goal_euler=goal_euler, clearance=clearance, gait=gait,
+                    thrusters=thrusters, costs=costs, disc=disc, solver=solver)
+
+
+def _strings(sec: Section, key: str) -> list[str]:
+    v = sec.raw(key, [])
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        sec.fail(f"{sec.where}.{key}", f"must be a list of arm names (got {v!r})")
+    return v

@@ -1,0 +1,201 @@
+"""Solve a scenario with IPOPT (exact Hessian by default) and sample the result into a Plan.
+
+The NLP solver (symbolic derivatives, sparsity, IPOPT set-up) is built once per problem structure
+and cached: a second solve of the same structure only rebuilds the numeric bounds and guess.
+A warm start passes a previous solution and its multipliers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from spacecrawl.planner.formulation import Formulation, build
+from spacecrawl.planner.kinematics import omega_np
+from spacecrawl.planner.plan_io import SAMPLE_HZ, Plan
+from spacecrawl.planner.scenario import Scenario
+from spacecrawl.planner.splines import eval_packed
+
+
+@dataclass
+class Compiled:
+    form: Formulation
+    solver: Any
+    pack: Any
+    pack_names: list[str]
+    g_fn: Any
+    setup_s: float  # nlpsol construction (derivatives, sparsity), after the problem build
+
+
+@dataclass
+class Result:
+    plan: Plan
+    status: str
+    success: bool
+    iterations: int
+    cost: float
+    max_violation: float
+    worst: str
+    solve_s: float  # wall time of the IPOPT call
+    build_s: float  # building the symbolic problem (0 on a cached structure that reuses it)
+    setup_s: float  # nlpsol construction (0 when cached)
+    timings: dict[str, float]
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    n_x: int
+    n_g: int
+    form: Formulation
+
+
+_CACHE: dict[str, Compiled] = {}
+
+
+def structure_key(sc: Scenario, warm: bool) -> str:
+    """Everything that shapes the symbolic problem; start and goal poses only enter as bounds."""
+    s = dataclasses.replace(sc, start_pos=(0, 0, 0), start_euler=(0, 0, 0), goal_pos=(0, 0, 0),
+                            goal_euler=(0, 0, 0), name="", source="",
+                            solver=dataclasses.replace(sc.solver, print_level=0))
+    return repr(s) + f"|warm={warm}|print={sc.solver.print_level}"
+
+
+def ipopt_options(sc: Scenario, warm: bool) -> dict:
+    so = sc.solver
+    opts = {"ipopt.max_iter": so.max_iter, "ipopt.tol": so.tol, "ipopt.constr_viol_tol": 1e-6,
+            "ipopt.print_level": so.print_level, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.hessian_approximation": so.hessian, "ipopt.mumps_pivot_order": so.mumps_pivot_order,
+            "ipopt.linear_solver": "mumps", "ipopt.fixed_variable_treatment": "make_parameter",
+            "ipopt.print_frequency_iter": 1}
+    if warm:
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                     "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
+    return opts
+
+
+def compile_problem(sc: Scenario, warm: bool = False) -> tuple[Compiled, bool]:
+    """The cached solver for sc's structure (built on first use). Returns (compiled, was_cached)."""
+    key = structure_key(sc, warm)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        return hit, True
+    form = build(sc)
+    t0 = time.perf_counter()
+    x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
+    solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g}, ipopt_options(sc, warm))
+    names, outs = pack_outputs(form)
+    pack = ca.Function("pack", [x], outs)
+    g_fn = ca.Function("g", [x], [g])
+    c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0)
+    _CACHE[key] = c
+    return c, False
+
+
+def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
+    p = form.parts
+    names, outs = [], []
+    for sp in (p.base_pos, p.base_euler, p.thrust):
+        names.append(f"spline/{sp.name}")
+        outs.append(sp.packed())
+    for arm in p.arms:
+        for sp in (arm.motion, arm.force):
+            names.append(f"spline/{sp.name}")
+            outs.append(sp.packed())
+        names.append(f"switch/{arm.arm}")
+        outs.append(ca.vertcat(*[ca.SX(s) for s in arm.switch]))
+    names.append("switch/thrust")
+    outs.append(ca.vertcat(*[ca.SX(s) for s in p.thrust_switch]))
+    return names, outs
+
+
+def solve(sc: Scenario, warm: Result | None = None) -> Result:
+    comp, cached = compile_problem(sc, warm=warm is not None)
+    build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
+    form = comp.form
+    if cached and _poses_differ(form.scenario, sc):
+        t0 = time.perf_counter()
+        form = build(sc)  # same structure, new numbers: reuse the solver, refresh bounds and guess
+        build_s = time.perf_counter() - t0
+    arr = form.prob.arrays()
+    args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
+    if warm is not None:
+        args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
+    t0 = time.perf_counter()
+    sol = comp.solver(**args)
+    solve_s = time.perf_counter() - t0
+    st = comp.solver.stats()
+    x = np.array(sol["x"]).ravel()
+    g = np.array(comp.g_fn(x)).ravel()
+    viol = np.maximum(np.maximum(arr["lbg"] - g, g - arr["ubg"]), 0.0)
+    vx = np.maximum(np.maximum(arr["lbx"] - x, x - arr["ubx"]), 0.0)
+    worst = "none"
+    mv = float(max(viol.max(initial=0.0), vx.max(initial=0.0)))
+    if viol.size and viol.max() > 0:
+        fam, row = form.prob.row_family(int(np.argmax(viol)))
+        worst = f"{fam}[{row}] ({viol.max():.3g})"
+    timings = {k[7:]: float(v) for k, v in st.items() if k.startswith("t_wall_") and isinstance(v, float)}
+    timings.update({f"n_call_{k[7:]}": int(v) for k, v in st.items() if k.startswith("n_call_")})
+    status = "solved" if st.get("success") else str(st.get("return_status"))
+    plan = sample_plan(form, comp, x)
+    err = float(np.linalg.norm(plan.base_pos[-1] - np.array(sc.goal_pos)))
+    f_norm = np.linalg.norm(plan.ee_force, axis=-1)
+    acc = np.linalg.norm(plan.base_acc, axis=-1)
+    plan.summary = {"scenario": sc.name, "status": status, "solve_time_s": solve_s,
+                    "iterations": int(st.get("iter_count", -1)), "cost": float(sol["f"]),
+                    "max_constraint_violation": mv, "thrusters": sc.thrusters.enabled,
+                    "final_base_pos_error_m": err, "peak_contact_force_N": float(f_norm.max()),
+                    "rms_base_acc": float(np.sqrt(np.mean(acc ** 2))),
+                    "worst_constraint": worst, "build_time_s": build_s, "setup_time_s": setup_s,
+                    "variables": form.prob.n_x, "constraints": form.prob.n_g,
+                    "polys_per_phase": sc.gait.polys_per_phase, "contacts": sc.gait.contacts,
+                    "duration_s": sc.duration, "goal_base_pos": list(sc.goal_pos),
+                    "clearance_m": sc.clearance, "gait_origin": "initial guess (crawl order), "
+                    "switch times optimized within +-window"}
+    return Result(plan, status, bool(st.get("success")), int(st.get("iter_count", -1)), float(sol["f"]), mv, worst,
+                  solve_s, build_s, setup_s, timings, x, np.array(sol["lam_x"]).ravel(),
+                  np.array(sol["lam_g"]).ravel(), form.prob.n_x, form.prob.n_g, form)
+
+
+def _poses_differ(a: Scenario, b: Scenario) -> bool:
+    return (a.start_pos, a.start_euler, a.goal_pos, a.goal_euler) != (b.start_pos, b.start_euler, b.goal_pos,
+                                                                     b.goal_euler)
+
+
+def sample_plan(form: Formulation, comp: Compiled, x: np.ndarray) -> Plan:
+    """The solution sampled at 100 Hz into the plan-file arrays."""
+    sc, parts = form.scenario, form.parts
+    vals = {n: np.array(v) for n, v in zip(comp.pack_names, comp.pack(x))}
+    T = sc.duration
+    t = np.linspace(0.0, T, int(round(T * SAMPLE_HZ)) + 1)
+    sp = lambda name, d=0: eval_packed(vals[f"spline/{name}"], t, d)  # noqa: E731
+    pos, vel, acc = sp("base_pos"), sp("base_pos", 1), sp("base_pos", 2)
+    eul, eul_d = sp("base_euler"), sp("base_euler", 1)
+    omega, _ = omega_np(eul, eul_d)
+    u = sp("thrust")
+    if not sc.thrusters.enabled:
+        u = np.zeros_like(u)
+    thr = np.stack([np.maximum(u[:, 0], 0), np.maximum(-u[:, 0], 0), np.maximum(u[:, 1], 0),
+                    np.maximum(-u[:, 1], 0), np.maximum(u[:, 2], 0), np.maximum(-u[:, 2], 0)], -1)
+    ee_pos, ee_f, contact = [], [], []
+    switch, phase_contact = {}, {}
+    for arm in parts.arms:
+        a = arm.arm
+        ee_pos.append(sp(f"ee.{a}.pos"))
+        sw = vals[f"switch/{a}"].ravel()
+        flags = np.array(arm.timeline.contact)
+        ph = np.clip(np.searchsorted(sw, t, side="right") - 1, 0, len(flags) - 1)
+        c = flags[ph]
+        f = sp(f"ee.{a}.force") * c[:, None]  # exactly zero in swing
+        ee_f.append(f)
+        contact.append(c)
+        switch[a], phase_contact[a] = sw, flags
+    switch["thrust"] = vals["switch/thrust"].ravel()
+    splines = {k[7:]: v for k, v in vals.items() if k.startswith("spline/")}
+    return Plan(t=t, base_pos=pos, base_euler=eul, base_vel=vel, base_acc=acc, base_omega=omega, thrust_body=u,
+                thrusters=thr, ee_pos=np.stack(ee_pos, 1), ee_force=np.stack(ee_f, 1),
+                contact=np.stack(contact, 1), arm_names=tuple(parts.model.arm_names), robot=sc.robot,
+                surface=sc.surface_table, splines=splines, switch=switch, phase_contact=phase_contact)

@@ -1,0 +1,1 @@
+"""Decision-variable families: body splines, phase switch times, EE motion and force, thrust."""

@@ -1,0 +1,44 @@
+"""Body position d_b and Euler angles phi_b: cubic Hermite splines on fixed knots.
+
+Node values and derivatives are the variables. Start and goal pose, and rest (zero velocity)
+at both ends, are bounds on the first and last nodes (the paper's initial and target pose).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from spacecrawl.planner.nlp import Problem
+from spacecrawl.planner.splines import Piece, Spline
+
+
+def smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quintic 0->1 profile and its derivative (for initial guesses)."""
+    s = np.clip(s, 0.0, 1.0)
+    return s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s ** 2 * (1 - s) ** 2
+
+
+def knots(T: float, dt: float) -> np.ndarray:
+    n = max(2, int(np.ceil(T / dt - 1e-9)))
+    return np.linspace(0.0, T, n + 1)
+
+
+def body_spline(prob: Problem, name: str, tk: np.ndarray, guess: np.ndarray, guess_d: np.ndarray,
+                start: np.ndarray, goal: np.ndarray) -> Spline:
+    """A 3-D spline with knots tk; guess (K+1, 3) values and derivatives at the knots."""
+    K = len(tk)
+    lb_p, ub_p = np.full((K, 3), -np.inf), np.full((K, 3), np.inf)
+    lb_p[0] = ub_p[0] = start
+    lb_p[-1] = ub_p[-1] = goal
+    lb_v, ub_v = np.full((K, 3), -np.inf), np.full((K, 3), np.inf)
+    lb_v[0] = ub_v[0] = 0.0
+    lb_v[-1] = ub_v[-1] = 0.0
+    gp = guess.copy()
+    gp[0], gp[-1] = start, goal
+    gv = guess_d.copy()
+    gv[0] = gv[-1] = 0.0
+    P = prob.variable(f"{name}.value", (K, 3), gp, lb_p, ub_p)
+    V = prob.variable(f"{name}.deriv", (K, 3), gv, lb_v, ub_v)
+    pieces = [Piece(float(tk[k]), float(tk[k + 1] - tk[k]), P[k, :].T, V[k, :].T, P[k + 1, :].T, V[k + 1, :].T,
+                    (float(tk[k]),) * 2, (float(tk[k + 1]),) * 2) for k in range(K - 1)]
+    return Spline(name, pieces)
