@@ -20,6 +20,7 @@ import numpy as np
 from spacecrawl.robot.description import THRUSTER_NAMES, RobotDescription
 from spacecrawl.surface import FlatSurface, Surface
 
+ROBOT_GEOM_GROUP = 1  # the surface is group 0: rays and renders can select either
 ROBOT_GROUP_RGBA = [0.85, 0.75, 0.35, 1.0]
 BODY_RGBA = [0.8, 0.8, 0.85, 1.0]
 PAD_RGBA = [0.2, 0.5, 0.9, 1.0]
@@ -65,7 +66,7 @@ def build_spec(desc: RobotDescription, surface: Surface | None = None) -> mujoco
     body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     body.explicitinertial = True
     body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(desc.body_half_size), rgba=BODY_RGBA,
-                  mass=0.0)
+                  mass=0.0, group=ROBOT_GEOM_GROUP)
     body.add_site(name="thrust_site", size=[0.02, 0.02, 0.02])
 
     for mount in desc.mounts:
@@ -108,7 +109,8 @@ def _add_arm(spec: mujoco.MjSpec, body, desc: RobotDescription, mount) -> None:
                               ctrllimited=True, ctrlrange=list(j.range), forcelimited=True,
                               forcerange=[-j.torque_limit, j.torque_limit])
         parent.add_geom(name=f"{arm}_{link.name}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[desc.link_radius, 0, 0],
-                        fromto=[0, 0, 0, *end], rgba=ROBOT_GROUP_RGBA, mass=0.0)
+                        fromto=[0, 0, 0, *end], rgba=ROBOT_GROUP_RGBA, mass=0.0,
+                        group=ROBOT_GEOM_GROUP)
         offset = end
     tool = np.array(desc.links[-1].direction)
     pad = parent.add_body(name=f"{arm}_pad", pos=offset.tolist(), quat=_quat_z_to(tool))
@@ -119,7 +121,7 @@ def _add_arm(spec: mujoco.MjSpec, body, desc: RobotDescription, mount) -> None:
         pad.explicitinertial = True
     pad.add_geom(name=f"{arm}_pad", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                  size=[desc.pad_radius, 0.5 * desc.pad_length, 0], pos=[0, 0, 0.5 * desc.pad_length],
-                 rgba=PAD_RGBA, mass=0.0)
+                 rgba=PAD_RGBA, mass=0.0, group=ROBOT_GEOM_GROUP)
     pad.add_site(name=f"{arm}_pad_root", size=[0.01, 0.01, 0.01])
     # The docking face: z axis of this site points out of the pad, onto the surface.
     pad.add_site(name=f"{arm}_ee", pos=[0, 0, desc.pad_length], size=[0.015, 0.015, 0.015])

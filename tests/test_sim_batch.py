@@ -1,0 +1,57 @@
+"""The batched engine's contract: per-env state, per-env resets, events."""
+
+import numpy as np
+
+from spacecrawl.sim.engine import BatchSim
+from spacecrawl.sim.thrusters import net_thrust, split_thrust
+
+
+def test_split_thrust_is_non_negative_clipped_and_signed():
+    tmax = np.array([20.0, 20.0, 20.0, 20.0, 40.0, 20.0])
+    six = split_thrust(np.array([[5.0, -7.0, 100.0], [-30.0, 0.0, -1.0]]), tmax)
+    assert (six >= 0).all() and (six <= tmax).all()
+    np.testing.assert_allclose(net_thrust(six), [[5.0, -7.0, 40.0], [-20.0, 0.0, -1.0]])
+
+
+def test_environments_are_independent_and_reset_per_env(robot):
+    sim = BatchSim(robot, n_envs=3, n_threads=2)
+    q = sim.joint_pos
+    thrust = np.array([[0, 0, 30.0], [0, 0, 0], [10.0, 0, 20.0]])
+    for _ in range(20):
+        sim.step(q, thrust)
+    z = sim.base_pos[:, 2]
+    assert z[0] > z[1] + 0.01 and z[2] > z[1] + 0.005
+    assert np.allclose(sim.base_pos[1], sim.q_nominal[:3], atol=1e-6)  # env 1 had no command
+    before = sim.qpos
+    sim.reset(ids=[0])
+    after = sim.qpos
+    np.testing.assert_allclose(after[0], sim.q_nominal)
+    np.testing.assert_array_equal(after[1:], before[1:])
+
+
+def test_body_collision_and_link_contact_events(robot):
+    sim = BatchSim(robot, n_envs=2, n_threads=1)
+    # env 0: arms raised out of the way, body 0.25 m lower, thrusting down; env 1 stays in its stance
+    qpos = np.tile(sim.q_nominal, (2, 1))
+    joints = sim.arm_qadr.reshape(robot.n_arms, robot.n_joints)
+    qpos[0, joints[:, 1]] = -1.3  # shoulder lift: upper arm up
+    qpos[0, joints[:, 2:4]] = 0.0  # elbow and wrist straight
+    qpos[0, 2] -= 0.25
+    sim.reset(qpos=qpos)
+    q = sim.joint_pos
+    hit = np.zeros(2, bool)
+    for _ in range(150):
+        ev = sim.step(q, np.array([[0, 0, -20.0], [0, 0, 0]]))
+        hit |= ev.body_collision
+    assert hit[0] and not hit[1]
+    assert sim.events.link_contacts[1] == 0
+
+
+def test_no_nan_under_random_commands(robot):
+    rng = np.random.default_rng(1)
+    sim = BatchSim(robot, n_envs=4, n_threads=2)
+    sim.reset(docked=np.ones((4, 4), bool))
+    q0 = sim.joint_pos
+    for _ in range(200):
+        sim.step(q0 + rng.uniform(-0.5, 0.5, q0.shape), rng.uniform(-40, 40, (4, 3)), rng.random((4, 4)) > 0.3)
+    assert np.isfinite(sim.qpos).all() and np.isfinite(sim.dock_force).all()
