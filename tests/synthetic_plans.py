@@ -39,8 +39,10 @@ def crawl_plan(desc, T: float = 6.0, dx: float = 0.2, hz: float = 100.0, clearan
     ee = np.repeat(ee0[None], K, axis=0)
     contact = np.ones((K, zeta), bool)
     gap = (T - 1.6 - zeta * swing) / max(zeta - 1, 1)
-    for j in range(zeta):
-        s0 = 0.8 + j * (swing + gap)
+    # hind arms first: a front arm swinging forward before the body has moved would stretch out
+    order = sorted(range(zeta), key=lambda i: (desc.mounts[i].position[0], i))
+    for slot, j in enumerate(order):
+        s0 = 0.8 + slot * (swing + gap)
         s1 = s0 + swing
         sp, _, _ = min_jerk(t, s0, s1)
         ee[:, j, 0] = ee0[j, 0] + dx * sp

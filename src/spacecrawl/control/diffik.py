@@ -7,14 +7,17 @@ whole-body problem is posed per arm in the *planned* body frame:
   docked) while the body sits at the planned pose: its 6 joints are the DLS solution of that 6-D
   relative pose. Position-servoing the joints there makes the closed chains push the body onto
   its planned pose (the joint servos' stiffness kp=100, damping kd=10 are what moves the body);
-- a free (swing) arm must put its EE at the planned position with the docking face pointing into
-  the surface (the nominal-stance face orientation, tilted onto the surface normal under the target).
+- a free (swing) arm must put its EE at the planned world position with the docking face pointing
+  into the surface (the nominal-stance face orientation, tilted onto the surface normal under the
+  target). It is posed relative to the *measured* body pose, so a body tracking error does not
+  displace the touchdown point.
 
 Each 50 Hz step takes `iterations` DLS steps (weights: `arm_ik.IKWeights`) warm-started from the
 previous solution, which tracks the converged IK solution of slowly moving targets. Targets are
 joint positions for the PD servos. Thrust: the plan's feed-forward body-frame thrust, plus optional
 base-position feedback (`thrust_kp`, `thrust_kd`, off by default so that the arms do the tracking,
-as in the paper's baselines). Dock commands follow the plan's contact flags.
+as in the paper's baselines). Dock commands follow the plan's contact flags: release at each swing
+start, engage from each contact start once the EE has reached its touchdown point (control/docking.py).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
+from spacecrawl.control.docking import DockGate, DockGateOptions
 from spacecrawl.control.frames import align, euler_to_matrix, quat_to_matrix
 from spacecrawl.control.interface import Command, RobotState, Targets
 
@@ -34,6 +38,10 @@ class DiffIKGains:
     iterations: int = 3  # DLS iterations per control step (warm started; 3 converge to ~1e-6 m)
     thrust_kp: float = 0.0  # N/m, base position error -> thrust (0: feed-forward only)
     thrust_kd: float = 0.0  # N s/m, base velocity error -> thrust
+    hover: float = 0.003  # m, least height of a free EE's goal above the surface (see ee_goals)
+    # engage docks once the EE reached its planned touchdown point (control/docking.py); None: dock
+    # on the plan's contact flags alone (capture wherever the EE is within the capture distance)
+    dock_gate: DockGateOptions | None = field(default_factory=DockGateOptions)
 
 
 class DiffIKController:
@@ -57,13 +65,19 @@ class DiffIKController:
         self.anchor_pos = np.full((self.n, self.zeta, 3), np.nan)
         self.anchor_rot = np.full((self.n, self.zeta, 3, 3), np.nan)
         self.residual = np.zeros((self.n, self.zeta))
+        self.gate = None if self.gains.dock_gate is None else DockGate(self.n, self.zeta, self.gains.dock_gate)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         self._solve(state, targets)
         return Command(joint_targets=self.q_des.copy(), thrust=self._thrust(state, targets),
-                       dock=np.asarray(targets.contact, bool).copy())
+                       dock=self._dock(state, targets))
 
     # ------------------------------------------------------------------ parts
+    def _dock(self, state: RobotState, targets: Targets) -> np.ndarray:
+        if self.gate is None:
+            return np.asarray(targets.contact, bool).copy()
+        return self.gate(state, targets)
+
     def _update_anchors(self, state: RobotState) -> None:
         """Remember each dock's pose when it engages; forget it when it opens."""
         new = state.docked & np.isnan(self.anchor_pos[..., 0])
@@ -84,19 +98,30 @@ class DiffIKController:
             for i in range(self.zeta):
                 if state.docked[e, i]:
                     pos[e, i], rot[e, i] = self.anchor_pos[e, i], self.anchor_rot[e, i]
-                elif not flat:
-                    # tilt the face onto the surface normal under the target, so it lands flat
-                    n = self.surface.normal(pos[e, i, 0], pos[e, i, 1])
-                    rot[e, i] = align(rot[e, i][:, 2], -n) @ rot[e, i]
+                else:
+                    # hover just above the surface until docked: a pad pressed onto the surface before
+                    # it reached its touchdown point would be held back there by friction
+                    h = float(self.surface.height(pos[e, i, 0], pos[e, i, 1]))
+                    pos[e, i, 2] = max(pos[e, i, 2], h + self.gains.hover)
+                    if not flat:
+                        # tilt the face onto the surface normal under the target, so it lands flat
+                        n = self.surface.normal(pos[e, i, 0], pos[e, i, 1])
+                        rot[e, i] = align(rot[e, i][:, 2], -n) @ rot[e, i]
         return pos, rot
 
     def _solve(self, state: RobotState, targets: Targets) -> None:
         pos_w, rot_w = self.ee_goals(state, targets)
-        R_b = euler_to_matrix(targets.base_euler)
-        p_b = np.asarray(targets.base_pos, float)
+        # Docked arms are posed relative to the planned body (that is what moves the body there);
+        # free arms relative to the measured body, so that their EEs reach the world-frame targets
+        # whatever the body's own tracking error.
+        R_plan, p_plan = euler_to_matrix(targets.base_euler), np.asarray(targets.base_pos, float)
+        R_meas, p_meas = quat_to_matrix(state.base_quat), np.asarray(state.base_pos, float)
         for e in range(self.n):
-            RT = R_b[e].T
-            pos_b = (pos_w[e] - p_b[e]) @ RT.T  # R^T (p - p_b), row-wise
+            d = state.docked[e][:, None]
+            R_b = np.where(d[..., None], R_plan[e], R_meas[e])  # (zeta, 3, 3)
+            p_b = np.where(d, p_plan[e], p_meas[e])  # (zeta, 3)
+            RT = np.swapaxes(R_b, -1, -2)
+            pos_b = np.einsum("aij,aj->ai", RT, pos_w[e] - p_b)
             rot_b = RT @ rot_w[e]
             self.q_des[e], self.residual[e] = self.kin.solve(self.q_des[e], pos_b, rot_b, self.gains.iterations,
                                                              self.gains.ik)

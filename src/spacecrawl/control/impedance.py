@@ -39,6 +39,9 @@ class ImpedanceOptions:
     contact_force: bool = True  # -J^T f_plan on docked arms in planned contact
     bias: bool = True  # Coriolis/centrifugal torques h(q, qdot)
     contact_force_scale: float = 1.0  # fraction of the planned contact force to feed forward
+    max_rate: float = 2.0  # rad/s, bound on the joint-rate reference (IK jumps are not motions)
+    inertia: bool = True  # M(q) qddot_d on the free (swing) arms
+    max_acc: float = 20.0  # rad/s^2, bound on the joint-acceleration reference
 
 
 class ImpedanceController(DiffIKController):
@@ -58,22 +61,33 @@ class ImpedanceController(DiffIKController):
         self.root_q, self.root_v = int(sim.model.jnt_qposadr[root.id]), int(sim.model.jnt_dofadr[root.id])
         self.site_ids = [sim.model.site(f"{a}_ee").id for a in sim.desc.arm_names]
         self.q_prev: np.ndarray | None = None
+        self._prev_docked = sim.docked.copy()
         self._jp, self._jr = np.zeros((3, sim.model.nv)), np.zeros((3, sim.model.nv))
+        self._M = np.zeros((sim.model.nv, sim.model.nv))
+        self.qd_prev: np.ndarray | None = None
         self.last_torque = np.zeros((self.n, self.zeta * self.nj))
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         self._solve(state, targets)
         q_d = self.q_des.copy()
         qd_d = np.zeros_like(q_d) if self.q_prev is None else (q_d - self.q_prev) / self.dt
-        self.q_prev = q_d
+        # An arm whose dock just engaged or opened switched its IK goal (plan -> anchor): that jump is
+        # not a motion to track, so its rate reference is zero for this step.
+        switched = np.repeat(self._prev_docked != state.docked, self.nj, axis=1)
+        qd_d[switched] = 0.0
+        np.clip(qd_d, -self.options.max_rate, self.options.max_rate, out=qd_d)
+        qdd_d = np.zeros_like(q_d) if self.qd_prev is None else (qd_d - self.qd_prev) / self.dt
+        qdd_d[switched] = 0.0
+        np.clip(qdd_d, -self.options.max_acc, self.options.max_acc, out=qdd_d)
+        self.q_prev, self.qd_prev, self._prev_docked = q_d, qd_d, state.docked.copy()
         u = q_d + (self.kd / self.kp) * qd_d if self.options.velocity_reference else q_d
-        tau = self._model_torque(state, targets)
+        tau = self._model_torque(state, targets, qdd_d)
         self.last_torque = tau
         return Command(joint_targets=u, thrust=self._thrust(state, targets),
-                       dock=np.asarray(targets.contact, bool).copy(), joint_torque=tau)
+                       dock=self._dock(state, targets), joint_torque=tau)
 
-    def _model_torque(self, state: RobotState, targets: Targets) -> np.ndarray:
-        """h(q, qdot) - J^T f_plan per environment, from the full model at the measured state."""
+    def _model_torque(self, state: RobotState, targets: Targets, qdd_d: np.ndarray) -> np.ndarray:
+        """M qddot_d + h(q, qdot) - J^T f_plan per environment, from the full model at the measured state."""
         m, d, o = self.model, self.data, self.options
         tau = np.zeros((self.n, self.zeta * self.nj))
         for e in range(self.n):
@@ -88,6 +102,11 @@ class ImpedanceController(DiffIKController):
             mujoco.mj_fwdVelocity(m, d)
             if o.bias:
                 tau[e] += d.qfrc_bias[self.arm_vadr]
+            if o.inertia:
+                mujoco.mj_fullM(m, d, self._M)
+                free = ~np.repeat(state.docked[e], self.nj)  # docked arms are held: no motion of theirs to drive
+                Maa = self._M[np.ix_(self.arm_vadr, self.arm_vadr)]
+                tau[e] += Maa @ np.where(free, qdd_d[e], 0.0)
             if o.contact_force and targets.ee_force is not None:
                 for i in range(self.zeta):
                     if not (state.docked[e, i] and targets.contact[e, i]):
