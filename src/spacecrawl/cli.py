@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "spacecrawl.planner.commands",
     "spacecrawl.evaluate.commands",
     "spacecrawl.learn.commands",
+    "spacecrawl.reproduce",
 )
 
 

@@ -1,0 +1,182 @@
+"""`spacecrawl reproduce`: regenerate the paper's case studies, figures and tables in one command.
+
+It chains the stages through their own commands (plan, check, track), so what it produces is
+exactly what a user gets from running them by hand, then gathers every plan.json and
+tracking.json into `summary.md` / `summary.json` with the paper's numbers alongside, and plots
+the tracking errors. `spacecrawl demo` is the short version: case1-x planned and tracked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from spacecrawl.errors import SpacecrawlError
+
+CASES = ("case1-x", "case1-xy", "case2-approach")
+BODIES = ("base", "LF", "LH", "RF", "RH")
+# Paper Table 5 (RL policy) and §5.4 (baselines, case1-x), mean tracking error in m.
+PAPER = {
+    ("rl", "case1"): {"base": 1.5e-2, "LF": 6.7e-3, "LH": 1.1e-2, "RF": 7.3e-3, "RH": 1.2e-2},
+    ("rl", "case2"): {"base": 2.5e-2, "LF": 6.2e-3, "LH": 1.3e-2, "RF": 7.1e-3, "RH": 1.5e-2},
+    ("diffik", "case1-x"): {"overall": 9.2e-2},
+    ("impedance", "case1-x"): {"overall": 7.6e-2},
+}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    rep = sub.add_parser("reproduce", help="plan, track and tabulate the paper's case studies (one command)")
+    rep.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder (default out/reproduce)")
+    rep.add_argument("--cases", nargs="+", default=list(CASES), help=f"subset of {', '.join(CASES)}")
+    rep.add_argument("--controllers", nargs="+", default=None,
+                     help="tracking controllers (default: diffik impedance, plus rl when a policy is shipped)")
+    rep.add_argument("--no-studies", action="store_true", help="skip the polynomial and contact studies")
+    rep.add_argument("--video", action="store_true", help="also render a GIF of each tracking run")
+    rep.set_defaults(func=_reproduce)
+    demo = sub.add_parser("demo", help="the main job on built-in defaults: plan case1-x and track it")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"))
+    demo.add_argument("--controller", default="diffik")
+    demo.set_defaults(func=_demo)
+
+
+def _run(argv: list[str]) -> None:
+    from spacecrawl.cli import main
+
+    print(f"\n$ spacecrawl {' '.join(argv)}", flush=True)
+    rc = main(argv)
+    if rc != 0:
+        raise SpacecrawlError(f"'spacecrawl {' '.join(argv)}' failed (exit {rc}); see its message above")
+
+
+def _default_controllers() -> list[str]:
+    ctrls = ["diffik", "impedance"]
+    try:
+        from spacecrawl.control.policy import shipped_policy_path
+
+        if shipped_policy_path().is_file():
+            ctrls.append("rl")
+    except (ImportError, AttributeError):
+        pass
+    return ctrls
+
+
+def _demo(args: argparse.Namespace) -> int:
+    out = args.out
+    _run(["plan", "case1-x", "--out", str(out / "plan")])
+    _run(["check", str(out / "plan")])
+    _run(["track", str(out / "plan"), "--controller", args.controller, "--out", str(out / "track")])
+    tr = json.loads((out / "track" / "tracking.json").read_text())
+    print(f"\ndemo done: plan and figures in {out / 'plan'}, tracking in {out / 'track'}")
+    print("mean tracking error (m): " + ", ".join(f"{k} {v:.2e}" for k, v in tr["mean_error_m"].items()))
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    out: Path = args.out
+    t0 = time.perf_counter()
+    for case in args.cases:
+        if case not in CASES:
+            raise SpacecrawlError(f"unknown case '{case}' (choose from {', '.join(CASES)})")
+    controllers = args.controllers or _default_controllers()
+    plans = out / "plans"
+    for case in args.cases:
+        _run(["plan", case, "--out", str(plans / case)])
+        _run(["check", str(plans / case)])
+    if "case1-x" in args.cases:
+        _run(["plan", "case1-x", "--no-thrusters", "--out", str(plans / "case1-x-no-thrusters")])
+    if not args.no_studies:
+        _run(["study", "polys", "--out", str(out / "studies" / "polys")])
+        _run(["study", "contacts", "--out", str(out / "studies" / "contacts")])
+    for case in args.cases:
+        for ctrl in controllers:
+            argv = ["track", str(plans / case), "--controller", ctrl, "--out", str(out / "tracking" / case / ctrl)]
+            _run(argv + (["--video"] if args.video else []))
+    summary = summarize(out, args.cases, controllers)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.md").write_text(summary_markdown(summary))
+    plot_tracking_errors(summary, out / "tracking_errors.png")
+    print(f"\nreproduce done in {time.perf_counter() - t0:.0f} s: {out / 'summary.md'}")
+    print(summary_markdown(summary))
+    return 0
+
+
+def _load(p: Path) -> dict | None:
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def summarize(out: Path, cases, controllers) -> dict:
+    plans = {}
+    for d in sorted((out / "plans").glob("*")):
+        pj = _load(d / "plan.json")
+        if pj:
+            plans[d.name] = {k: pj.get(k) for k in ("status", "solve_time_s", "iterations", "cost",
+                                                    "max_constraint_violation", "final_base_pos_error_m",
+                                                    "peak_contact_force_N", "rms_base_acc", "thrusters")}
+    tracking = {}
+    for case in cases:
+        for ctrl in controllers:
+            tj = _load(out / "tracking" / case / ctrl / "tracking.json")
+            if tj:
+                tracking.setdefault(case, {})[ctrl] = {k: tj.get(k) for k in (
+                    "mean_error_m", "max_error_m", "mean_orientation_error_rad", "body_collision",
+                    "dock_breakaways", "peak_dock_force_N", "wall_time_s")}
+    return {"plans": plans, "tracking": tracking}
+
+
+def summary_markdown(s: dict) -> str:
+    lines = ["# spacecrawl reproduction of Belmonte-Baeza et al. (IJRR 2026)", "", "## Plans", "",
+             "| plan | status | solve s | iters | final pose err m | peak contact N | RMS body acc m/s² |",
+             "|---|---|---|---|---|---|---|"]
+    for name, p in s["plans"].items():
+        lines.append(f"| {name} | {p['status']} | {_f(p['solve_time_s'], '.2f')} | {p['iterations']} | "
+                     f"{_f(p['final_base_pos_error_m'], '.1e')} | {_f(p['peak_contact_force_N'], '.1f')} | "
+                     f"{_f(p['rms_base_acc'], '.2e')} |")
+    lines += ["", "## Tracking (mean error, m; SPEC §8)", "",
+              "| case | controller | " + " | ".join(BODIES) + " | collision | breakaways |",
+              "|---|---|" + "---|" * len(BODIES) + "---|---|"]
+    for case, by_ctrl in s["tracking"].items():
+        for ctrl, t in by_ctrl.items():
+            errs = t["mean_error_m"] or {}
+            lines.append(f"| {case} | {ctrl} | " + " | ".join(_f(errs.get(b), ".1e") for b in BODIES)
+                         + f" | {t['body_collision']} | {t['dock_breakaways']} |")
+        paper = PAPER.get(("rl", "case2" if case.startswith("case2") else "case1"))
+        lines.append(f"| {case} | paper RL (Table 5) | " + " | ".join(_f(paper.get(b), ".1e") for b in BODIES)
+                     + " | | |")
+    lines += ["", "Paper §5.4 baselines on case1-x: diff IK 9.2e-2 m, IK + impedance 7.6e-2 m.", ""]
+    return "\n".join(lines)
+
+
+def _f(v, fmt: str) -> str:
+    return "–" if v is None else format(v, fmt)
+
+
+def plot_tracking_errors(s: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cases = list(s["tracking"])
+    if not cases:
+        return
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4), squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        ctrls = list(s["tracking"][case])
+        w = 0.8 / (len(ctrls) + 1)
+        x = np.arange(len(BODIES))
+        for i, ctrl in enumerate(ctrls):
+            errs = s["tracking"][case][ctrl]["mean_error_m"]
+            ax.bar(x + i * w, [errs.get(b, np.nan) for b in BODIES], w, label=ctrl)
+        paper = PAPER[("rl", "case2" if case.startswith("case2") else "case1")]
+        ax.bar(x + len(ctrls) * w, [paper[b] for b in BODIES], w, label="paper RL", color="0.6")
+        ax.set_xticks(x + 0.4 - w / 2, BODIES)
+        ax.set_yscale("log")
+        ax.set_ylabel("mean tracking error (m)")
+        ax.set_title(case)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
