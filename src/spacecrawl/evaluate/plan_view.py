@@ -90,27 +90,30 @@ class TrackPlan:
 
 
 def load_track_plan(path: str | Path) -> TrackPlan:
-    """Read a plan directory written by `spacecrawl plan` (through planner/plan_io.py)."""
+    """Read a plan directory written by `spacecrawl plan` (planner/plan_io.py)."""
+    from spacecrawl.planner import plan_io
+
     p = Path(path)
-    if not p.is_dir():
+    if not p.exists():
         raise SpacecrawlError(f"plan directory not found: {p}")
-    try:
-        from spacecrawl.planner import plan_io
-    except ImportError as e:  # the planner stage is not installed in this checkout
-        raise SpacecrawlError(f"cannot read plans: the planner's plan_io is unavailable ({e})") from None
     plan = plan_io.load_plan(p)
-    return from_planner_plan(plan, name=p.name)
+    d = p if p.is_dir() else p.parent
+    return from_planner_plan(plan, name=d.name, base_dir=d)
 
 
-def from_planner_plan(plan, name: str = "plan") -> TrackPlan:
-    """Convert a `planner.plan_io.Plan` (or anything with the same attributes) to a TrackPlan."""
+def from_planner_plan(plan, name: str = "plan", base_dir: Path | None = None) -> TrackPlan:
+    """Convert a `planner.plan_io.Plan` to a TrackPlan: resolve its robot (config name or path)
+    and surface (config table) to objects, and check the arrays."""
+    from spacecrawl.config import Section
     from spacecrawl.robot import load_robot
+    from spacecrawl.surface import parse_surface
 
-    robot = getattr(plan, "robot", None)
-    if not isinstance(robot, RobotDescription):
-        robot = load_robot(robot or "reference")
-    surface = getattr(plan, "surface", None)
-    if not isinstance(surface, Surface):
+    robot = plan.robot if isinstance(plan.robot, RobotDescription) else load_robot(plan.robot or "reference")
+    if isinstance(plan.surface, Surface):
+        surface = plan.surface
+    elif plan.surface:
+        surface = parse_surface(Section(dict(plan.surface), "surface", f"plan '{name}'"), base_dir)
+    else:
         surface = FlatSurface()
     tp = TrackPlan(
         t=np.asarray(plan.t, float), base_pos=np.asarray(plan.base_pos, float),

@@ -71,7 +71,6 @@ def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> t
     zeta, nj = desc.n_arms, desc.n_joints
     R0 = euler_to_matrix(plan.base_euler[0])
     p_plan = np.asarray(plan.base_pos[0], float)
-    p0 = p_plan + pert.base_offset
     q_nom = np.tile(np.asarray(desc.nominal_joints, float), zeta)
     _, face_body = kin.fk(q_nom)
     rot_w = np.einsum("ij,ajk->aik", R0, face_body)
@@ -88,7 +87,15 @@ def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> t
 
     q_free, _ = solve(p_plan, q_nom)
     q_free = q_free + pert.joint_offset
-    q_dock, res = solve(p0, q_nom + pert.joint_offset)
+    # A body offset of up to 0.2 m per axis can stretch a docked stance beyond reach: the offset is
+    # then halved until the docked arms reach their planned anchors (at most 4 times).
+    offset = np.array(pert.base_offset, float)
+    for _ in range(5):
+        p0 = p_plan + offset
+        q_dock, res = solve(p0, q_nom + pert.joint_offset)
+        if not np.any(docked & (res > 5e-3)):
+            break
+        offset *= 0.5
     q = np.empty(zeta * nj)
     for i in range(zeta):
         sl = slice(i * nj, (i + 1) * nj)
@@ -120,6 +127,7 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
     sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads)
     qpos, docked0 = initial_pose(sim, sub, pert)
     sim.reset(qpos=qpos[None], docked=docked0[None])
+    applied_offset = qpos[0:3] - sub.base_pos[0]
 
     rec = {k: np.full((K,) + s, np.nan) for k, s in (
         ("achieved_base_pos", (3,)), ("achieved_base_quat", (4,)), ("achieved_ee_pos", (zeta, 3)),
@@ -165,6 +173,7 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
         "planned_ee_pos": sub.ee_pos, "planned_contact": sub.contact, "planned_thrust_body": sub.thrust_body,
         **rec, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
         "docked": docked, "cmd_joint_targets": cmd_q, "cmd_thrust": cmd_thrust, "cmd_dock": cmd_dock,
+        "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
         "dock_engaged": engaged, "dock_released": released, "dock_broken": broken, "body_collision": collision,
     }
     errs = tracking_errors(desc.arm_names, sub.base_pos[:n], rec["achieved_base_pos"][:n], sub.ee_pos[:n],

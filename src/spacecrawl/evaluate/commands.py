@@ -1,0 +1,69 @@
+"""`spacecrawl track PLAN_DIR --controller NAME [--seed S] [--randomize] --out DIR`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate.runner import CONTROLLERS, TrackingResult
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("track", help="track a plan in the full-dynamics simulator under a controller",
+                       description="Play PLAN_DIR at the policy rate in the simulator under a controller and "
+                                   "write tracking.json, tracking.npz and figures to --out.")
+    p.add_argument("plan_dir", metavar="PLAN_DIR", help="directory written by `spacecrawl plan`")
+    # not `choices=`: controllers registered later (the learned policy) must be accepted, and an
+    # unknown name must give the project's one-line error
+    p.add_argument("--controller", default="diffik", help=f"controller name ({', '.join(sorted(CONTROLLERS))})")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random draws (default 0)")
+    p.add_argument("--randomize", action="store_true",
+                   help="apply the paper's Appendix A.3 randomization and observation noise (off by default)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from spacecrawl.evaluate.plan_view import load_track_plan
+    from spacecrawl.evaluate.runner import make_controller, run_tracking
+
+    ctrl = make_controller(args.controller)  # unknown names fail before any work
+    plan = load_track_plan(args.plan_dir)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SpacecrawlError(f"cannot create output directory {out}: {e.strerror}") from None
+    print(f"tracking {plan.name} ({plan.robot.name}, {plan.t[-1]:.1f} s) with {args.controller}"
+          f"{' (randomized)' if args.randomize else ''}, seed {args.seed}")
+    res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize)
+    save_result(res, out, plots=not args.no_plots)
+    s = res.summary
+    print("mean error (m): " + ", ".join(f"{k} {v:.4f}" for k, v in s["mean_error_m"].items()))
+    print("max error (m):  " + ", ".join(f"{k} {v:.4f}" for k, v in s["max_error_m"].items()))
+    print(f"orientation {s['mean_orientation_error_rad']:.4f} rad, body collision {s['body_collision']}, "
+          f"dock break-aways {s['dock_breakaways']}, peak dock force {s['peak_dock_force_N']:.1f} N, "
+          f"{s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s")
+    if not res.completed:
+        print("warning: the simulation became non-finite; the run stopped early (see sim_time_s)")
+    print(f"wrote {out}/tracking.json, tracking.npz")
+    return 0
+
+
+def save_result(res: TrackingResult, out: Path, plots: bool = True) -> None:
+    out = Path(out)
+    (out / "tracking.json").write_text(json.dumps(res.summary, indent=2) + "\n")
+    np.savez_compressed(out / "tracking.npz", **res.series, arm_names=np.array(res.arm_names),
+                        controller=np.array(res.controller), plan=np.array(res.plan), seed=np.array(res.seed),
+                        randomized=np.array(res.randomized), completed=np.array(res.completed))
+    if plots:
+        from spacecrawl.evaluate.plots import plot_base, plot_ee
+
+        title = f"{res.plan}: {res.controller}"
+        plot_base(res.series, title + " — body pose, planned (dashed) vs achieved", out / "tracking_base.png")
+        plot_ee(res.series, res.arm_names, title + " — end-effector positions", out / "tracking_ee.png")
