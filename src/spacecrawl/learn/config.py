@@ -86,6 +86,7 @@ class PPOConfig:  # Appendix A.4
     learning_rate: float = 1e-3
     value_loss_coef: float = 1.0
     max_grad_norm: float = 1.0
+    clipped_value_loss: bool = True  # rsl_rl's default; it limits value changes to +-clip per update
 
 
 @dataclass(frozen=True)
@@ -136,23 +137,23 @@ def _read(cls, sec: Section, **nested):
 def load_train_config(name_or_path: str | Path) -> TrainConfig:
     path = resolve_config(name_or_path, "training")
     root = Section(load_toml(path), "", str(path))
-    env_sec = root.section("env")
+    env_sec = root.section("env", {})
     weights = dict(PAPER_REWARD_WEIGHTS)
     if env_sec.has("rewards"):
-        rs = env_sec.section("rewards")
+        rs = env_sec.section("rewards", {})
         for k in rs.data:
             if k not in weights:
                 rs.fail(f"env.rewards.{k}", f"is not a reward term (terms: {', '.join(weights)})")
             weights[k] = rs.number(k)
         rs.done()
     env = _read(EnvConfig, env_sec, reward_weights=weights,
-                crawl=_read(CrawlParams, env_sec.section("crawl")),
-                randomization=_read(RandomizationConfig, env_sec.section("randomization")),
-                noise=_read(NoiseConfig, env_sec.section("noise")),
-                curriculum=_read(CurriculumConfig, env_sec.section("curriculum")))
+                crawl=_read(CrawlParams, env_sec.section("crawl", {})),
+                randomization=_read(RandomizationConfig, env_sec.section("randomization", {})),
+                noise=_read(NoiseConfig, env_sec.section("noise", {})),
+                curriculum=_read(CurriculumConfig, env_sec.section("curriculum", {})))
     env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))
     cfg = _read(TrainConfig, root, name=Path(path).stem, env=env,
-                policy=_read(PolicyConfig, root.section("policy")), ppo=_read(PPOConfig, root.section("ppo")))
+                policy=_read(PolicyConfig, root.section("policy", {})), ppo=_read(PPOConfig, root.section("ppo", {})))
     if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:
         root.fail("envs/steps_per_env/ppo.mini_batches", "must be >= 1")
     return cfg

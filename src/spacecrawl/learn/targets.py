@@ -89,9 +89,11 @@ class CrawlTargets:
             self.swing_start[arm] = 0.5 + rank * slot + params.cycle_s * np.arange(self.n_steps)
 
     def reset(self, ids: np.ndarray, base_pos: np.ndarray, yaw: np.ndarray, ee_pos: np.ndarray,
-              body_range: float) -> None:
+              body_range: float, approach: np.ndarray | None = None) -> None:
         """New motions for envs `ids`, starting from their reset state (base_pos (n,3), yaw (n,),
-        ee_pos (n,zeta,3) in O). `body_range` is the curriculum's body displacement range (m)."""
+        ee_pos (n,zeta,3) in O). `body_range` is the curriculum's body displacement range (m);
+        `approach` (n,) marks episodes that start approach_height up with docks open (default:
+        drawn with probability approach_share)."""
         p, rng, n = self.p, self.rng, len(ids)
         frac = body_range / p.max_body_range if p.max_body_range > 0 else 0.0
         r = body_range * np.sqrt(rng.uniform(size=n))
@@ -101,7 +103,7 @@ class CrawlTargets:
                                    rng.uniform(-1, 1, n) * p.height_range * frac], -1)
         self.yaw0[ids] = yaw
         self.dyaw[ids] = rng.uniform(-1, 1, n) * p.yaw_range * frac
-        appr = rng.uniform(size=n) < p.approach_share
+        appr = rng.uniform(size=n) < p.approach_share if approach is None else np.asarray(approach, bool)
         self.approach[ids] = appr
         self.t_crawl[ids] = np.where(appr, p.approach_s, 0.0)
         # Approach episodes reset the body approach_height up; p0 is where it lands.

@@ -1,0 +1,100 @@
+"""The learned tracking controller: an exported PPO policy (learn/train.py) behind the
+Controller protocol.
+
+It rebuilds exactly the training observation (learn/observations.py): the plan is sampled one
+policy step ahead (the state the action produces) and at the preview offsets the policy was
+trained with; the joint reference comes from the same IK; docks follow the plan's gait.
+
+Files: `policy.pt` (TorchScript: observation -> action, normalizer included) and `policy.json`
+beside it (action scales, preview offsets, sizes).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from spacecrawl.control.interface import Command, RobotState, Targets
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.learn.kinematics import ArmKinematics
+from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size
+from spacecrawl.learn.targets import PlanTargets, TargetSample, euler_to_mat
+from spacecrawl.sim.engine import quat_to_mat
+
+
+def resolve_policy(path: str | Path) -> tuple[Path, Path]:
+    """policy.pt and policy.json from a file or a directory (a training run's OUT or OUT/export)."""
+    p = Path(path)
+    for d in (p, p / "export"):
+        if d.is_dir() and (d / "policy.pt").is_file():
+            p = d / "policy.pt"
+            break
+    meta = p.with_name("policy.json")
+    if not p.is_file() or not meta.is_file():
+        raise SpacecrawlError(f"no exported policy at {path} (expected policy.pt with policy.json beside it)")
+    return p, meta
+
+
+class PolicyController:
+    """Controller protocol implementation for `--controller rl`."""
+
+    name = "rl"
+
+    def __init__(self, policy_path: str | Path, n_threads: int = 1):
+        pt, meta = resolve_policy(policy_path)
+        self.meta = json.loads(meta.read_text())
+        torch.set_num_threads(n_threads)
+        self.net = torch.jit.load(str(pt), map_location="cpu").eval()
+        self.preview_s = tuple(self.meta["preview_s"])
+
+    def reset(self, sim, plan) -> None:
+        desc = sim.desc
+        self.sim_desc, self.surface, self.n = desc, sim.surface, sim.n
+        self.zeta, self.n_dof = desc.n_arms, desc.n_arms * desc.n_joints
+        want = obs_size(self.zeta, self.n_dof, len(self.preview_s))
+        if want != self.meta["obs_size"] or desc.action_size != self.meta["action_size"]:
+            raise SpacecrawlError(f"policy was trained for robot '{self.meta['robot']}' (obs {self.meta['obs_size']}, "
+                                  f"action {self.meta['action_size']}); this robot needs obs {want}, "
+                                  f"action {desc.action_size}")
+        self.dt = 1.0 / desc.policy_hz
+        self.kin = ArmKinematics(desc)
+        self.q_nominal = np.tile(self.kin.q_nominal, self.zeta)
+        self.plan = PlanTargets.from_plan(plan) if plan is not None else None
+        self.prev_action = np.zeros((self.n, desc.action_size))
+        self.q_ref = sim.joint_pos.copy()
+        self._ref_iters = 10  # converge from the start pose once, then warm-start
+
+    def _sample(self, t: float, targets: Targets) -> TargetSample:
+        if self.plan is not None:
+            return self.plan.sample(np.full(self.n, t))
+        # No plan given: hold the current targets over the preview (the paper's one-target feed).
+        return TargetSample(targets.base_pos, euler_to_mat(targets.base_euler), targets.base_vel, targets.ee_pos,
+                            np.asarray(targets.contact, bool))
+
+    def act(self, state: RobotState, targets: Targets) -> Command:
+        m = self.meta
+        target = self._sample(state.t + self.dt, targets)
+        previews = [self._sample(state.t + self.dt + d, targets) for d in self.preview_s]
+        if m["residual"]:
+            ee_b, nrm_b = ik_targets(target, self.surface)
+            q0 = self.q_ref.reshape(self.n, self.zeta, -1)
+            self.q_ref = self.kin.ik(q0, ee_b, nrm_b, iters=self._ref_iters).reshape(self.n, -1)
+            self._ref_iters = m["ik_iters"]
+        else:
+            self.q_ref = np.tile(self.q_nominal, (self.n, 1))
+        s = ObsState(state.base_pos, quat_to_mat(state.base_quat), state.base_lin_vel, state.base_ang_vel,
+                     state.joint_pos, state.joint_vel, state.ee_pos, quat_to_mat(state.ee_quat)[..., :, 2],
+                     state.docked)
+        obs = build_obs(s, target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface)
+        with torch.inference_mode():
+            a = self.net(torch.from_numpy(obs)).numpy().astype(float)
+        a = np.clip(a, -m["action_clip"], m["action_clip"])
+        self.prev_action = a
+        lo = np.tile(self.kin.lower, self.zeta)
+        hi = np.tile(self.kin.upper, self.zeta)
+        q_cmd = np.clip(self.q_ref + m["joint_action_scale"] * a[:, : self.n_dof], lo, hi)
+        return Command(joint_targets=q_cmd, thrust=m["thrust_action_scale"] * a[:, self.n_dof:],
+                       dock=target.contact.copy())

@@ -1,0 +1,42 @@
+"""`spacecrawl train`: PPO training of the tracking policy (see learn/train.py for the outputs)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from spacecrawl.errors import SpacecrawlError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train the RL tracking policy (PPO, rsl_rl)")
+    p.add_argument("--config", default="cpu", help="cpu | paper | path to a training .toml")
+    p.add_argument("--iterations", type=int, help="total PPO iterations (counting resumed ones)")
+    p.add_argument("--envs", type=int, help="parallel environments")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--threads", type=int, help="simulation and torch threads")
+    p.add_argument("--max-minutes", type=float, help="stop (checkpoint, export) after this wall time")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/latest.pt")
+    p.set_defaults(func=_train)
+
+
+def _train(args: argparse.Namespace) -> int:
+    try:
+        import torch  # noqa: F401
+        import rsl_rl  # noqa: F401
+    except ModuleNotFoundError as e:
+        raise SpacecrawlError(f"training needs the 'learn' extra ({e.name} missing): pip install -e '.[learn]'")
+    from spacecrawl.learn.config import load_train_config, with_overrides
+    from spacecrawl.learn.train import train
+
+    for name in ("iterations", "envs", "threads"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            raise SpacecrawlError(f"--{name} must be >= 1 (got {v})")
+    cfg = with_overrides(load_train_config(args.config), envs=args.envs, iterations=args.iterations,
+                         seed=args.seed, n_threads=args.threads)
+    max_wall = None if args.max_minutes is None else 60.0 * args.max_minutes
+    m = train(cfg, args.out, resume=args.resume, max_wall_s=max_wall)
+    print(f"done: {m.get('samples', 0)} samples in {m.get('wall_s', 0.0):.0f} s; policy in {args.out / 'export'}")
+    return 0

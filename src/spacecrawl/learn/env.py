@@ -1,0 +1,282 @@
+"""The RL tracking environment on the batched simulator, with rsl_rl's VecEnv contract.
+
+Contract (rsl_rl 5.5.1 `VecEnv`):
+- `get_observations() -> TensorDict` with groups "policy" (noisy, what the robot measures;
+  size `observations.obs_size`) and "critic" (noise-free policy observation plus privileged
+  state: mass scale and dock hold forces).
+- `step(actions (N, 27))` -> (obs, rewards (N,), dones (N,), extras) with `extras["time_outs"]`
+  (N,) for bootstrapping at the 15 s limit and `extras["log"]` (name -> float) holding the mean
+  of every reward term as "/reward/<name>" and the tracking errors; `extras["episode"]` holds
+  the finished episodes' means (errors, return) for the progress line and the curriculum.
+- Environments that end are reset inside `step`; the returned observation is the new episode's.
+
+Action (27): joint position targets = IK reference + joint_action_scale * a[:24] (clipped to
+the joint ranges), thrust = thrust_action_scale * a[24:27] N per body axis. The IK reference puts
+every EE on its target for the body at its target pose, so a zero action already crawls; the
+policy learns the corrections (momentum coupling, docking, mismatch). Docks follow the targets'
+gait every step, exactly as deployment docks by the plan's gait; a dock engages only when the
+policy brings its EE within capture distance of the surface.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from spacecrawl.learn import rewards as R
+from spacecrawl.learn.config import EnvConfig
+from spacecrawl.learn.curriculum import BodyRangeCurriculum
+from spacecrawl.learn.kinematics import ArmKinematics
+from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, rotvec, surface_normal
+from spacecrawl.learn.targets import CrawlTargets, TargetSample
+from spacecrawl.robot import RobotDescription, load_robot
+from spacecrawl.sim.engine import BatchSim, quat_to_mat
+from spacecrawl.surface import Surface
+
+ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
+
+
+class SpaceCrawlEnv:
+    """N robots tracking crawl targets; see the module docstring for the contract."""
+
+    def __init__(self, cfg: EnvConfig, n_envs: int, desc: RobotDescription | None = None,
+                 surface: Surface | None = None, n_threads: int = 1, seed: int = 0, device: str = "cpu"):
+        self.cfg, self.device = cfg, device
+        self.desc = desc or load_robot("reference")
+        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads)
+        self.surface = self.sim.surface
+        self.num_envs, self.n = n_envs, n_envs
+        self.zeta, self.n_dof = self.sim.zeta, self.sim.n_arm_dof
+        self.num_actions = self.desc.action_size
+        self.dt = self.sim.dt
+        self.max_episode_length = int(round(cfg.episode_s / self.dt))
+        self.rng = np.random.default_rng(seed)
+        self.kin = ArmKinematics(self.desc)
+        self.q_nominal = np.tile(self.kin.q_nominal, self.zeta)
+        ee_nom, _, _, _ = self.kin.forward(self.kin.q_nominal[None, None].repeat(self.zeta, 1))
+        self.targets = CrawlTargets(n_envs, ee_nom[0], self.surface, cfg.crawl, self.rng)
+        self.curriculum = BodyRangeCurriculum(cfg.curriculum, cfg.crawl.max_body_range)
+        self.weights = dict(cfg.reward_weights)
+        self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
+        self._mass = self.sim.batch.expand("body_mass")
+        self._inertia = self.sim.batch.expand("body_inertia")
+        self._mass0 = self._mass[0].copy()
+        self._inertia0 = self._inertia[0].copy()
+        self.mass_scale = np.ones(n_envs)
+
+        N = n_envs
+        self.t = np.zeros(N)
+        self.episode_length_buf = torch.zeros(N, dtype=torch.long)
+        self.prev_action = np.zeros((N, self.num_actions))
+        self.joint_target = np.zeros((N, self.n_dof))
+        self.q_ref = np.zeros((N, self.n_dof))
+        self.prev_joint_vel = np.zeros((N, self.n_dof))
+        self.prev_lin_vel = np.zeros((N, 3))
+        self.prev_ang_vel = np.zeros((N, 3))
+        self.ep_sums: dict[str, np.ndarray] = {}
+        self.ep_body_err = np.zeros(N)
+        self.ep_ee_err = np.zeros(N)
+        self.ep_return = np.zeros(N)
+        self.ep_steps = np.zeros(N, dtype=int)  # steps actually simulated (episode_length_buf starts desynchronized)
+        self._reset_envs(np.arange(N))
+        # Desynchronize the first episodes so resets (and the curriculum's evidence) spread out.
+        self.episode_length_buf[:] = torch.from_numpy(self.rng.integers(0, self.max_episode_length, N))
+        self._obs = self._observe()
+
+    # ------------------------------------------------------------------ targets and reference
+    def _targets_ahead(self, ids: np.ndarray | None = None) -> tuple[TargetSample, list[TargetSample]]:
+        """Targets for the state the next action produces (t + dt) and the previews after it."""
+        ids = np.arange(self.n) if ids is None else ids
+        t = self.t[ids] + self.dt
+        return (self.targets.sample(t, ids), [self.targets.sample(t + d, ids) for d in self.cfg.preview_s])
+
+    def _update_reference(self, target: TargetSample, iters: int, ids: np.ndarray | None = None) -> None:
+        ids = np.arange(self.n) if ids is None else ids
+        if not self.cfg.residual:
+            self.q_ref[ids] = self.q_nominal
+            return
+        ee_b, nrm_b = ik_targets(target, self.surface)
+        q0 = self.q_ref[ids].reshape(len(ids), self.zeta, -1)
+        self.q_ref[ids] = self.kin.ik(q0, ee_b, nrm_b, iters=iters).reshape(len(ids), -1)
+
+    # ------------------------------------------------------------------ reset
+    def _reset_envs(self, ids: np.ndarray) -> None:
+        if len(ids) == 0:
+            return
+        rz, n, sim = self.cfg.randomization, len(ids), self.sim
+        # System mass +-10 % (fuel): scale the body (bus and tanks), inertia alike.
+        self.mass_scale[ids] = 1.0 + self.rng.uniform(-rz.mass, rz.mass, n) * self.desc.total_mass / self._mass0[
+            sim.body_id]
+        self._mass[ids, sim.body_id] = self._mass0[sim.body_id] * self.mass_scale[ids]
+        self._inertia[ids, sim.body_id] = self._inertia0[sim.body_id] * self.mass_scale[ids, None]
+        sim.batch.set_const(ids)
+
+        qpos = np.tile(sim.q_nominal, (n, 1))
+        qj = self.q_nominal * (1.0 + self.rng.uniform(-rz.init_joint_scale, rz.init_joint_scale, (n, self.n_dof)))
+        qpos[:, sim.arm_qadr] = qj + self.rng.uniform(-rz.init_joint, rz.init_joint, (n, self.n_dof))
+        qpos[:, 0:3] += self.rng.uniform(-1, 1, (n, 3)) * np.array(rz.init_body_pos)
+        self.targets.approach[ids] = self.rng.uniform(size=n) < self.cfg.crawl.approach_share
+        appr = self.targets.approach[ids]
+        qpos[appr, 2] += self.cfg.crawl.approach_height
+        # Joint noise varies the arm postures; for a docked start the feet are then put back on
+        # the surface by IK (body frame = target frame at the reset pose, which is unrotated),
+        # so that the randomized stance is one the robot could actually stand in.
+        qa = qpos[:, sim.arm_qadr].reshape(n, self.zeta, -1)
+        ee_b, _, _, _ = self.kin.forward(qa)
+        base = qpos[:, None, 0:3]
+        foot = ee_b + base
+        ee_b[..., 2] = self.surface.height(foot[..., 0], foot[..., 1]) - base[..., 2]
+        down = np.broadcast_to(np.array([0.0, 0.0, -1.0]), ee_b.shape)
+        qs = self.kin.ik(qa, ee_b, down, iters=10).reshape(n, -1)
+        land = qpos[:, sim.arm_qadr]
+        land[~appr] = qs[~appr]
+        qpos[:, sim.arm_qadr] = land
+        sim.reset(ids, qpos=qpos)
+        ee = sim.ee_pos[ids]
+        gap = ee[..., 2] - self.surface.height(ee[..., 0], ee[..., 1])
+        # No EE may start inside the surface (an IK miss): lift the body by the deepest penetration.
+        lift = np.maximum(0.0, -gap.min(axis=1))
+        qpos[:, 2] += lift
+        docked = (gap + lift[:, None] <= self.desc.capture_distance) & ~appr[:, None]
+        sim.reset(ids, qpos=qpos, docked=docked)
+
+        ee = sim.ee_pos[ids]
+        ee_surf = ee.copy()
+        ee_surf[..., 2] = self.surface.height(ee[..., 0], ee[..., 1])
+        self.targets.reset(ids, sim.base_pos[ids], self._yaw(sim.base_rotation[ids]), ee_surf,
+                           self.curriculum.body_range, approach=appr)
+        self.t[ids] = 0.0
+        self.episode_length_buf[torch.from_numpy(ids)] = 0
+        self.prev_action[ids] = 0.0
+        self.joint_target[ids] = sim.joint_pos[ids]
+        self.q_ref[ids] = sim.joint_pos[ids]
+        self.prev_joint_vel[ids] = 0.0
+        self.prev_lin_vel[ids] = 0.0
+        self.prev_ang_vel[ids] = 0.0
+        for v in self.ep_sums.values():
+            v[ids] = 0.0
+        self.ep_body_err[ids] = self.ep_ee_err[ids] = self.ep_return[ids] = 0.0
+        self.ep_steps[ids] = 0
+        target, _ = self._targets_ahead(ids)
+        self._update_reference(target, 10, ids)  # converge from the reset pose
+
+    @staticmethod
+    def _yaw(Rm: np.ndarray) -> np.ndarray:
+        return np.arctan2(Rm[:, 1, 0], Rm[:, 0, 0])
+
+    # ------------------------------------------------------------------ observation
+    def _measure(self, noisy: bool) -> ObsState:
+        sim, nz, n = self.sim, self.cfg.noise, self.n
+        pos, Rm = sim.base_pos, sim.base_rotation
+        v, w, q, qd = sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel
+        ee = sim.ee_pos
+        normal = quat_to_mat(sim.ee_quat)[..., :, 2]
+        if noisy:
+            u = lambda a, shape: self.rng.uniform(-a, a, shape)  # noqa: E731
+            dp = u(nz.base_pos, (n, 3))
+            pos = pos + dp
+            ee = ee + dp[:, None]  # EE poses come from the base estimate and the joints
+            Rm = _small_rotation(u(nz.base_rot, (n, 3))) @ Rm
+            v, w = v + u(nz.lin_vel, (n, 3)), w + u(nz.ang_vel, (n, 3))
+            q, qd = q + u(nz.joint_pos, q.shape), qd + u(nz.joint_vel, qd.shape)
+        return ObsState(pos, Rm, v, w, q, qd, ee, normal, sim.docked)
+
+    def _observe(self) -> TensorDict:
+        target, previews = self._targets_ahead()
+        self._target_next = target
+        args = (target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface)
+        actor = build_obs(self._measure(True), *args)
+        clean = build_obs(self._measure(False), *args)
+        priv = np.concatenate([self.mass_scale[:, None], self.sim.dock_force_norm() / 100.0], -1).astype(np.float32)
+        critic = np.concatenate([clean, priv], -1)
+        return TensorDict({"policy": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
+                          batch_size=[self.n])
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    @property
+    def obs_size(self) -> int:
+        return obs_size(self.zeta, self.n_dof, len(self.cfg.preview_s))
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        sim, cfg = self.sim, self.cfg
+        a = np.clip(actions.detach().cpu().numpy().astype(float), -ACTION_CLIP, ACTION_CLIP)
+        target = self._target_next
+        prev_target = self.joint_target.copy()
+        lo, hi = self.kin.lower, self.kin.upper
+        self.joint_target = np.clip(self.q_ref + cfg.joint_action_scale * a[:, : self.n_dof],
+                                    np.tile(lo, self.zeta), np.tile(hi, self.zeta))
+        thrust = cfg.thrust_action_scale * a[:, self.n_dof:]
+        ev = sim.step(self.joint_target, thrust, target.contact)
+        self.t += self.dt
+        self.episode_length_buf += 1
+
+        # Tracking errors against the targets this step aimed for.
+        pos, Rm = sim.base_pos, sim.base_rotation
+        body_err = np.linalg.norm(target.base_pos - pos, axis=-1)
+        rot_err = np.linalg.norm(rotvec(target.base_rot @ Rm.swapaxes(-1, -2)), axis=-1)
+        ee = sim.ee_pos
+        ee_err = np.linalg.norm(target.ee_pos - ee, axis=-1)
+        normal = quat_to_mat(sim.ee_quat)[..., :, 2]
+        want = -surface_normal(self.surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
+        ee_rot_err = np.arccos(np.clip((normal * want).sum(-1), -1.0, 1.0))
+        qd, v, w = sim.joint_vel, sim.base_lin_vel, sim.base_ang_vel
+        inputs = R.RewardInputs(
+            body_pos_err=body_err, body_rot_err=rot_err, ee_pos_err=ee_err, ee_rot_err=ee_rot_err,
+            joint_vel=qd, joint_torque=self._qfrc_act[:, sim.arm_vadr], joint_acc=(qd - self.prev_joint_vel) / self.dt,
+            base_lin_acc=(v - self.prev_lin_vel) / self.dt, base_ang_acc=(w - self.prev_ang_vel) / self.dt,
+            joint_target=self.joint_target, prev_joint_target=prev_target, thrust=thrust,
+            link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
+            n_arms=self.zeta, epsilon=cfg.epsilon)
+        reward, terms = R.compute(inputs, self.weights, self.dt)
+        self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
+        self.prev_action = a
+
+        # Bookkeeping for episode means.
+        for k, val in terms.items():
+            self.ep_sums.setdefault(k, np.zeros(self.n))[:] += val
+        self.ep_body_err += body_err
+        self.ep_ee_err += ee_err.mean(-1)
+        self.ep_return += reward
+        self.ep_steps += 1
+
+        terminated = ev.body_collision.copy()
+        time_out = self.episode_length_buf.numpy() >= self.max_episode_length
+        done = terminated | time_out
+        log = {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
+        log.update({"/track/body_err": float(body_err.mean()), "/track/ee_err": float(ee_err.mean()),
+                    "/track/rot_err": float(rot_err.mean()), "/events/body_collision": float(terminated.mean()),
+                    "/events/dock_broken": float(ev.dock_broken.any(-1).mean()),
+                    "/events/docked": float(sim.docked.mean()),
+                    "/curriculum/body_range": self.curriculum.body_range})
+        extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
+        ids = np.nonzero(done)[0]
+        if len(ids):
+            steps = np.maximum(self.ep_steps[ids], 1)
+            mean_body = self.ep_body_err[ids] / steps
+            extras["episode"] = {"body_err": mean_body, "ee_err": self.ep_ee_err[ids] / steps,
+                                 "return": self.ep_return[ids].copy(), "length_s": steps * self.dt,
+                                 **{f"reward/{k}": v[ids] / steps for k, v in self.ep_sums.items()}}
+            # Only full-length episodes judge the curriculum (crashes and the desynchronized first
+            # episodes end early, with errors that have had no time to grow).
+            full = (steps >= self.max_episode_length) & ~terminated[ids]
+            self.curriculum.observe(mean_body[full])
+            self._reset_envs(ids)
+        target_next, _ = self._targets_ahead()
+        self._update_reference(target_next, cfg.ik_iters)
+        self._obs = self._observe()
+        return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
+
+
+def _small_rotation(v: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) for rotation vectors v (N, 3) (Rodrigues)."""
+    ang = np.linalg.norm(v, axis=-1, keepdims=True)
+    k = v / np.maximum(ang, 1e-12)
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
+    K = K - K.swapaxes(-1, -2)
+    a = ang[..., None]
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K

@@ -1,0 +1,105 @@
+"""The policy's observation, built by one function for training (env.py) and deployment
+(control/policy.py), so the two cannot drift apart.
+
+Paper Table "Policy Observations" and how each entry appears here (all vectors in the body frame,
+which makes the policy invariant to where on the hull it stands and which way it faces):
+
+| paper                         | here                                                           | size |
+|-------------------------------|----------------------------------------------------------------|------|
+| d_b, phi_b (base pose)        | surface normal in the body frame; body height above surface     | 3+1  |
+| v_b, omega_b                  | base linear and angular velocity                               | 3+3  |
+| d_b*, phi_b* (desired pose)   | base position error d_b* - d_b; rotation error (axis-angle)    | 3+3  |
+| q, qdot                       | q - q_nominal, qdot                                            | 24+24|
+| a_{t-1}                       | previous action (raw, clipped)                                 | 27   |
+| p_i (EE pose)                 | EE positions; docking-face normals                             | 12+12|
+| p_i* (desired EE pose)        | EE position errors p_i* - p_i                                  | 12   |
+| added: gait, docks            | target contact flags; dock engaged flags                       | 4+4  |
+| added: IK reference           | q_ref - q (the residual action's origin)                       | 24   |
+| added: preview (per offset)   | body and EE position errors to the targets delta s ahead;      | 19 each |
+|                               | contact flags then                                             |      |
+| added: target body velocity   | planned base velocity                                          | 3    |
+
+"Desired" means the target for the state this action produces (time t + dt), which removes the
+one-step lag the paper notes from feeding the current target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from spacecrawl.learn.targets import TargetSample
+from spacecrawl.surface import Surface
+
+
+@dataclass
+class ObsState:
+    """What a robot measures (after noise), in the target frame O."""
+
+    base_pos: np.ndarray  # (N, 3)
+    base_rot: np.ndarray  # (N, 3, 3) body -> O
+    lin_vel: np.ndarray  # (N, 3)
+    ang_vel: np.ndarray  # (N, 3)
+    joint_pos: np.ndarray  # (N, zeta*n)
+    joint_vel: np.ndarray  # (N, zeta*n)
+    ee_pos: np.ndarray  # (N, zeta, 3)
+    ee_normal: np.ndarray  # (N, zeta, 3) docking-face normals
+    docked: np.ndarray  # (N, zeta)
+
+
+def rotvec(Rm: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 3) axis-angle vectors."""
+    cos = np.clip((np.trace(Rm, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)
+    ang = np.arccos(cos)
+    v = np.stack([Rm[..., 2, 1] - Rm[..., 1, 2], Rm[..., 0, 2] - Rm[..., 2, 0], Rm[..., 1, 0] - Rm[..., 0, 1]], -1)
+    s = np.sin(ang)
+    scale = np.where(s > 1e-6, ang / (2 * np.maximum(s, 1e-12)), 0.5)
+    return v * scale[..., None]
+
+
+def surface_normal(surface: Surface, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    if surface.is_flat():  # skips a CasADi call per step
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), np.shape(x) + (3,)).copy()
+    gx, gy = surface.gradient(x, y)
+    n = np.stack([-np.asarray(gx, float) * np.ones_like(x), -np.asarray(gy, float) * np.ones_like(x),
+                  np.ones_like(x)], -1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def obs_size(zeta: int, n_dof: int, n_preview: int) -> int:
+    return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3
+
+
+def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q_ref: np.ndarray,
+              q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface) -> np.ndarray:
+    """(N, obs_size) float32 observation (see the module table)."""
+    RT = s.base_rot.swapaxes(-1, -2)
+    to_b = lambda v: np.einsum("nij,n...j->n...i", RT, v)  # noqa: E731  world vector(s) -> body frame
+    n = len(s.base_pos)
+    up = surface_normal(surface, s.base_pos[:, 0], s.base_pos[:, 1])
+    height = s.base_pos[:, 2] - surface.height(s.base_pos[:, 0], s.base_pos[:, 1])
+    parts = [
+        to_b(up), height[:, None],
+        to_b(s.lin_vel), to_b(s.ang_vel),
+        to_b(target.base_pos - s.base_pos), rotvec(RT @ target.base_rot),
+        s.joint_pos - q_nominal, s.joint_vel,
+        prev_action,
+        to_b(s.ee_pos - s.base_pos[:, None]).reshape(n, -1), to_b(s.ee_normal).reshape(n, -1),
+        to_b(target.ee_pos - s.ee_pos).reshape(n, -1),
+        target.contact.astype(float), s.docked.astype(float),
+        q_ref - s.joint_pos,
+    ]
+    for p in previews:
+        parts += [to_b(p.base_pos - s.base_pos), to_b(p.ee_pos - s.ee_pos).reshape(n, -1), p.contact.astype(float)]
+    parts.append(to_b(target.base_vel))
+    return np.concatenate(parts, -1).astype(np.float32)
+
+
+def ik_targets(target: TargetSample, surface: Surface) -> tuple[np.ndarray, np.ndarray]:
+    """EE position and docking-face normal targets (N, zeta, 3) in the target body frame: the
+    face points into the surface below the EE target."""
+    RT = target.base_rot.swapaxes(-1, -2)
+    ee_b = np.einsum("nij,nkj->nki", RT, target.ee_pos - target.base_pos[:, None])
+    nrm = -surface_normal(surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
+    return ee_b, np.einsum("nij,nkj->nki", RT, nrm)

@@ -1,0 +1,55 @@
+"""The one place our config becomes rsl_rl's (pinned: rsl-rl-lib==5.5.1, whose schema has
+`actor`/`critic` model dicts with a `distribution_cfg`, `obs_groups`, and `algorithm` with
+`class_name`; earlier versions used `policy` with `ActorCritic`). Nothing else imports rsl_rl's
+config conventions."""
+
+from __future__ import annotations
+
+import copy
+
+import rsl_rl
+from rsl_rl.algorithms import PPO
+
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.learn.config import TrainConfig
+
+RSL_RL_VERSION = "5.5.1"
+
+
+def check_version() -> None:
+    from importlib.metadata import version
+
+    v = version("rsl-rl-lib")
+    if v != RSL_RL_VERSION:
+        raise SpacecrawlError(f"rsl-rl-lib {v} is installed; spacecrawl's adapter is written for {RSL_RL_VERSION} "
+                              f"(pip install rsl-rl-lib=={RSL_RL_VERSION})")
+
+
+def rsl_config(cfg: TrainConfig) -> dict:
+    """The runner-level dict that `PPO.construct_algorithm` reads (a fresh copy every call:
+    rsl_rl writes into it)."""
+    pol, ppo = cfg.policy, cfg.ppo
+    dist = {"class_name": "GaussianDistribution", "init_std": pol.init_std, "std_type": "scalar"}
+    return copy.deepcopy({
+        "num_steps_per_env": cfg.steps_per_env,
+        "obs_groups": {"actor": ["policy"], "critic": ["critic"]},  # asymmetric critic (privileged state)
+        "actor": {"class_name": "MLPModel", "hidden_dims": list(pol.actor_hidden), "activation": pol.activation,
+                  "obs_normalization": pol.obs_normalization, "distribution_cfg": dist},
+        "critic": {"class_name": "MLPModel", "hidden_dims": list(pol.critic_hidden), "activation": pol.activation,
+                   "obs_normalization": pol.obs_normalization},
+        "algorithm": {"class_name": "PPO", "num_learning_epochs": ppo.epochs, "num_mini_batches": ppo.mini_batches,
+                      "clip_param": ppo.clip, "gamma": ppo.gamma, "lam": ppo.lam,
+                      "value_loss_coef": ppo.value_loss_coef, "entropy_coef": ppo.entropy,
+                      "learning_rate": ppo.learning_rate, "max_grad_norm": ppo.max_grad_norm,
+                      "use_clipped_value_loss": ppo.clipped_value_loss, "schedule": "adaptive", "desired_kl": ppo.desired_kl,
+                      "rnd_cfg": None, "symmetry_cfg": None},
+        "multi_gpu": None,
+    })
+
+
+def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
+    check_version()
+    return PPO.construct_algorithm(env.get_observations(), env, rsl_config(cfg), device)
+
+
+__all__ = ["build_ppo", "rsl_config", "check_version", "rsl_rl"]

@@ -1,0 +1,206 @@
+"""PPO training, readable top to bottom: build env and algorithm, (resume,) collect, update,
+log, checkpoint, export.
+
+Output directory layout:
+    OUT/config.json          the resolved TrainConfig
+    OUT/metrics.jsonl        one line per iteration (rewards per term, errors, throughput)
+    OUT/tb/                  TensorBoard
+    OUT/checkpoints/model_<it>.pt, latest.pt   (latest.pt is what --resume reads)
+    OUT/export/policy.pt (TorchScript), policy.onnx, policy.json (what control/policy.py needs)
+    OUT/curve.png            reward and tracking error over samples
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import time
+from collections import deque
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.learn.config import TrainConfig
+from spacecrawl.learn.env import ACTION_CLIP, SpaceCrawlEnv
+from spacecrawl.learn.rsl_adapter import build_ppo
+
+KEEP_CHECKPOINTS = 3
+
+
+def config_dict(cfg: TrainConfig) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=lambda o: dict(o)))
+
+
+def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str], None] = print,
+          max_wall_s: float | None = None) -> dict:
+    """Train for cfg.iterations (total, counting resumed ones); returns the last iteration's metrics."""
+    out = Path(out)
+    ckpt_dir = out / "checkpoints"
+    if out.exists() and any(out.iterdir()) and not resume and (ckpt_dir / "latest.pt").exists():
+        raise SpacecrawlError(f"{out} already holds a training run; pass --resume or choose another --out")
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.n_threads)
+
+    env = SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
+    alg = build_ppo(env, cfg)
+    start_it, samples, wall_before = 0, 0, 0.0
+    if resume:
+        if not (ckpt_dir / "latest.pt").exists():
+            raise SpacecrawlError(f"--resume: no checkpoint in {ckpt_dir}")
+        ck = torch.load(ckpt_dir / "latest.pt", weights_only=False)
+        alg.load(ck["alg"], None, strict=True)
+        env.curriculum.load_state_dict(ck["curriculum"])
+        env.rng.bit_generator.state = ck["env_rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        start_it, samples, wall_before = ck["iteration"] + 1, ck["samples"], ck["wall_s"]
+        _truncate_metrics(out / "metrics.jsonl", ck["iteration"])
+        log(f"resumed from iteration {ck['iteration']} ({samples} samples, body range {env.curriculum.body_range:.2f} m)")
+    (out / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
+
+    from torch.utils.tensorboard import SummaryWriter
+    writer = SummaryWriter(str(out / "tb"), purge_step=start_it)
+    ep_returns: deque[float] = deque(maxlen=200)
+    ep_body: deque[float] = deque(maxlen=200)
+    ep_ee: deque[float] = deque(maxlen=200)
+    obs = env.get_observations()
+    alg.train_mode()
+    t_start = time.time()
+    metrics: dict = {}
+    n_iter = cfg.iterations - start_it
+    for it in range(start_it, cfg.iterations):
+        t0 = time.time()
+        step_logs: dict[str, list[float]] = {}
+        rewards = []
+        with torch.inference_mode():
+            for _ in range(cfg.steps_per_env):
+                actions = alg.act(obs)
+                obs, rew, dones, extras = env.step(actions)
+                alg.process_env_step(obs, rew, dones, extras)
+                rewards.append(float(rew.mean()))
+                for k, v in extras["log"].items():
+                    step_logs.setdefault(k, []).append(v)
+                if "episode" in extras:
+                    ep = extras["episode"]
+                    ep_returns.extend(ep["return"].tolist())
+                    ep_body.extend(ep["body_err"].tolist())
+                    ep_ee.extend(ep["ee_err"].tolist())
+            alg.compute_returns(obs)
+        t1 = time.time()
+        losses = alg.update()
+        t2 = time.time()
+
+        n = cfg.envs * cfg.steps_per_env
+        samples += n
+        done_it = it - start_it + 1
+        elapsed = time.time() - t_start
+        eta = elapsed / done_it * (cfg.iterations - it - 1)
+        metrics = {
+            "iteration": it, "samples": samples, "wall_s": wall_before + elapsed,
+            "step_reward": float(np.mean(rewards)),
+            "episode_return": float(np.mean(ep_returns)) if ep_returns else None,
+            "episode_body_err": float(np.mean(ep_body)) if ep_body else None,
+            "episode_ee_err": float(np.mean(ep_ee)) if ep_ee else None,
+            **{k.lstrip("/"): float(np.mean(v)) for k, v in step_logs.items()},
+            "collect_sps": n / (t1 - t0), "update_sps": n / (t2 - t1), "total_sps": n / (t2 - t0),
+            "learning_rate": alg.learning_rate, "action_std": float(alg.get_policy().output_std.detach().mean()),
+            **{f"loss/{k}": float(v) for k, v in losses.items()},
+        }
+        for k, v in metrics.items():
+            if isinstance(v, float) and k not in ("iteration",):
+                writer.add_scalar(k, v, it)
+        with open(out / "metrics.jsonl", "a") as f:
+            f.write(json.dumps(metrics) + "\n")
+        log(f"it {it + 1}/{cfg.iterations} | reward/step {metrics['step_reward']:7.3f} | "
+            f"body {100 * metrics['track/body_err']:5.2f} cm | ee {100 * metrics['track/ee_err']:5.2f} cm | "
+            f"range {env.curriculum.body_range:.1f} m | {metrics['total_sps']:5.0f} sps "
+            f"(collect {metrics['collect_sps']:.0f}, update {metrics['update_sps']:.0f}) | "
+            f"ETA {datetime.timedelta(seconds=int(eta))}")
+
+        last = it == cfg.iterations - 1 or (max_wall_s is not None and elapsed >= max_wall_s)
+        if (it + 1) % cfg.save_interval == 0 or last:
+            _save(ckpt_dir, it, alg, env, samples, wall_before + elapsed)
+        if last:
+            break
+    writer.close()
+    export(alg, cfg, out / "export", env)
+    plot_metrics(out / "metrics.jsonl", out / "curve.png")
+    return metrics
+
+
+def _save(ckpt_dir: Path, it: int, alg, env: SpaceCrawlEnv, samples: int, wall_s: float) -> None:
+    ck = {"alg": alg.save(), "iteration": it, "samples": samples, "wall_s": wall_s,
+          "curriculum": env.curriculum.state_dict(), "env_rng": env.rng.bit_generator.state,
+          "torch_rng": torch.get_rng_state()}
+    path = ckpt_dir / f"model_{it + 1}.pt"
+    tmp = ckpt_dir / "latest.pt.tmp"
+    torch.save(ck, tmp)
+    os.replace(tmp, ckpt_dir / "latest.pt")  # atomic: a kill mid-write leaves the previous latest intact
+    torch.save(ck, path)
+    old = sorted(ckpt_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))[:-KEEP_CHECKPOINTS]
+    for p in old:
+        p.unlink()
+
+
+def _truncate_metrics(path: Path, last_it: int) -> None:
+    """Drop metric lines written after the checkpoint we resume from (they will be redone)."""
+    if not path.exists():
+        return
+    keep = [ln for ln in path.read_text().splitlines() if ln and json.loads(ln)["iteration"] <= last_it]
+    path.write_text("".join(ln + "\n" for ln in keep))
+
+
+def export(alg, cfg: TrainConfig, dest: Path, env: SpaceCrawlEnv) -> None:
+    """TorchScript and ONNX of the deterministic actor (observation normalizer included), plus the
+    metadata control/policy.py needs to rebuild observations and map actions."""
+    dest.mkdir(parents=True, exist_ok=True)
+    policy = alg.get_policy()
+    was_training = policy.training
+    policy.eval()
+    jit = torch.jit.script(policy.as_jit().to("cpu"))
+    jit.save(str(dest / "policy.pt"))
+    onnx_model = policy.as_onnx(verbose=False).to("cpu").eval()
+    try:
+        torch.onnx.export(onnx_model, onnx_model.get_dummy_inputs(), str(dest / "policy.onnx"), export_params=True,
+                          opset_version=18, input_names=onnx_model.input_names,
+                          output_names=onnx_model.output_names, dynamo=False)
+    except Exception as e:  # ONNX is a convenience for other runtimes; TorchScript is what we load
+        print(f"warning: ONNX export failed: {e}")
+    if was_training:
+        policy.train()
+    meta = {"obs_size": env.obs_size, "action_size": env.num_actions, "robot": env.desc.name,
+            "joint_action_scale": cfg.env.joint_action_scale, "thrust_action_scale": cfg.env.thrust_action_scale,
+            "residual": cfg.env.residual, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
+            "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name}
+    (dest / "policy.json").write_text(json.dumps(meta, indent=1))
+
+
+def plot_metrics(path: Path, png: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(ln) for ln in Path(path).read_text().splitlines() if ln]
+    if not rows:
+        return
+    s = np.array([r["samples"] for r in rows]) / 1e6
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+    ax[0].plot(s, [r["step_reward"] for r in rows])
+    ax[0].set_xlabel("samples (M)")
+    ax[0].set_ylabel("mean reward per step")
+    ax[1].plot(s, [100 * r["track/body_err"] for r in rows], label="body")
+    ax[1].plot(s, [100 * r["track/ee_err"] for r in rows], label="EE (mean of arms)")
+    ax[1].set_xlabel("samples (M)")
+    ax[1].set_ylabel("tracking error (cm)")
+    ax[1].legend()
+    ax2 = ax[1].twinx()
+    ax2.plot(s, [r["curriculum/body_range"] for r in rows], "k:", lw=1)
+    ax2.set_ylabel("body target range (m), dotted")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)

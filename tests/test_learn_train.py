@@ -1,0 +1,83 @@
+"""A two-iteration training run that checkpoints, resumes and exports; the exported policy runs
+behind the Controller protocol; configs load strictly."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("rsl_rl")
+
+from spacecrawl.control.interface import RobotState, Targets  # noqa: E402
+from spacecrawl.control.policy import PolicyController  # noqa: E402
+from spacecrawl.errors import ConfigError  # noqa: E402
+from spacecrawl.learn.config import load_train_config  # noqa: E402
+from spacecrawl.learn.train import train  # noqa: E402
+from spacecrawl.robot import load_robot  # noqa: E402
+from spacecrawl.sim.engine import BatchSim  # noqa: E402
+
+
+def tiny(iterations: int):
+    cfg = load_train_config("cpu")
+    return replace(cfg, envs=4, steps_per_env=8, iterations=iterations, save_interval=1, n_threads=1,
+                   ppo=replace(cfg.ppo, epochs=1, mini_batches=2))
+
+
+def test_two_iterations_checkpoint_resume_export(tmp_path):
+    out = tmp_path / "run"
+    m = train(tiny(2), out, log=lambda s: None)
+    assert m["iteration"] == 1 and m["samples"] == 2 * 4 * 8
+    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    assert ck["iteration"] == 1
+    for f in ("export/policy.pt", "export/policy.onnx", "export/policy.json", "curve.png", "config.json"):
+        assert (out / f).is_file(), f
+    lines = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in lines] == [0, 1]
+    assert {"reward/body_pos", "track/body_err", "collect_sps", "update_sps"} <= set(lines[0])
+
+    with pytest.raises(Exception, match="--resume"):
+        train(tiny(3), out, log=lambda s: None)
+    w_before = ck["alg"]["actor_state_dict"]
+    m = train(tiny(3), out, resume=True, log=lambda s: None)
+    assert m["iteration"] == 2 and m["samples"] == 3 * 4 * 8
+    ck2 = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    assert ck2["iteration"] == 2
+    assert any(not torch.equal(w_before[k], ck2["alg"]["actor_state_dict"][k]) for k in w_before)
+    lines = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in lines] == [0, 1, 2]
+
+    # The exported policy behind the Controller protocol, fed a (held) plan.
+    desc = load_robot("reference")
+    sim = BatchSim(desc, n_envs=2, n_threads=1)
+    sim.reset(docked=np.ones((2, desc.n_arms), bool))
+    ee = sim.ee_pos[0]
+    K = 11
+    plan = {"t": np.linspace(0, 1, K), "base_pos": np.tile(sim.base_pos[0], (K, 1)), "base_euler": np.zeros((K, 3)),
+            "base_vel": np.zeros((K, 3)), "ee_pos": np.tile(ee, (K, 1, 1)), "contact": np.ones((K, 4), bool)}
+    ctl = PolicyController(out / "export")
+    ctl.reset(sim, plan)
+    for k in range(5):
+        state = RobotState.from_sim(sim, k * sim.dt)
+        tg = Targets(k * sim.dt, sim.base_pos, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
+                     np.tile(ee, (2, 1, 1)), np.ones((2, 4), bool), np.zeros((2, 3)))
+        cmd = ctl.act(state, tg)
+        assert cmd.joint_targets.shape == (2, 24) and cmd.thrust.shape == (2, 3) and cmd.dock.shape == (2, 4)
+        assert np.isfinite(cmd.joint_targets).all()
+        sim.step(cmd.joint_targets, cmd.thrust, cmd.dock)
+
+
+def test_configs_load_and_reject_unknown_keys(tmp_path):
+    cpu, paper = load_train_config("cpu"), load_train_config("paper")
+    assert paper.policy.actor_hidden == (512, 512, 512) and paper.envs == 8192 and paper.ppo.epochs == 8
+    assert cpu.envs < paper.envs and cpu.env.reward_weights["body_collision"] == -200.0
+    bad = tmp_path / "bad.toml"
+    bad.write_text("envs = 4\n[env.rewards]\nbody_poss = 1.0\n")
+    with pytest.raises(ConfigError, match="body_poss"):
+        load_train_config(bad)
+    bad.write_text("envz = 4\n")
+    with pytest.raises(ConfigError, match="envz"):
+        load_train_config(bad)
