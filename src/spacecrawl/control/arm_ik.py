@@ -27,7 +27,14 @@ class IKWeights:
     # so a swing arm trades a little face tilt for position when both cannot be met. For a docked
     # arm both are met exactly (6 joints, 6 constraints), so this weight only shapes the path there.
     orientation: float = 0.3
-    damping: float = 0.02  # lambda: keeps the step bounded near singular configurations
+    # lambda: keeps the step bounded near singular configurations. 0.05 (rather than a less biased 0.02)
+    # because plans put EEs at the edge of the reach (case1-x: hind and front arms stretched straight),
+    # where 0.02 let the arms flip branch and strike their own arm bases.
+    damping: float = 0.05
+    # mu: pull towards the nominal joints, added to the damping as mu^2 ||q + dq - q_nominal||^2. Far from
+    # singularities it moves the converged pose by < 1 mm; at one (a hind arm stretched straight at the
+    # back of its box) it keeps the arm on the nominal elbow branch instead of letting it flip through.
+    posture: float = 0.01
     max_step: float = 0.2  # rad, largest joint change in one iteration (trust region)
 
 
@@ -49,6 +56,7 @@ class ArmKinematics:
         a = model.jnt_qposadr[root.id]
         self.data.qpos[a:a + 7] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
         self._jp, self._jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        self.q_nominal = np.tile(np.asarray(desc.nominal_joints, float), self.zeta)
 
     def _set(self, q: np.ndarray) -> None:
         self.data.qpos[self.qadr.ravel()] = q
@@ -70,11 +78,13 @@ class ArmKinematics:
               weights: IKWeights = IKWeights(), tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
         """DLS iterations from q0 towards EE poses (pos (zeta,3), rot (zeta,3,3), body frame).
 
+        Each step: dq = argmin |W (J dq - e)|^2 + lambda^2 |dq|^2 + mu^2 |q + dq - q_nominal|^2.
+
         Returns (q, residual) with residual (zeta,) the weighted pose error norm left per arm.
         """
         q = np.clip(np.array(q0, float), self.lo, self.hi)
         w = np.r_[np.full(3, weights.position), np.full(3, weights.orientation)]
-        lam2 = weights.damping ** 2
+        lam2, mu2 = weights.damping ** 2, weights.posture ** 2
         res = np.zeros(self.zeta)
         for _ in range(iterations):
             p, R = self.fk(q)
@@ -84,11 +94,12 @@ class ArmKinematics:
                 break
             for i in range(self.zeta):
                 J = self._jac(i) * w[:, None]
-                dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), err[i])
+                sl = slice(i * self.nj, (i + 1) * self.nj)
+                H = J.T @ J + (lam2 + mu2) * np.eye(self.nj)
+                dq = np.linalg.solve(H, J.T @ err[i] - mu2 * (q[sl] - self.q_nominal[sl]))
                 big = np.abs(dq).max()
                 if big > weights.max_step:
                     dq *= weights.max_step / big
-                sl = slice(i * self.nj, (i + 1) * self.nj)
                 q[sl] = np.clip(q[sl] + dq, self.lo[sl], self.hi[sl])
         else:
             p, R = self.fk(q)

@@ -111,6 +111,7 @@ class DiffIKController:
 
     def _solve(self, state: RobotState, targets: Targets) -> None:
         pos_w, rot_w = self.ee_goals(state, targets)
+        self.goals = (pos_w, rot_w)
         # Docked arms are posed relative to the planned body (that is what moves the body there);
         # free arms relative to the measured body, so that their EEs reach the world-frame targets
         # whatever the body's own tracking error.

@@ -2,23 +2,28 @@
 
 Joint torque of every arm joint:
 
-    tau = K (q_d - q) + D (qdot_d - qdot) + h(q, qdot) - J_i(q)^T f_i,plan
+    tau = K (q_d - q) + D (qdot_d - qdot) + M_aa(q) qddot_d + h(q, qdot) - J_i(q)^T f_i,plan
 
-- q_d: the diff-IK joint solution (control/diffik.py); qdot_d its finite-difference rate over one
-  control period (the diff-IK baseline asks for zero joint velocity, which is what makes it lag).
-- K, D: the joint stiffness and damping. They are realised by the simulator's joint servos at the
-  physics rate (kp = K = 100 N m/rad, kd = D = 10 N m s/rad from the robot config), because a 50 Hz
-  zero-order-hold torque loop with D = 10 on wrist inertias of ~0.1 kg m^2 would be unstable
-  (D dt / I > 2). The servo computes kp (u - q) - kd qdot; sending the target u = q_d + (D/K) qdot_d
-  makes that exactly K (q_d - q) + D (qdot_d - qdot).
-- model terms, sent as feed-forward `joint_torque` (held over the control period):
-  h: Coriolis/centrifugal joint torques of the full multibody model at the measured state (MuJoCo's
-  `qfrc_bias`; there is no gravity in orbit), and -J_i^T f_i: the torques with which a docked arm in
-  a planned contact phase pushes on the surface so that the surface pushes the robot with the plan's
-  contact force f_i (the planner's centroidal dynamics m a = sum f_i + thrust assume these forces;
-  without them the arms only push once a tracking error has built up the servo torque).
-  The inertia term M(q) qddot_d is left out: at the plans' joint accelerations (< 0.1 rad/s^2 on
-  ~0.5 kg m^2) it is below 0.05 N m, while twice differencing 50 Hz IK solutions would inject noise.
+- q_d: the diff-IK joint solution (control/diffik.py).
+- qdot_d, qddot_d: the plan's motion mapped to the joints, per arm, by the same weighted damped
+  least squares as the IK: the EE velocity (acceleration) relative to the planned body, in the
+  body frame, taken from the plan's own samples (differentiated once at reset, smooth), not from
+  differencing IK solutions (those jump when a dock engages and chatter where the plan asks an arm
+  for more reach than it has). Docked arms: the anchor's motion relative to the moving body, which
+  is what makes them push the body along at the planned speed. The J-dot qdot term is left out
+  (under 0.1 m/s^2 at the plans' joint rates of < 0.5 rad/s).
+- K, D: the joint stiffness and damping, realised by the simulator's joint servos at the physics
+  rate (kp = K = 100 N m/rad, kd = D = 10 N m s/rad from the robot config): a 50 Hz zero-order-hold
+  torque loop with D = 10 on wrist inertias of ~0.1 kg m^2 would be unstable (D dt / I > 2). The
+  servo computes kp (u - q) - kd qdot; sending u = q_d + (D/K) qdot_d makes it exactly
+  K (q_d - q) + D (qdot_d - qdot).
+- model terms, sent as feed-forward `joint_torque` (held over the control period), from the full
+  multibody model at the measured state: the inertia M_aa qddot_d of the free (swing) arms, the
+  Coriolis/centrifugal torques h (MuJoCo's `qfrc_bias`; no gravity in orbit), and -J_i^T f_i: the
+  torques with which a docked arm in a planned contact phase pushes on the surface so that the
+  surface pushes the robot with the plan's contact force f_i (the planner's centroidal dynamics
+  m a = sum f_i + thrust count on these forces; without them the arms only push once a tracking
+  error has built up servo torque).
 """
 
 from __future__ import annotations
@@ -29,19 +34,21 @@ import mujoco
 import numpy as np
 
 from spacecrawl.control.diffik import DiffIKController, DiffIKGains
-from spacecrawl.control.frames import quat_to_matrix
+from spacecrawl.control.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.control.interface import Command, RobotState, Targets
 
 
 @dataclass(frozen=True)
 class ImpedanceOptions:
     velocity_reference: bool = True  # track qdot_d (the D (qdot_d - qdot) term); False: D (0 - qdot)
-    contact_force: bool = True  # -J^T f_plan on docked arms in planned contact
-    bias: bool = True  # Coriolis/centrifugal torques h(q, qdot)
-    contact_force_scale: float = 1.0  # fraction of the planned contact force to feed forward
-    max_rate: float = 2.0  # rad/s, bound on the joint-rate reference (IK jumps are not motions)
     inertia: bool = True  # M(q) qddot_d on the free (swing) arms
-    max_acc: float = 20.0  # rad/s^2, bound on the joint-acceleration reference
+    bias: bool = True  # Coriolis/centrifugal torques h(q, qdot)
+    contact_force: bool = True  # -J^T f_plan on docked arms in planned contact
+    max_rate: float = 2.0  # rad/s, bound on the joint-rate reference
+    max_acc: float = 10.0  # rad/s^2, bound on the joint-acceleration reference
+    # damping of the pseudo-inverse that maps EE rates to joint rates; stronger than the IK's, because
+    # near a stretched-arm singularity a joint-rate reference turns into large dock forces
+    rate_damping: float = 0.2
 
 
 class ImpedanceController(DiffIKController):
@@ -60,34 +67,60 @@ class ImpedanceController(DiffIKController):
         root = sim.model.joint("root")
         self.root_q, self.root_v = int(sim.model.jnt_qposadr[root.id]), int(sim.model.jnt_dofadr[root.id])
         self.site_ids = [sim.model.site(f"{a}_ee").id for a in sim.desc.arm_names]
-        self.q_prev: np.ndarray | None = None
-        self._prev_docked = sim.docked.copy()
-        self._jp, self._jr = np.zeros((3, sim.model.nv)), np.zeros((3, sim.model.nv))
+        self._jp = np.zeros((3, sim.model.nv))
         self._M = np.zeros((sim.model.nv, sim.model.nv))
-        self.qd_prev: np.ndarray | None = None
+        # the plan's EE velocity and acceleration, and the body's acceleration, once
+        t = np.asarray(plan.t, float)
+        self.plan_t0, self.plan_dt, self.plan_k = float(t[0]), float(t[1] - t[0]), len(t)
+        self.ee_vel = np.gradient(np.asarray(plan.ee_pos, float), t, axis=0)
+        self.ee_acc = np.gradient(self.ee_vel, t, axis=0)
+        acc = getattr(plan, "base_acc", None)
+        self.base_acc = np.gradient(np.asarray(plan.base_vel, float), t, axis=0) if acc is None else np.asarray(acc)
         self.last_torque = np.zeros((self.n, self.zeta * self.nj))
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         self._solve(state, targets)
         q_d = self.q_des.copy()
-        qd_d = np.zeros_like(q_d) if self.q_prev is None else (q_d - self.q_prev) / self.dt
-        # An arm whose dock just engaged or opened switched its IK goal (plan -> anchor): that jump is
-        # not a motion to track, so its rate reference is zero for this step.
-        switched = np.repeat(self._prev_docked != state.docked, self.nj, axis=1)
-        qd_d[switched] = 0.0
-        np.clip(qd_d, -self.options.max_rate, self.options.max_rate, out=qd_d)
-        qdd_d = np.zeros_like(q_d) if self.qd_prev is None else (qd_d - self.qd_prev) / self.dt
-        qdd_d[switched] = 0.0
-        np.clip(qdd_d, -self.options.max_acc, self.options.max_acc, out=qdd_d)
-        self.q_prev, self.qd_prev, self._prev_docked = q_d, qd_d, state.docked.copy()
+        qd_d, qdd_d = self._joint_rates(state, targets)
         u = q_d + (self.kd / self.kp) * qd_d if self.options.velocity_reference else q_d
         tau = self._model_torque(state, targets, qdd_d)
         self.last_torque = tau
-        return Command(joint_targets=u, thrust=self._thrust(state, targets),
-                       dock=self._dock(state, targets), joint_torque=tau)
+        return Command(joint_targets=u, thrust=self._thrust(state, targets), dock=self._dock(state, targets),
+                       joint_torque=tau)
+
+    def _joint_rates(self, state: RobotState, targets: Targets) -> tuple[np.ndarray, np.ndarray]:
+        """qdot_d, qddot_d (N, zeta*n): the plan's relative EE motion through the damped pseudo-inverse."""
+        k = int(np.clip(round((targets.t - self.plan_t0) / self.plan_dt), 0, self.plan_k - 1))
+        o, w = self.options, self.gains.ik
+        W = np.r_[np.full(3, w.position), np.full(3, w.orientation)]
+        lam2 = o.rate_damping ** 2
+        R_b = euler_to_matrix(targets.base_euler)
+        pos_w, _ = self.goals
+        qd = np.zeros((self.n, self.zeta * self.nj))
+        qdd = np.zeros_like(qd)
+        for e in range(self.n):
+            RT, v_b, w_b = R_b[e].T, np.asarray(targets.base_vel[e]), np.asarray(targets.base_omega[e])
+            a_b = self.base_acc[k]
+            self.kin.fk(self.q_des[e])  # Jacobians at the commanded configuration
+            for i in range(self.zeta):
+                r = pos_w[e, i] - targets.base_pos[e]
+                docked = state.docked[e, i]
+                v_ee = np.zeros(3) if docked else self.ee_vel[k, i]
+                # twist of the EE goal relative to the body, body frame; a free arm's face keeps its
+                # body-frame orientation, a docked one is fixed in the world
+                v_rel = RT @ (v_ee - v_b - np.cross(w_b, r))
+                w_rel = -RT @ w_b if docked else np.zeros(3)
+                J = self.kin._jac(i) * W[:, None]
+                H = J.T @ J + lam2 * np.eye(self.nj)
+                sl = slice(i * self.nj, (i + 1) * self.nj)
+                qd[e, sl] = np.linalg.solve(H, J.T @ (W * np.r_[v_rel, w_rel]))
+                if not docked:
+                    a_rel = RT @ (self.ee_acc[k, i] - a_b)
+                    qdd[e, sl] = np.linalg.solve(H, J.T @ (W * np.r_[a_rel, np.zeros(3)]))
+        return np.clip(qd, -o.max_rate, o.max_rate), np.clip(qdd, -o.max_acc, o.max_acc)
 
     def _model_torque(self, state: RobotState, targets: Targets, qdd_d: np.ndarray) -> np.ndarray:
-        """M qddot_d + h(q, qdot) - J^T f_plan per environment, from the full model at the measured state."""
+        """M_aa qddot_d + h(q, qdot) - J^T f_plan per environment, full model at the measured state."""
         m, d, o = self.model, self.data, self.options
         tau = np.zeros((self.n, self.zeta * self.nj))
         for e in range(self.n):
@@ -104,15 +137,12 @@ class ImpedanceController(DiffIKController):
                 tau[e] += d.qfrc_bias[self.arm_vadr]
             if o.inertia:
                 mujoco.mj_fullM(m, d, self._M)
-                free = ~np.repeat(state.docked[e], self.nj)  # docked arms are held: no motion of theirs to drive
-                Maa = self._M[np.ix_(self.arm_vadr, self.arm_vadr)]
-                tau[e] += Maa @ np.where(free, qdd_d[e], 0.0)
+                tau[e] += self._M[np.ix_(self.arm_vadr, self.arm_vadr)] @ qdd_d[e]
             if o.contact_force and targets.ee_force is not None:
                 for i in range(self.zeta):
                     if not (state.docked[e, i] and targets.contact[e, i]):
                         continue
                     mujoco.mj_jacSite(m, d, self._jp, None, self.site_ids[i])
                     cols = self.arm_vadr[i * self.nj:(i + 1) * self.nj]
-                    tau[e, i * self.nj:(i + 1) * self.nj] -= o.contact_force_scale * (
-                        self._jp[:, cols].T @ targets.ee_force[e, i])
+                    tau[e, i * self.nj:(i + 1) * self.nj] -= self._jp[:, cols].T @ targets.ee_force[e, i]
         return tau

@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="apply the paper's Appendix A.3 randomization and observation noise (off by default)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--video", action="store_true", help="also render the run to DIR/tracking.gif (25 fps)")
     p.set_defaults(func=run)
 
 
@@ -43,6 +44,16 @@ def run(args: argparse.Namespace) -> int:
           f"{' (randomized)' if args.randomize else ''}, seed {args.seed}")
     res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize)
     save_result(res, out, plots=not args.no_plots)
+    if args.video:
+        from spacecrawl.evaluate.render import render_video
+        from spacecrawl.robot.model_builder import build_model
+
+        stride = max(1, int(round(plan.robot.policy_hz / 25.0)))
+        qpos = res.series["qpos"][::stride]
+        ok = np.all(np.isfinite(qpos), axis=1)
+        path = render_video(build_model(plan.robot, plan.surface), qpos[ok], out / "tracking.gif",
+                            fps=plan.robot.policy_hz / stride, docked=res.series["docked"][::stride][ok])
+        print(f"wrote {path}")
     s = res.summary
     print("mean error (m): " + ", ".join(f"{k} {v:.4f}" for k, v in s["mean_error_m"].items()))
     print("max error (m):  " + ", ".join(f"{k} {v:.4f}" for k, v in s["max_error_m"].items()))

@@ -131,7 +131,8 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
 
     rec = {k: np.full((K,) + s, np.nan) for k, s in (
         ("achieved_base_pos", (3,)), ("achieved_base_quat", (4,)), ("achieved_ee_pos", (zeta, 3)),
-        ("joint_pos", (desc.n_arms * desc.n_joints,)), ("dock_force_norm", (zeta,)))}
+        ("joint_pos", (desc.n_arms * desc.n_joints,)), ("dock_force_norm", (zeta,)),
+        ("qpos", (sim.model.nq,)))}
     docked = np.zeros((K, zeta), bool)
     cmd_q = np.full((K - 1, desc.n_arms * desc.n_joints), np.nan)
     cmd_thrust = np.full((K - 1, 3), np.nan)
@@ -145,6 +146,7 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
         rec["achieved_ee_pos"][k] = sim.ee_pos[0]
         rec["joint_pos"][k] = sim.joint_pos[0]
         rec["dock_force_norm"][k] = sim.dock_force_norm()[0]
+        rec["qpos"][k] = sim.qpos[0]
         docked[k] = sim.docked[0]
         return bool(np.all(np.isfinite(sim.qpos)))
 

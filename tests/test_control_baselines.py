@@ -1,0 +1,116 @@
+"""The classical baselines' parts: arm IK, the diff-IK hold, the impedance model terms, the dock gate."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
+from spacecrawl.control.diffik import DiffIKController
+from spacecrawl.control.docking import DockGate, DockGateOptions
+from spacecrawl.control.impedance import ImpedanceController, ImpedanceOptions
+from spacecrawl.control.interface import RobotState
+from spacecrawl.robot import load_robot
+from spacecrawl.sim.engine import BatchSim
+from synthetic_plans import crawl_plan
+
+
+@pytest.fixture(scope="module")
+def desc():
+    return load_robot("reference")
+
+
+@pytest.fixture(scope="module")
+def kin(desc):
+    from spacecrawl.robot.model_builder import build_model
+    return ArmKinematics(build_model(desc), desc)
+
+
+def test_fk_matches_the_simulator_in_the_body_frame(desc, kin):
+    sim = BatchSim(desc)
+    p, R = kin.fk(sim.joint_pos[0])
+    np.testing.assert_allclose(p + sim.base_pos[0], sim.ee_pos[0], atol=1e-9)  # body at identity at reset
+
+
+def test_ik_recovers_a_reachable_pose(desc, kin):
+    rng = np.random.default_rng(1)
+    q_nom = np.tile(np.asarray(desc.nominal_joints), desc.n_arms)
+    q_true = q_nom + rng.uniform(-0.25, 0.25, q_nom.shape)
+    pos, rot = kin.fk(q_true)
+    q, res = kin.solve(q_nom, pos, rot, iterations=200, weights=IKWeights(posture=0.0))
+    assert res.max() < 1e-6
+    p2, R2 = kin.fk(q)
+    np.testing.assert_allclose(p2, pos, atol=1e-6)
+    np.testing.assert_allclose(R2, rot, atol=1e-5)
+
+
+def test_ik_posture_keeps_the_nominal_branch_at_full_stretch(desc, kin):
+    # a goal just beyond the front arm's reach: the solution must stay elbow-down (elbow >= 0)
+    q_nom = np.tile(np.asarray(desc.nominal_joints), desc.n_arms)
+    pos, rot = kin.fk(q_nom)
+    pos[0, 0] += 0.25
+    q = q_nom.copy()
+    for _ in range(100):
+        q, _ = kin.solve(q, pos, rot, iterations=3)
+    assert q[2] > -0.05
+
+
+def _hold_plan(desc, T=2.0):
+    p = crawl_plan(desc, T=T, dx=0.0, clearance=0.0)
+    p.contact[:] = True
+    return p
+
+
+@pytest.mark.parametrize("cls", [DiffIKController, ImpedanceController])
+def test_controllers_hold_the_nominal_stance(desc, cls):
+    plan = _hold_plan(desc)
+    sim = BatchSim(desc)
+    sim.reset(docked=np.ones((1, desc.n_arms), bool))
+    ctrl = cls()
+    ctrl.reset(sim, plan)
+    q0 = sim.joint_pos.copy()
+    for k in range(0, len(plan.t), 2):
+        cmd = ctrl.act(RobotState.from_sim(sim, plan.t[k]), plan.targets(k))
+        sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
+    np.testing.assert_allclose(cmd.joint_targets, q0, atol=2e-3)  # the nominal stance solves its own IK
+    assert np.linalg.norm(sim.base_pos[0] - plan.base_pos[-1]) < 1e-3
+    assert sim.docked.all()
+
+
+def test_impedance_feeds_forward_the_planned_contact_force(desc):
+    """tau_ff = h - J^T f on a docked arm: with the robot at rest h = 0, so it must equal -J^T f exactly."""
+    plan = _hold_plan(desc)
+    f = np.array([3.0, -2.0, 5.0])
+    plan.ee_force[:, 1] = f
+    sim = BatchSim(desc)
+    sim.reset(docked=np.ones((1, desc.n_arms), bool))
+    ctrl = ImpedanceController(options=ImpedanceOptions(velocity_reference=False))
+    ctrl.reset(sim, plan)
+    cmd = ctrl.act(RobotState.from_sim(sim, 0.0), plan.targets(0))
+    d = sim.get_data(0)
+    mujoco.mj_forward(sim.model, d)
+    jp = np.zeros((3, sim.model.nv))
+    mujoco.mj_jacSite(sim.model, d, jp, None, sim.model.site(f"{desc.arm_names[1]}_ee").id)
+    n = desc.n_joints
+    expected = np.zeros(desc.n_arms * n)
+    expected[n:2 * n] = -jp[:, sim.arm_vadr[n:2 * n]].T @ f
+    np.testing.assert_allclose(cmd.joint_torque[0], expected, atol=1e-9)
+
+
+def test_dock_gate_releases_at_once_and_engages_on_arrival():
+    gate = DockGate(1, 2, DockGateOptions(tolerance=0.005, timeout=0.5))
+
+    def step(t, contact, ee, docked):
+        tg = type("T", (), {})()
+        tg.t, tg.contact, tg.ee_pos = t, np.array([contact]), np.zeros((1, 2, 3))
+        st = type("S", (), {})()
+        st.ee_pos, st.docked = np.array([ee]), np.array([docked])
+        return gate(st, tg)[0].tolist()
+
+    far, near = [0.0, 0.0, 0.03], [0.0, 0.0, 0.003]
+    assert step(0.0, [True, True], [near, near], [True, True]) == [True, True]
+    assert step(0.02, [False, True], [near, near], [True, True]) == [False, True]  # swing start: release
+    assert step(0.5, [True, True], [far, near], [False, True]) == [False, True]  # contact start, EE not there
+    assert step(0.6, [True, True], [near, near], [False, True]) == [True, True]  # arrived: dock
+    assert step(0.7, [False, True], [far, near], [True, True]) == [False, True]
+    assert step(0.8, [True, True], [far, near], [False, True]) == [False, True]
+    assert step(1.3, [True, True], [far, near], [False, True]) == [True, True]  # timeout: dock anyway
