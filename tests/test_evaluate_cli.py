@@ -14,15 +14,29 @@ ISSUE_KEYS = {"controller", "plan", "mean_error_m", "max_error_m", "mean_orienta
               "dock_breakaways", "peak_dock_force_N", "sim_time_s", "wall_time_s"}
 
 
-@pytest.fixture(scope="module")
-def plan_dir(tmp_path_factory):
-    p = crawl_plan(load_robot("reference"), T=3.0, dx=0.05, swing=0.5)
+def _save(robot: str, path):
+    p = crawl_plan(load_robot(robot), T=3.0, dx=0.05, swing=0.5)
     K = len(p.t)
     plan = Plan(t=p.t, base_pos=p.base_pos, base_euler=p.base_euler, base_vel=p.base_vel, base_acc=p.base_acc,
                 base_omega=p.base_omega, thrust_body=p.thrust_body, thrusters=np.zeros((K, 6)), ee_pos=p.ee_pos,
-                ee_force=p.ee_force, contact=p.contact, arm_names=p.arm_names, robot="reference",
+                ee_force=p.ee_force, contact=p.contact, arm_names=p.arm_names, robot=robot,
                 surface={"type": "flat"})
-    return save_plan(plan, tmp_path_factory.mktemp("plans") / "crawl")
+    return save_plan(plan, path)
+
+
+@pytest.fixture(scope="module")
+def plan_dir(tmp_path_factory):
+    return _save("reference", tmp_path_factory.mktemp("plans") / "crawl")
+
+
+def test_three_arm_plan_tracks_with_the_same_command(tmp_path):
+    plan_dir = _save("three_arm", tmp_path / "crawl3")
+    out = tmp_path / "out3"
+    assert main(["track", str(plan_dir), "--controller", "diffik", "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "tracking.json").read_text())
+    arms = load_robot("three_arm").arm_names
+    assert len(arms) == 3 and set(summary["mean_error_m"]) == {"base", *arms}
+    assert not summary["body_collision"] and summary["dock_breakaways"] == 0
 
 
 def test_track_writes_json_npz_and_figures(plan_dir, tmp_path, capsys):
@@ -57,6 +71,7 @@ def test_track_randomized_seeded(plan_dir, tmp_path):
     (["track", "{missing}", "--controller", "diffik"], "plan directory not found"),
     (["track", "{plan}", "--controller", "nosuch"], "unknown controller 'nosuch'"),
     (["track", "{empty}", "--controller", "diffik"], "no plan at"),
+    (["track", "{plan}", "--controller", "diffik", "--policy", "p.pt"], "--policy applies to --controller rl"),
 ])
 def test_track_bad_input_is_one_line_error(plan_dir, tmp_path, capsys, argv, message):
     empty = tmp_path / "empty"

@@ -20,6 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     # not `choices=`: controllers registered later (the learned policy) must be accepted, and an
     # unknown name must give the project's one-line error
     p.add_argument("--controller", default="diffik", help=f"controller name ({', '.join(sorted(CONTROLLERS))})")
+    p.add_argument("--policy", default=None,
+                   help="exported policy (file or directory) for --controller rl (default: the shipped one)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random draws (default 0)")
     p.add_argument("--randomize", action="store_true",
                    help="apply the paper's Appendix A.3 randomization and observation noise (off by default)")
@@ -33,7 +35,12 @@ def run(args: argparse.Namespace) -> int:
     from spacecrawl.evaluate.plan_view import load_track_plan
     from spacecrawl.evaluate.runner import make_controller, run_tracking
 
-    ctrl = make_controller(args.controller)  # unknown names fail before any work
+    options = {}
+    if args.policy is not None:
+        if args.controller != "rl":
+            raise SpacecrawlError(f"--policy applies to --controller rl, not '{args.controller}'")
+        options["policy"] = args.policy
+    ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail first
     plan = load_track_plan(args.plan_dir)
     out = Path(args.out)
     try:

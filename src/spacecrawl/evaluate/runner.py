@@ -28,10 +28,18 @@ from spacecrawl.evaluate.metrics import tracking_errors
 from spacecrawl.evaluate.plan_view import TrackPlan
 from spacecrawl.sim.engine import BatchSim
 
+def _learned_policy(**options) -> Controller:
+    # imported on use: torch is an optional dependency (the 'learn' extra)
+    from spacecrawl.control.policy import make_policy_controller
+
+    return make_policy_controller(**options)
+
+
 # name -> factory(**options) returning a fresh Controller. The one place controllers are registered.
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "diffik": DiffIKController,
     "impedance": ImpedanceController,
+    "rl": _learned_policy,  # options: policy=PATH (default: the shipped policy)
 }
 
 
