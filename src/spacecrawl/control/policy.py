@@ -3,7 +3,8 @@ Controller protocol.
 
 It rebuilds exactly the training observation (learn/observations.py): the plan is sampled one
 policy step ahead (the state the action produces) and at the preview offsets the policy was
-trained with; the joint reference comes from the same IK; docks follow the plan's gait.
+trained with; the joint reference comes from the same IK; docks follow the plan's gait through
+the same arrival gate as in training (learn/dock_gate.py).
 
 Files: `policy.pt` (TorchScript: observation -> action, normalizer included) and `policy.json`
 beside it (action scales, preview offsets, sizes).
@@ -19,10 +20,27 @@ import torch
 
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size
 from spacecrawl.learn.targets import PlanTargets, TargetSample, euler_to_mat
 from spacecrawl.sim.engine import quat_to_mat
+
+
+# Where the shipped policy lives (a training run's export/ copied into the package).
+SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "learn" / "policy"
+
+
+def default_policy_path() -> Path:
+    if not (SHIPPED_POLICY / "policy.pt").is_file():
+        raise SpacecrawlError(f"no shipped policy in {SHIPPED_POLICY}; train one (spacecrawl train --config cpu) "
+                              "and pass --policy OUT/export")
+    return SHIPPED_POLICY
+
+
+def make_policy_controller(policy: str | Path | None = None, **_ignored) -> "PolicyController":
+    """Factory for the tracking harness: `register_controller("rl", make_policy_controller)`."""
+    return PolicyController(policy if policy is not None else default_policy_path())
 
 
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:
@@ -66,6 +84,8 @@ class PolicyController:
         self.prev_action = np.zeros((self.n, desc.action_size))
         self.q_ref = sim.joint_pos.copy()
         self._ref_iters = 10  # converge from the start pose once, then warm-start
+        self.dock_gate = ArrivalDockGate(self.n, self.zeta)
+        self.dock_gate.reset(np.arange(self.n), sim.docked)
 
     def _sample(self, t: float, targets: Targets) -> TargetSample:
         if self.plan is not None:
@@ -96,5 +116,6 @@ class PolicyController:
         lo = np.tile(self.kin.lower, self.zeta)
         hi = np.tile(self.kin.upper, self.zeta)
         q_cmd = np.clip(self.q_ref + m["joint_action_scale"] * a[:, : self.n_dof], lo, hi)
-        return Command(joint_targets=q_cmd, thrust=m["thrust_action_scale"] * a[:, self.n_dof:],
-                       dock=target.contact.copy())
+        dock = self.dock_gate(np.full(self.n, state.t + self.dt), target.contact, state.ee_pos, target.ee_pos,
+                              state.docked)
+        return Command(joint_targets=q_cmd, thrust=m["thrust_action_scale"] * a[:, self.n_dof:], dock=dock)

@@ -14,8 +14,9 @@ Action (27): joint position targets = IK reference + joint_action_scale * a[:24]
 the joint ranges), thrust = thrust_action_scale * a[24:27] N per body axis. The IK reference puts
 every EE on its target for the body at its target pose, so a zero action already crawls; the
 policy learns the corrections (momentum coupling, docking, mismatch). Docks follow the targets'
-gait every step, exactly as deployment docks by the plan's gait; a dock engages only when the
-policy brings its EE within capture distance of the surface.
+gait every step through the same arrival gate deployment uses (learn/dock_gate.py): release at a
+swing start, engage once the EE has reached its touchdown target (or 0.5 s late), so what the
+policy learns about docking is what the plan-driven deployment does.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from tensordict import TensorDict
 from spacecrawl.learn import rewards as R
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
+from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, rotvec, surface_normal
 from spacecrawl.learn.targets import CrawlTargets, TargetSample
@@ -58,6 +60,7 @@ class SpaceCrawlEnv:
         self.targets = CrawlTargets(n_envs, ee_nom[0], self.surface, cfg.crawl, self.rng)
         self.curriculum = BodyRangeCurriculum(cfg.curriculum, cfg.crawl.max_body_range)
         self.weights = dict(cfg.reward_weights)
+        self.dock_gate = ArrivalDockGate(n_envs, self.zeta)
         self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
         self._mass = self.sim.batch.expand("body_mass")
         self._inertia = self.sim.batch.expand("body_inertia")
@@ -159,6 +162,7 @@ class SpaceCrawlEnv:
         self.ep_body_err[ids] = self.ep_ee_err[ids] = self.ep_return[ids] = 0.0
         self.ep_steps[ids] = 0
         target, _ = self._targets_ahead(ids)
+        self.dock_gate.reset(ids, sim.docked[ids])
         self._update_reference(target, 10, ids)  # converge from the reset pose
 
     @staticmethod
@@ -210,7 +214,8 @@ class SpaceCrawlEnv:
         self.joint_target = np.clip(self.q_ref + cfg.joint_action_scale * a[:, : self.n_dof],
                                     np.tile(lo, self.zeta), np.tile(hi, self.zeta))
         thrust = cfg.thrust_action_scale * a[:, self.n_dof:]
-        ev = sim.step(self.joint_target, thrust, target.contact)
+        dock = self.dock_gate(self.t + self.dt, target.contact, sim.ee_pos, target.ee_pos, sim.docked)
+        ev = sim.step(self.joint_target, thrust, dock)
         self.t += self.dt
         self.episode_length_buf += 1
 

@@ -1,0 +1,66 @@
+"""Training throughput of a training config (default `cpu`): samples (policy steps of one
+environment) per second for rollout collection (simulation, IK reference, observations,
+rewards, policy sampling), for the PPO update, and for both together, as `spacecrawl train`
+runs them. Medians over `--iterations` PPO iterations after one warm-up. Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from spacecrawl.learn.config import load_train_config, with_overrides
+from spacecrawl.learn.env import SpaceCrawlEnv
+from spacecrawl.learn.rsl_adapter import build_ppo
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="cpu")
+    ap.add_argument("--envs", type=int)
+    ap.add_argument("--threads", type=int)
+    ap.add_argument("--iterations", type=int, default=3)
+    ap.add_argument("--json", action="store_true", help="print only the JSON line")
+    args = ap.parse_args()
+    cfg = with_overrides(load_train_config(args.config), envs=args.envs, n_threads=args.threads)
+    torch.set_num_threads(cfg.n_threads)
+    torch.manual_seed(0)
+    env = SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=0)
+    alg = build_ppo(env, replace(cfg))
+    obs = env.get_observations()
+    alg.train_mode()
+    n = cfg.envs * cfg.steps_per_env
+    coll, upd = [], []
+    for it in range(args.iterations + 1):
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            for _ in range(cfg.steps_per_env):
+                obs, rew, dones, extras = env.step(alg.act(obs))
+                alg.process_env_step(obs, rew, dones, extras)
+            alg.compute_returns(obs)
+        t1 = time.perf_counter()
+        alg.update()
+        t2 = time.perf_counter()
+        if it > 0:  # the first iteration warms caches and allocators
+            coll.append(t1 - t0)
+            upd.append(t2 - t1)
+    c, u = float(np.median(coll)), float(np.median(upd))
+    out = {"benchmark": "train_throughput", "config": cfg.name, "envs": cfg.envs, "steps_per_env": cfg.steps_per_env,
+           "threads": cfg.n_threads, "epochs": cfg.ppo.epochs, "mini_batches": cfg.ppo.mini_batches,
+           "actor_hidden": list(cfg.policy.actor_hidden), "critic_hidden": list(cfg.policy.critic_hidden),
+           "collect_samples_per_s": round(n / c, 1), "update_samples_per_s": round(n / u, 1),
+           "total_samples_per_s": round(n / (c + u), 1), "iterations_timed": args.iterations}
+    if not args.json:
+        print(f"collection {out['collect_samples_per_s']:.0f} samples/s, update {out['update_samples_per_s']:.0f}, "
+              f"together {out['total_samples_per_s']:.0f} ({cfg.envs} envs x {cfg.steps_per_env} steps, "
+              f"{cfg.n_threads} threads)")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
