@@ -28,7 +28,7 @@ import numpy as np
 
 from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
 from spacecrawl.control.docking import DockGate, DockGateOptions
-from spacecrawl.control.frames import align, euler_to_matrix, quat_to_matrix
+from spacecrawl.control.frames import align, euler_to_matrix, quat_to_matrix, rotation_from_vector, rotation_vector
 from spacecrawl.control.interface import Command, RobotState, Targets
 
 
@@ -38,6 +38,10 @@ class DiffIKGains:
     iterations: int = 3  # DLS iterations per control step (warm started; 3 converge to ~1e-6 m)
     thrust_kp: float = 0.0  # N/m, base position error -> thrust (0: feed-forward only)
     thrust_kd: float = 0.0  # N s/m, base velocity error -> thrust
+    # s over which a newly docked arm's body reference moves from the measured body to the planned one:
+    # at touchdown the body lags the plan by centimetres, and imposing that at once through a nearly
+    # stretched arm jerks the joints and spikes the dock force (case1-x, diffik: peak 249 N without, 118 N with)
+    dock_blend: float = 0.5
     hover: float = 0.003  # m, least height of a free EE's goal above the surface (see ee_goals)
     # engage docks once the EE reached its planned touchdown point (control/docking.py); None: dock
     # on the plan's contact flags alone (capture wherever the EE is within the capture distance)
@@ -64,6 +68,7 @@ class DiffIKController:
         self.q_des = sim.joint_pos.copy()  # warm start: where the joints are
         self.anchor_pos = np.full((self.n, self.zeta, 3), np.nan)
         self.anchor_rot = np.full((self.n, self.zeta, 3, 3), np.nan)
+        self.dock_time = np.full((self.n, self.zeta), -np.inf)
         self.residual = np.zeros((self.n, self.zeta))
         self.gate = None if self.gains.dock_gate is None else DockGate(self.n, self.zeta, self.gains.dock_gate)
 
@@ -84,6 +89,8 @@ class DiffIKController:
         if new.any():
             self.anchor_pos[new] = state.ee_pos[new]
             self.anchor_rot[new] = quat_to_matrix(state.ee_quat[new])
+            # also for the arms docked at the start: a randomized start puts the body up to 0.2 m off
+            self.dock_time[new] = state.t
         self.anchor_pos[~state.docked] = np.nan
         self.anchor_rot[~state.docked] = np.nan
 
@@ -117,10 +124,12 @@ class DiffIKController:
         # whatever the body's own tracking error.
         R_plan, p_plan = euler_to_matrix(targets.base_euler), np.asarray(targets.base_pos, float)
         R_meas, p_meas = quat_to_matrix(state.base_quat), np.asarray(state.base_pos, float)
+        blend = np.where(state.docked, np.clip((state.t - self.dock_time) / max(self.gains.dock_blend, 1e-9),
+                                               0.0, 1.0), 0.0)
         for e in range(self.n):
-            d = state.docked[e][:, None]
-            R_b = np.where(d[..., None], R_plan[e], R_meas[e])  # (zeta, 3, 3)
-            p_b = np.where(d, p_plan[e], p_meas[e])  # (zeta, 3)
+            rel = rotation_vector(R_meas[e].T @ R_plan[e])
+            R_b = np.stack([R_meas[e] @ rotation_from_vector(b * rel) for b in blend[e]])  # (zeta, 3, 3)
+            p_b = p_meas[e] + blend[e][:, None] * (p_plan[e] - p_meas[e])  # (zeta, 3)
             RT = np.swapaxes(R_b, -1, -2)
             pos_b = np.einsum("aij,aj->ai", RT, pos_w[e] - p_b)
             rot_b = RT @ rot_w[e]
