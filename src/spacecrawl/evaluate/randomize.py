@@ -4,7 +4,9 @@ Tables A.3: initial body position U(-0.2, 0.2) m per axis, initial joint positio
 system mass U(-10 %, +10 %); observation noise on body position U(±0.025) m, orientation U(±0.02) rad,
 linear velocity U(±0.05) m/s, angular velocity U(±0.05) rad/s, joints U(±0.02) rad, joint rates
 U(±0.1) rad/s. The mass change goes to the body (it is the fuel that varies, paper §5.1), so the arm
-links keep the masses of Appendix A.1.
+links keep the masses of Appendix A.1. With arms docked at the start, the body offset is halved (up
+to four times) until the docked arms can still reach their planned anchors (evaluate/runner.py,
+`initial_pose`); the offset actually applied is saved as `initial_base_offset` in tracking.npz.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ to the policy rate (100 Hz -> 50 Hz, as the paper deploys it), the robot starts 
 initial pose with the arms that the plan has in contact docked, and at every control step the
 controller gets the state and the plan at the current time t_k and returns joint targets, thrust
 and dock commands (which follow the plan's contact flags). The state after the step is compared
-with the plan at t_(k+1). Controllers are looked up by name in CONTROLLERS: add a new one there
+with the plan at t_(k+1). `Controller.reset(sim, plan)` receives the plan already subsampled to the
+control rate (a `TrackPlan`). Controllers are looked up by name in CONTROLLERS: add a new one there
 (or with `register_controller`).
 """
 
