@@ -6,7 +6,9 @@ whole-body problem is posed per arm in the *planned* body frame:
 - a docked arm must hold its EE where the dock holds it (its anchor, the pose captured when it
   docked) while the body sits at the planned pose: its 6 joints are the DLS solution of that 6-D
   relative pose. Position-servoing the joints there makes the closed chains push the body onto
-  its planned pose (the joint servos' stiffness kp=100, damping kd=10 are what moves the body);
+  its planned pose (the joint servos' stiffness kp=100, damping kd=10 are what moves the body).
+  A newly docked arm's body reference moves from the measured to the planned body over
+  `dock_blend` s, so that it takes over the body's tracking error gradually;
 - a free (swing) arm must put its EE at the planned world position with the docking face pointing
   into the surface (the nominal-stance face orientation, tilted onto the surface normal under the
   target). It is posed relative to the *measured* body pose, so a body tracking error does not
@@ -35,7 +37,7 @@ from spacecrawl.control.interface import Command, RobotState, Targets
 @dataclass(frozen=True)
 class DiffIKGains:
     ik: IKWeights = field(default_factory=IKWeights)
-    iterations: int = 3  # DLS iterations per control step (warm started; 3 converge to ~1e-6 m)
+    iterations: int = 3  # DLS iterations per control step (warm started: they keep converging across steps)
     thrust_kp: float = 0.0  # N/m, base position error -> thrust (0: feed-forward only)
     thrust_kd: float = 0.0  # N s/m, base velocity error -> thrust
     # s over which a newly docked arm's body reference moves from the measured body to the planned one:
