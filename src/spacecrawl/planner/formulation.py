@@ -5,7 +5,7 @@ Where each constraint is sampled (the one place that says it):
   dynamics        at both ends of every body-spline piece (knots every disc.dynamics_dt, default
                   0.1 s): sampling each knot from both sides makes the body acceleration
                   continuous, so m a matches the (smooth) forces between the samples too
-  kinematic box   every disc.box_dt s (default 0.2 s, on the knots)
+  kinematic box   every disc.box_dt s (default 0.1 s), shrunk by kinematic_box.MARGIN
   thruster bounds at the nodes (bounds) and every disc.thrust_dt s (default 0.5 s)
   swing clearance                           disc.swing_samples per swing piece, in phase-local time
   contact on surface                        once per contact phase (the EE is constant there)
@@ -24,7 +24,7 @@ import numpy as np
 from spacecrawl.errors import ConfigError
 from spacecrawl.planner import constraints as _c  # noqa: F401
 from spacecrawl.planner.constraints import contact_surface, dynamics, kinematic_box, swing_clearance, thrusters
-from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, thrust
+from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, swing_velocity, thrust
 from spacecrawl.planner.kinematics import rotation_np
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.scenario import Costs, Discretization, Scenario
@@ -39,7 +39,8 @@ from spacecrawl.robot.centroidal import CentroidalModel, centroidal_model
 from spacecrawl.surface import Surface
 
 CONSTRAINTS = (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters)
-COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"))
+COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"),
+         (swing_velocity, "swing_vel"))
 
 
 @lru_cache(maxsize=8)
@@ -118,8 +119,7 @@ def build(sc: Scenario, families: tuple | None = None) -> Formulation:
         arms.append(arm_splines(prob, a, tl, sw, g.polys_per_phase, guesses, first_fixed,
                                 None if sc.docked else start_ee, lift=1.5 * sc.clearance + 0.02))
 
-    every = max(1, int(round(sc.disc.box_dt / sc.disc.dynamics_dt)))
-    box_t = tk[::every] if (len(tk) - 1) % every == 0 else np.append(tk[::every], tk[-1])
+    box_t = np.linspace(0.0, T, max(1, int(np.ceil(T / sc.disc.box_dt - 1e-9))) + 1)
     n_th = max(1, int(np.ceil(T / sc.disc.thrust_dt - 1e-9)))
     parts = Parts(model, sc.surface, sc.costs, sc.disc, sc.clearance, sc.thrusters.enabled, base_pos, base_eul,
                   th, arms, th_switch, tk, box_t, np.linspace(0.0, T, n_th + 1), tls, ttl)

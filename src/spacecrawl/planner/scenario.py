@@ -26,14 +26,15 @@ class Costs:
     force: tuple[float, float, float] = (1e-2, 1e-2, 1e-2)  # sigma_i1..3 on f_i^x,y,z (1/N^2 s)
     base_vel: tuple[float, float, float] = (10.0, 10.0, 10.0)  # sigma_4..6 on body velocity
     thrust: float = 1e-3  # optional fuel term on |u|^2 (0 disables)
-    base_rate: float = 0.0  # optional term on Euler-angle rates (not in the paper; 0 disables)
+    base_rate: float = 1.0  # regularizer on Euler-angle rates (not in the paper; 0 disables)
+    swing_vel: float = 0.1  # regularizer on EE swing velocity (not in the paper; 0 disables)
 
 
 @dataclass(frozen=True)
 class Discretization:
     """How often each constraint is sampled: the one place these choices live."""
     dynamics_dt: float = 0.1  # body spline knot spacing = dynamics sample spacing (s), as TOWR
-    box_dt: float = 0.2  # kinematic box sample spacing (s), a multiple of dynamics_dt
+    box_dt: float = 0.1  # kinematic box sample spacing (s)
     thrust_dt: float = 0.5  # thrust bound sample spacing between nodes (s)
     swing_samples: int = 4  # clearance samples per swing polynomial
 
@@ -43,10 +44,10 @@ class Gait:
     contacts: int = 4  # contact phases per arm, N_i
     polys_per_phase: int = 3  # cubic pieces per swing (EE motion) and per contact (EE force)
     order: tuple[str, ...] = ()  # swing order of the initial-guess crawl gait (default: LH LF RH RF)
-    lead_in: float = 1.0  # s with all arms in contact before the first swing (docked start)
-    lead_out: float = 1.0  # s with all arms in contact at the end
+    lead_in: float = 1.5  # s with all arms in contact before the first swing (docked start)
+    lead_out: float = 1.5  # s with all arms in contact at the end
     approach: float = 6.0  # s of the first (approach) swing when arms start free
-    window: float = 0.4  # s each gait switch time may move away from its initial guess
+    window: float = 0.2  # s each gait switch time may move away from its initial guess
     min_phase: float = 0.3  # s, shortest phase
 
 
@@ -54,7 +55,7 @@ class Gait:
 class Thrusters:
     enabled: bool = True
     segments: int = 6  # N_b, each made of three cubic pieces
-    window: float = 1.0  # s each segment switch time may move from its initial guess
+    window: float = 0.2  # s each segment switch time may move from its initial guess
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class SolverOptions:
     tol: float = 1e-6
     hessian: str = "exact"  # or "limited-memory"
     print_level: int = 5
-    mumps_pivot_order: int = 7  # IPOPT's default (auto); 5 = METIS
+    mumps_pivot_order: int = 5  # METIS: 2-8x faster than the default here (measured)
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
     costs = Costs(force=c.vector("force", 3, dc.force, nonneg=True),
                   base_vel=c.vector("base_vel", 3, dc.base_vel, nonneg=True),
                   thrust=c.number("thrust", dc.thrust, nonneg=True),
-                  base_rate=c.number("base_rate", dc.base_rate, nonneg=True))
+                  base_rate=c.number("base_rate", dc.base_rate, nonneg=True),
+                  swing_vel=c.number("swing_vel", dc.swing_vel, nonneg=True))
     c.done()
 
     ds = top.section("discretization", {})

@@ -15,6 +15,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from spacecrawl.errors import SpacecrawlError
 from spacecrawl.planner.formulation import Formulation, build
 from spacecrawl.planner.kinematics import omega_np
 from spacecrawl.planner.plan_io import SAMPLE_HZ, Plan
@@ -125,7 +126,10 @@ def solve(sc: Scenario, warm: Result | None = None) -> Result:
     if warm is not None:
         args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
     t0 = time.perf_counter()
-    sol = comp.solver(**args)
+    try:
+        sol = comp.solver(**args)
+    except RuntimeError as e:  # IPOPT / CasADi evaluation errors: one line, not a traceback
+        raise SpacecrawlError(f"IPOPT could not run on {sc.name}: {str(e).strip().splitlines()[-1]}") from None
     solve_s = time.perf_counter() - t0
     st = comp.solver.stats()
     x = np.array(sol["x"]).ravel()

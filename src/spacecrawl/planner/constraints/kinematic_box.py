@@ -10,6 +10,7 @@ from spacecrawl.planner.kinematics import rotation
 from spacecrawl.planner.nlp import Problem
 
 NAME = "kinematic_box"
+MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays inside between samples
 
 
 def add(prob: Problem, parts) -> None:
@@ -21,6 +22,6 @@ def add(prob: Problem, parts) -> None:
         for i, arm in enumerate(parts.arms):
             rows.append(R.T @ (arm.motion.at(t, 0) - d))
             pn, xi = parts.model.nominal_ee[i], parts.model.box_half_size[i]
-            lb.append(pn - xi)
-            ub.append(pn + xi)
+            lb.append(pn - xi + MARGIN)
+            ub.append(pn + xi - MARGIN)
     prob.constrain(NAME, ca.vertcat(*rows), np.concatenate(lb), np.concatenate(ub))

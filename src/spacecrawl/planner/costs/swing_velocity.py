@@ -1,0 +1,14 @@
+"""Optional regularizer (not in the paper): integral of |p_i_dot|^2 over the swing phases.
+
+Without it nothing prefers one swing path over another inside the box and clearance limits, so
+swings wiggle (measured: a swing EE reversing 0.4 m in 0.3 s) and IPOPT wanders on the flat
+directions. A small weight gives direct, smooth swings."""
+
+from spacecrawl.planner.costs import integral_sq
+
+NAME = "swing_velocity"
+
+
+def term(parts):
+    return sum(integral_sq([arm.motion.pieces[i] for idx in arm.swing_pieces for i in idx], (1.0, 1.0, 1.0), deriv=1)
+               for arm in parts.arms)
