@@ -81,3 +81,18 @@ def test_configs_load_and_reject_unknown_keys(tmp_path):
     bad.write_text("envz = 4\n")
     with pytest.raises(ConfigError, match="envz"):
         load_train_config(bad)
+
+
+def test_policy_runs_in_the_tracking_harness(tmp_path):
+    """The exported policy, registered as the harness's 'rl' controller, tracks a synthetic crawl
+    plan to its end (an untrained policy: only the plumbing is checked here)."""
+    pytest.importorskip("spacecrawl.evaluate.runner")
+    from spacecrawl.evaluate.runner import run_tracking
+    from synthetic_plans import crawl_plan
+
+    out = tmp_path / "run"
+    train(tiny(1), out, log=lambda s: None)
+    plan = crawl_plan(load_robot("reference"), T=2.0, dx=0.05)
+    res = run_tracking(plan, controller=PolicyController(out / "export"))
+    assert res.completed
+    assert np.isfinite(res.series["achieved_base_pos"]).all()

@@ -56,6 +56,7 @@ class EnvConfig:
     thrust_action_scale: float = 20.0  # N per unit action
     residual: bool = True  # joint targets = IK reference + scaled action (False: nominal + action)
     preview_s: tuple[float, ...] = (0.2, 0.5)
+    reference_lead_s: float = 0.0  # IK reference for the targets this far ahead (PD lag compensation)
     ik_iters: int = 3
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)
     reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_REWARD_WEIGHTS))
@@ -84,6 +85,7 @@ class PPOConfig:  # Appendix A.4
     lam: float = 0.95
     desired_kl: float = 0.01
     learning_rate: float = 1e-3
+    schedule: str = "adaptive"  # adaptive (KL-driven, A.4) or fixed
     value_loss_coef: float = 1.0
     max_grad_norm: float = 1.0
     clipped_value_loss: bool = True  # rsl_rl's default; it limits value changes to +-clip per update

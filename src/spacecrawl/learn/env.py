@@ -96,6 +96,8 @@ class SpaceCrawlEnv:
 
     def _update_reference(self, target: TargetSample, iters: int, ids: np.ndarray | None = None) -> None:
         ids = np.arange(self.n) if ids is None else ids
+        if self.cfg.reference_lead_s > 0:  # aim the PD ahead by its lag (about kd / kp)
+            target = self.targets.sample(self.t[ids] + self.dt + self.cfg.reference_lead_s, ids)
         if not self.cfg.residual:
             self.q_ref[ids] = self.q_nominal
             return

@@ -41,7 +41,7 @@ def rsl_config(cfg: TrainConfig) -> dict:
                       "clip_param": ppo.clip, "gamma": ppo.gamma, "lam": ppo.lam,
                       "value_loss_coef": ppo.value_loss_coef, "entropy_coef": ppo.entropy,
                       "learning_rate": ppo.learning_rate, "max_grad_norm": ppo.max_grad_norm,
-                      "use_clipped_value_loss": ppo.clipped_value_loss, "schedule": "adaptive", "desired_kl": ppo.desired_kl,
+                      "use_clipped_value_loss": ppo.clipped_value_loss, "schedule": ppo.schedule, "desired_kl": ppo.desired_kl,
                       "rnd_cfg": None, "symmetry_cfg": None},
         "multi_gpu": None,
     })

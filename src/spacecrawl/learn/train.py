@@ -90,6 +90,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
                     ep_returns.extend(ep["return"].tolist())
                     ep_body.extend(ep["body_err"].tolist())
                     ep_ee.extend(ep["ee_err"].tolist())
+            if it == 0:  # a fresh run (a resumed one starts later)
+                _init_value_offset(alg, float(np.mean(rewards)), cfg.ppo.gamma)
             alg.compute_returns(obs)
         t1 = time.time()
         losses = alg.update()
@@ -131,6 +133,21 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     export(alg, cfg, out / "export", env)
     plot_metrics(out / "metrics.jsonl", out / "curve.png")
     return metrics
+
+
+def _init_value_offset(alg, mean_reward: float, gamma: float) -> None:
+    """Start the critic at the return level of the first rollout.
+
+    The paper's log tracking rewards are positive, about 10 per step, so returns are O(1000)
+    (r / (1 - gamma)). A critic initialized at zero spends most of a short training run learning
+    that constant through its output bias; starting the bias there (and shifting the first
+    rollout's stored values alike) leaves it to learn only how values differ between states.
+    """
+    offset = mean_reward / (1.0 - gamma)
+    head = [m for m in alg.critic.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.inference_mode(False), torch.no_grad():  # a parameter: edit it outside inference mode
+        head.bias += offset
+    alg.storage.values += offset  # stored during the rollout, in inference mode
 
 
 def _save(ckpt_dir: Path, it: int, alg, env: SpaceCrawlEnv, samples: int, wall_s: float) -> None:
