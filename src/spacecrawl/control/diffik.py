@@ -16,9 +16,8 @@ whole-body problem is posed per arm in the *planned* body frame:
 
 Each 50 Hz step takes `iterations` DLS steps (weights: `arm_ik.IKWeights`) warm-started from the
 previous solution, which tracks the converged IK solution of slowly moving targets. Targets are
-joint positions for the PD servos. Thrust: the plan's feed-forward body-frame thrust, plus optional
-base-position feedback (`thrust_kp`, `thrust_kd`, off by default so that the arms do the tracking,
-as in the paper's baselines). Dock commands follow the plan's contact flags: release at each swing
+joint positions for the PD servos. Thrust: the plan's feed-forward body-frame thrust plus base
+position/velocity feedback (`thrust_kp`, `thrust_kd`; set both to 0 for feed-forward only). Dock commands follow the plan's contact flags: release at each swing
 start, engage from each contact start once the EE has reached its touchdown point (control/docking.py).
 """
 
@@ -38,8 +37,12 @@ from spacecrawl.control.interface import Command, RobotState, Targets
 class DiffIKGains:
     ik: IKWeights = field(default_factory=IKWeights)
     iterations: int = 3  # DLS iterations per control step (warm started: they keep converging across steps)
-    thrust_kp: float = 0.0  # N/m, base position error -> thrust (0: feed-forward only)
-    thrust_kd: float = 0.0  # N s/m, base velocity error -> thrust
+    # Base feedback through the thrusters, on top of the plan's feed-forward thrust: the only feedback
+    # on the body while no arm is docked (case2's approach), and extra help while docked. 100 N/m and
+    # 300 N s/m damp a 250 kg body about critically (2 sqrt(100 * 250) = 316); the 20 N lateral
+    # thrusters saturate beyond ~0.2 m of error. 0, 0: feed-forward only.
+    thrust_kp: float = 100.0
+    thrust_kd: float = 300.0
     # s over which a newly docked arm's body reference moves from the measured body to the planned one:
     # at touchdown the body lags the plan by centimetres, and imposing that at once through a nearly
     # stretched arm jerks the joints and spikes the dock force (case1-x, diffik: peak 249 N without, 118 N with)
