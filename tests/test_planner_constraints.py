@@ -1,5 +1,5 @@
 """Each constraint family's residual is ~0 at a point known to be feasible, and responds to a
-violation by the expected amount (small problems: T = 5 s, two contacts per arm)."""
+violation by the expected amount (small problems: T = 8 s, two contacts per arm)."""
 
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def test_thrust_bounds_between_nodes(rest):
     f, x0 = rest
     x = x0.copy()
     d = f.prob.blocks["thrust.deriv"]
-    x[d.offset] = 200.0  # a steep node derivative overshoots 20 N between the nodes
+    x[d.offset] = 600.0  # a steep node derivative overshoots 20 N between the nodes
     vals, lb, ub = family_rows(f.prob, thrusters.NAME, x)
     assert not within(vals, lb, ub)
 

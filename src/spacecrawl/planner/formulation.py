@@ -24,7 +24,7 @@ import numpy as np
 from spacecrawl.errors import ConfigError
 from spacecrawl.planner import constraints as _c  # noqa: F401
 from spacecrawl.planner.constraints import contact_surface, dynamics, kinematic_box, swing_clearance, thrusters
-from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, swing_velocity, thrust
+from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, force_rate, swing_velocity, thrust
 from spacecrawl.planner.kinematics import rotation_np
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.scenario import Costs, Discretization, Scenario
@@ -40,7 +40,7 @@ from spacecrawl.surface import Surface
 
 CONSTRAINTS = (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters)
 COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"),
-         (swing_velocity, "swing_vel"))
+         (swing_velocity, "swing_vel"), (force_rate, "force_rate"))
 
 
 @lru_cache(maxsize=8)

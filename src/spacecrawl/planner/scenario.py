@@ -28,6 +28,7 @@ class Costs:
     thrust: float = 1e-3  # optional fuel term on |u|^2 (0 disables)
     base_rate: float = 1.0  # regularizer on Euler-angle rates (not in the paper; 0 disables)
     swing_vel: float = 0.1  # regularizer on EE swing velocity (not in the paper; 0 disables)
+    force_rate: float = 0.1  # regularizer on contact-force rate (not in the paper; 0 disables)
 
 
 @dataclass(frozen=True)
@@ -165,7 +166,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
                   base_vel=c.vector("base_vel", 3, dc.base_vel, nonneg=True),
                   thrust=c.number("thrust", dc.thrust, nonneg=True),
                   base_rate=c.number("base_rate", dc.base_rate, nonneg=True),
-                  swing_vel=c.number("swing_vel", dc.swing_vel, nonneg=True))
+                  swing_vel=c.number("swing_vel", dc.swing_vel, nonneg=True),
+                  force_rate=c.number("force_rate", dc.force_rate, nonneg=True))
     c.done()
 
     ds = top.section("discretization", {})

@@ -153,6 +153,11 @@ def solve(sc: Scenario, warm: Result | None = None) -> Result:
                     "max_constraint_violation": mv, "thrusters": sc.thrusters.enabled,
                     "final_base_pos_error_m": err, "peak_contact_force_N": float(f_norm.max()),
                     "rms_base_acc": float(np.sqrt(np.mean(acc ** 2))),
+                    "peak_base_acc": float(acc.max()),
+                    "rms_base_acc_xyz": np.sqrt(np.mean(plan.base_acc ** 2, 0)).tolist(),
+                    "rms_base_angular_acc": float(np.sqrt(np.mean(np.sum(
+                        np.gradient(plan.base_omega, plan.t, axis=0) ** 2, 1)))),
+                    "max_abs_base_euler_deg": np.degrees(np.abs(plan.base_euler).max(0)).tolist(),
                     "worst_constraint": worst, "build_time_s": build_s, "setup_time_s": setup_s,
                     "variables": form.prob.n_x, "constraints": form.prob.n_g,
                     "polys_per_phase": sc.gait.polys_per_phase, "contacts": sc.gait.contacts,
