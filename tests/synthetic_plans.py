@@ -12,7 +12,7 @@ from spacecrawl.surface import FlatSurface
 
 def min_jerk(t: np.ndarray, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity, acceleration of a 0 -> 1 quintic between t0 and t1 (flat outside)."""
-    d = t1 - t0
+    d = max(t1 - t0, 1e-9)
     s = np.clip((t - t0) / d, 0.0, 1.0)
     inside = (t > t0) & (t < t1)
     p = 10 * s**3 - 15 * s**4 + 6 * s**5
@@ -38,6 +38,7 @@ def crawl_plan(desc, T: float = 6.0, dx: float = 0.2, hz: float = 100.0, clearan
     ee0 = cm.nominal_ee + np.array([0.0, 0.0, desc.initial_height])  # world, body at (0, 0, h0)
     ee = np.repeat(ee0[None], K, axis=0)
     contact = np.ones((K, zeta), bool)
+    swing = min(swing, (T - 1.6) / zeta)  # short plans: shorter swings, so that all of them fit
     gap = (T - 1.6 - zeta * swing) / max(zeta - 1, 1)
     # hind arms first: a front arm swinging forward before the body has moved would stretch out
     order = sorted(range(zeta), key=lambda i: (desc.mounts[i].position[0], i))
