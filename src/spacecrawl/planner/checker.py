@@ -3,9 +3,7 @@ sampled 100 Hz arrays of a plan file (plus the robot model and the surface it na
 
 Checks and limits (issue 3):
   dynamics_linear    max |m a - sum f - R u|  <= 2 % of max m|a|
-  dynamics_angular   max |I w' + w x I w - torques| (w' by finite differences) <= 5 % of the peak torque
-                     (not in issue 3; torques here are ~1 N m and the residual is the linear
-                     interpolation of the body acceleration between 0.1 s knots)
+  dynamics_angular   max |I w' + w x I w - torques| (w' by finite differences) <= 2 % of the peak torque
   contact_fixed      EE displacement within each contact phase <= 1 mm
   contact_on_surface |p_z - m(p_x, p_y)| in contact <= 1 mm
   swing_force_zero   |f| in swing <= 1e-6 N
@@ -97,7 +95,7 @@ def check_plan(plan: Plan, model: CentroidalModel, surface: Surface | None = Non
     tau = np.cross(plan.base_pos - c, fu) + np.cross(plan.ee_pos - c[:, None], plan.ee_force).sum(1)
     r_ang = np.linalg.norm(lhs - tau, axis=1)[1:-1]
     scale_a = max(np.linalg.norm(tau, axis=1).max(), np.linalg.norm(lhs, axis=1).max(), 1e-2)
-    out.append(Check("dynamics_angular", 100 * r_ang.max() / scale_a, 5.0, "%", r_ang.max() <= 0.05 * scale_a))
+    out.append(Check("dynamics_angular", 100 * r_ang.max() / scale_a, 2.0, "%", r_ang.max() <= 0.02 * scale_a))
 
     move, off, swing_low, mid_low, swing_f = 0.0, 0.0, np.inf, np.inf, 0.0
     for i in range(len(plan.arm_names)):

@@ -73,7 +73,7 @@ def ipopt_options(sc: Scenario, warm: bool) -> dict:
             "ipopt.linear_solver": "mumps", "ipopt.fixed_variable_treatment": "make_parameter",
             "ipopt.print_frequency_iter": 1}
     if warm:
-        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5, "ipopt.max_iter": min(so.max_iter, 150),
                      "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
     return opts
 
@@ -113,7 +113,42 @@ def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
     return names, outs
 
 
-def solve(sc: Scenario, warm: Result | None = None) -> Result:
+def fixed_timing(sc: Scenario) -> Scenario:
+    """The same problem with every switch time held at its initial guess (windows of 0 s)."""
+    return dataclasses.replace(sc, gait=dataclasses.replace(sc.gait, window=0.0),
+                               thrusters=dataclasses.replace(sc.thrusters, window=0.0))
+
+
+def solve(sc: Scenario, warm: Result | None = None, staged: bool = True) -> Result:
+    """Plan `sc`. With free switch times and no warm start the solve is staged: first with the
+    durations fixed at the initial-guess gait (IPOPT converges in ~20 iterations), then with the
+    durations free, warm-started from it (optimizing both at once from the cold guess measured
+    31-366 iterations). If stage 2 fails, stage 1's plan is returned (feasible for the full
+    problem too: its durations lie inside the windows) and the summary says so."""
+    free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
+    if warm is not None or not staged or not free:
+        return _solve_once(sc, warm)
+    r1 = _solve_once(fixed_timing(sc))
+    if not r1.success:
+        return r1
+    r2 = _solve_once(sc, r1)
+    stages = [{"durations": "fixed", "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
+               "cost": r.cost} for r in (r1, r2)]
+    stages[1]["durations"] = "free (warm start)"
+    best = r2 if r2.success else r1
+    best.solve_s = r1.solve_s + r2.solve_s
+    best.iterations = r1.iterations + r2.iterations
+    best.build_s, best.setup_s = r1.build_s + r2.build_s, r1.setup_s + r2.setup_s
+    best.timings = {k: r1.timings.get(k, 0) + r2.timings.get(k, 0) for k in set(r1.timings) | set(r2.timings)}
+    best.plan.summary.update({
+        "solve_time_s": best.solve_s, "iterations": best.iterations, "build_time_s": best.build_s,
+        "setup_time_s": best.setup_s, "durations_optimized": r2.success,
+        "stages": stages})
+    best.plan.summary["scenario"] = sc.name
+    return best
+
+
+def _solve_once(sc: Scenario, warm: Result | None = None) -> Result:
     comp, cached = compile_problem(sc, warm=warm is not None)
     build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
     form = comp.form
