@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from test_planner_common import family_rows, small_scenario
 
-from spacecrawl.planner.constraints import contact_surface, dynamics, kinematic_box, swing_clearance, thrusters
+from spacecrawl.planner.constraints import (contact_surface, dynamics, gait_order, kinematic_box, swing_clearance,
+                                             thrusters)
 from spacecrawl.planner.formulation import build
 
 
@@ -24,7 +25,7 @@ def within(vals, lb, ub, tol=1e-9):
     return np.all(vals >= lb - tol) and np.all(vals <= ub + tol)
 
 
-@pytest.mark.parametrize("fam", [dynamics, kinematic_box, contact_surface, swing_clearance, thrusters])
+@pytest.mark.parametrize("fam", [dynamics, kinematic_box, contact_surface, swing_clearance, thrusters, gait_order])
 def test_family_feasible_at_rest(rest, fam):
     f, x = rest
     vals, lb, ub = family_rows(f.prob, fam.NAME, x)
@@ -109,6 +110,18 @@ def test_solution_satisfies_every_family():
     from test_planner_common import solved
 
     r = solved(True)
-    for fam in (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters):
+    for fam in (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters, gait_order):
         vals, lb, ub = family_rows(r.form.prob, fam.NAME, r.x)
         assert within(vals, lb, ub, tol=1e-6), fam.NAME
+
+
+def test_gait_order_detects_overlapping_swings(rest):
+    """LF swings right after LH in the crawl order: lifting LF off 0.05 s before LH touches down
+    gives a residual of -0.05 s."""
+    f, x0 = rest
+    x = x0.copy()
+    blk = f.prob.blocks["ee.LF.switch"]
+    x[blk.offset] -= 0.05  # LF lift-off
+    vals, lb, ub = family_rows(f.prob, gait_order.NAME, x)
+    assert np.isclose(vals.min(), -0.05)
+    assert np.isclose(np.sort(vals)[1], 0.0)

@@ -7,9 +7,10 @@ Where each constraint is sampled (the one place that says it):
                   continuous, so m a matches the (smooth) forces between the samples too
   kinematic box   every disc.box_dt s (default 0.1 s), shrunk by kinematic_box.MARGIN
   thruster bounds at the nodes (bounds) and every disc.thrust_dt s (default 0.5 s)
-  swing clearance                           disc.swing_samples per swing piece, in phase-local time
-  contact on surface                        once per contact phase (the EE is constant there)
-  start / goal pose, rest at both ends      bounds on the body spline's first and last nodes
+  swing clearance disc.swing_samples per swing piece, in phase-local time
+  on surface      once per contact phase (the EE is constant there)
+  gait order      once per pair of consecutive swings (linear in the switch times)
+  start / goal    pose and rest at both ends: bounds on the body spline's first and last nodes
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import numpy as np
 
 from spacecrawl.errors import ConfigError
 from spacecrawl.planner import constraints as _c  # noqa: F401
-from spacecrawl.planner.constraints import contact_surface, dynamics, kinematic_box, swing_clearance, thrusters
+from spacecrawl.planner.constraints import (contact_surface, dynamics, gait_order, kinematic_box, swing_clearance,
+                                             thrusters)
 from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, force_rate, swing_velocity, thrust
 from spacecrawl.planner.kinematics import rotation_np
 from spacecrawl.planner.nlp import Problem
@@ -38,7 +40,7 @@ from spacecrawl.robot import load_robot
 from spacecrawl.robot.centroidal import CentroidalModel, centroidal_model
 from spacecrawl.surface import Surface
 
-CONSTRAINTS = (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters)
+CONSTRAINTS = (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters, gait_order)
 COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"),
          (swing_velocity, "swing_vel"), (force_rate, "force_rate"))
 
