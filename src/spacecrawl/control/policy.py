@@ -23,7 +23,7 @@ from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size
-from spacecrawl.learn.targets import PlanTargets, TargetSample, euler_to_mat
+from spacecrawl.learn.targets import PlanTargets, TargetSample, euler_to_mat, thrust_feedforward
 from spacecrawl.sim.engine import quat_to_mat
 
 
@@ -92,7 +92,7 @@ class PolicyController:
             return self.plan.sample(np.full(self.n, t))
         # No plan given: hold the current targets over the preview (the paper's one-target feed).
         return TargetSample(targets.base_pos, euler_to_mat(targets.base_euler), targets.base_vel, targets.ee_pos,
-                            np.asarray(targets.contact, bool))
+                            np.asarray(targets.contact, bool), thrust_body=targets.thrust_body)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         m = self.meta
@@ -108,7 +108,9 @@ class PolicyController:
         s = ObsState(state.base_pos, quat_to_mat(state.base_quat), state.base_lin_vel, state.base_ang_vel,
                      state.joint_pos, state.joint_vel, state.ee_pos, quat_to_mat(state.ee_quat)[..., :, 2],
                      state.docked)
-        obs = build_obs(s, target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface)
+        ff = (thrust_feedforward(target, self.sim_desc.total_mass) if m.get("thrust_feedforward", False)
+              else np.zeros((self.n, 3)))
+        obs = build_obs(s, target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, ff)
         with torch.inference_mode():
             a = self.net(torch.from_numpy(obs)).numpy().astype(float)
         a = np.clip(a, -m["action_clip"], m["action_clip"])
@@ -118,4 +120,4 @@ class PolicyController:
         q_cmd = np.clip(self.q_ref + m["joint_action_scale"] * a[:, : self.n_dof], lo, hi)
         dock = self.dock_gate(np.full(self.n, state.t + self.dt), target.contact, state.ee_pos, target.ee_pos,
                               state.docked)
-        return Command(joint_targets=q_cmd, thrust=m["thrust_action_scale"] * a[:, self.n_dof:], dock=dock)
+        return Command(joint_targets=q_cmd, thrust=ff + m["thrust_action_scale"] * a[:, self.n_dof:], dock=dock)

@@ -1,0 +1,9 @@
+"""Learning the tracking controller (paper §4, §5.1.2, Appendix A.2-A.4) with PPO (rsl_rl 5.5.1).
+
+Read in this order: config.py (TrainConfig, TOML in configs/training/), targets.py (what is
+tracked: synthetic crawl motions with the gait, or a plan), kinematics.py (IK reference of the
+residual action), observations.py (one observation builder for training and deployment),
+rewards.py (named terms), dock_gate.py, curriculum.py, env.py (the VecEnv), rsl_adapter.py (the
+only place rsl_rl's config schema appears), train.py (the loop), commands.py (`spacecrawl train`).
+The deployed controller is control/policy.py.
+"""

@@ -56,6 +56,7 @@ class EnvConfig:
     thrust_action_scale: float = 20.0  # N per unit action
     residual: bool = True  # joint targets = IK reference + scaled action (False: nominal + action)
     preview_s: tuple[float, ...] = (0.2, 0.5)
+    thrust_feedforward: bool = True  # residual thrust around the plan's (or m a_target)
     reference_lead_s: float = 0.0  # IK reference for the targets this far ahead (PD lag compensation)
     ik_iters: int = 3
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)
@@ -73,6 +74,7 @@ class PolicyConfig:
     activation: str = "elu"
     init_std: float = 1.0
     obs_normalization: bool = True
+    output_gain: float = 0.01  # actor output layer scaled so the untrained policy is the reference
 
 
 @dataclass(frozen=True)

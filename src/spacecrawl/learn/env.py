@@ -11,7 +11,8 @@ Contract (rsl_rl 5.5.1 `VecEnv`):
 - Environments that end are reset inside `step`; the returned observation is the new episode's.
 
 Action (27): joint position targets = IK reference + joint_action_scale * a[:24] (clipped to
-the joint ranges), thrust = thrust_action_scale * a[24:27] N per body axis. The IK reference puts
+the joint ranges), thrust = feed-forward + thrust_action_scale * a[24:27] N per body axis, the
+feed-forward being the plan's thrust or, for synthetic targets, mass x target acceleration. The IK reference puts
 every EE on its target for the body at its target pose, so a zero action already crawls; the
 policy learns the corrections (momentum coupling, docking, mismatch). Docks follow the targets'
 gait every step through the same arrival gate deployment uses (learn/dock_gate.py): release at a
@@ -31,7 +32,7 @@ from spacecrawl.learn.curriculum import BodyRangeCurriculum
 from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, rotvec, surface_normal
-from spacecrawl.learn.targets import CrawlTargets, TargetSample
+from spacecrawl.learn.targets import CrawlTargets, TargetSample, thrust_feedforward
 from spacecrawl.robot import RobotDescription, load_robot
 from spacecrawl.sim.engine import BatchSim, quat_to_mat
 from spacecrawl.surface import Surface
@@ -191,7 +192,9 @@ class SpaceCrawlEnv:
     def _observe(self) -> TensorDict:
         target, previews = self._targets_ahead()
         self._target_next = target
-        args = (target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface)
+        self._thrust_ff = (thrust_feedforward(target, self.desc.total_mass) if self.cfg.thrust_feedforward
+                           else np.zeros((self.n, 3)))
+        args = (target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, self._thrust_ff)
         actor = build_obs(self._measure(True), *args)
         clean = build_obs(self._measure(False), *args)
         priv = np.concatenate([self.mass_scale[:, None], self.sim.dock_force_norm() / 100.0], -1).astype(np.float32)
@@ -215,7 +218,7 @@ class SpaceCrawlEnv:
         lo, hi = self.kin.lower, self.kin.upper
         self.joint_target = np.clip(self.q_ref + cfg.joint_action_scale * a[:, : self.n_dof],
                                     np.tile(lo, self.zeta), np.tile(hi, self.zeta))
-        thrust = cfg.thrust_action_scale * a[:, self.n_dof:]
+        thrust = self._thrust_ff + cfg.thrust_action_scale * a[:, self.n_dof:]
         dock = self.dock_gate(self.t + self.dt, target.contact, sim.ee_pos, target.ee_pos, sim.docked)
         ev = sim.step(self.joint_target, thrust, dock)
         self.t += self.dt

@@ -18,6 +18,7 @@ which makes the policy invariant to where on the hull it stands and which way it
 | added: preview (per offset)   | body and EE position errors to the targets delta s ahead;      | 19 each |
 |                               | contact flags then                                             |      |
 | added: target body velocity   | planned base velocity                                          | 3    |
+| added: thrust feed-forward    | the thrust the residual thrust action is added to (body frame) | 3    |
 
 "Desired" means the target for the state this action produces (time t + dt), which removes the
 one-step lag the paper notes from feeding the current target.
@@ -68,11 +69,11 @@ def surface_normal(surface: Surface, x: np.ndarray, y: np.ndarray) -> np.ndarray
 
 
 def obs_size(zeta: int, n_dof: int, n_preview: int) -> int:
-    return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3
+    return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3 + 3
 
 
 def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q_ref: np.ndarray,
-              q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface) -> np.ndarray:
+              q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface, thrust_ff: np.ndarray) -> np.ndarray:
     """(N, obs_size) float32 observation (see the module table)."""
     RT = s.base_rot.swapaxes(-1, -2)
     to_b = lambda v: np.einsum("nij,n...j->n...i", RT, v)  # noqa: E731  world vector(s) -> body frame
@@ -93,6 +94,7 @@ def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q
     for p in previews:
         parts += [to_b(p.base_pos - s.base_pos), to_b(p.ee_pos - s.ee_pos).reshape(n, -1), p.contact.astype(float)]
     parts.append(to_b(target.base_vel))
+    parts.append(thrust_ff)
     return np.concatenate(parts, -1).astype(np.float32)
 
 

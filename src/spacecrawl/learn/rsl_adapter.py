@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 
 import rsl_rl
+import torch
 from rsl_rl.algorithms import PPO
 
 from spacecrawl.errors import SpacecrawlError
@@ -49,7 +50,14 @@ def rsl_config(cfg: TrainConfig) -> dict:
 
 def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
     check_version()
-    return PPO.construct_algorithm(env.get_observations(), env, rsl_config(cfg), device)
+    alg = PPO.construct_algorithm(env.get_observations(), env, rsl_config(cfg), device)
+    # Small actor outputs at the start: with residual actions the untrained policy then acts as the
+    # IK reference plus exploration noise, instead of a random offset PPO must first unlearn.
+    head = [m for m in alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        head.weight.mul_(cfg.policy.output_gain)
+        head.bias.zero_()
+    return alg
 
 
 __all__ = ["build_ppo", "rsl_config", "check_version", "rsl_rl"]

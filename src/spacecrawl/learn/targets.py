@@ -32,6 +32,19 @@ class TargetSample:
     base_vel: np.ndarray  # (N, 3)
     ee_pos: np.ndarray  # (N, zeta, 3)
     contact: np.ndarray  # (N, zeta) bool: dock here (the gait)
+    base_acc: np.ndarray | None = None  # (N, 3) O frame
+    thrust_body: np.ndarray | None = None  # (N, 3) N, a plan's net thrust in the body frame
+
+
+def thrust_feedforward(target: TargetSample, mass: float) -> np.ndarray:
+    """(N, 3) body-frame thrust the residual thrust action is added to: the plan's own thrust when
+    it has one, else the force that gives the target body acceleration (m a, in the target body
+    frame); zero without either."""
+    if target.thrust_body is not None:
+        return np.asarray(target.thrust_body, float)
+    if target.base_acc is None:
+        return np.zeros_like(target.base_pos)
+    return mass * np.einsum("nji,nj->ni", target.base_rot, target.base_acc)
 
 
 def euler_to_mat(e: np.ndarray) -> np.ndarray:
@@ -44,10 +57,12 @@ def euler_to_mat(e: np.ndarray) -> np.ndarray:
         np.stack([-sp, cp * sr, cp * cr], -1)], -2)
 
 
-def _minjerk(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-jerk blend 0 -> 1 on s in [0, 1] (clipped) and its derivative d/ds."""
+def _minjerk(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum-jerk blend 0 -> 1 on s in [0, 1] (clipped) and its first and second d/ds."""
+    inside = (s > 0) & (s < 1)
     s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
+    return (s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2,
+            np.where(inside, 60 * s - 180 * s * s + 120 * s ** 3, 0.0))
 
 
 @dataclass(frozen=True)
@@ -62,7 +77,7 @@ class CrawlParams:
     max_body_range: float = 1.0  # m: the curriculum's ceiling
     approach_share: float = 0.0  # episodes that start above the surface, docks open (case 2)
     approach_height: float = 0.5
-    approach_s: float = 4.0
+    approach_s: float = 7.0  # 0.5 m descent within the 20 N -z thruster (m a_peak = 250 * 5.77 * 0.5 / 7^2 = 15 N)
 
 
 class CrawlTargets:
@@ -125,23 +140,25 @@ class CrawlTargets:
         fh[..., 2] = self.surface.height(fh[..., 0], fh[..., 1])
         self.footholds[ids] = fh
 
-    def _body(self, ids: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Body position (n,3), yaw (n,), velocity (n,3) of envs ids at times t (n,)."""
+    def _body(self, ids: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Body position (n,3), yaw (n,), velocity and acceleration (n,3) of envs ids at times t (n,)."""
         p = self.p
         t_app = np.where(self.approach[ids], p.approach_s, 1.0)
-        sa, dsa = _minjerk(t / t_app)
+        sa, dsa, ddsa = _minjerk(t / t_app)
         descent = np.where(self.approach[ids], p.approach_height, 0.0)
         dur = np.maximum(p.episode_s - self.t_crawl[ids] - 1.0, 1.0)
-        s, ds = _minjerk((t - self.t_crawl[ids]) / dur)
+        s, ds, dds = _minjerk((t - self.t_crawl[ids]) / dur)
         pos = self.p0[ids] + s[:, None] * self.disp[ids]
         pos[:, 2] += descent * (1.0 - sa)
         vel = (ds / dur)[:, None] * self.disp[ids]
         vel[:, 2] -= descent * dsa / t_app
-        return pos, self.yaw0[ids] + s * self.dyaw[ids], vel
+        acc = (dds / dur ** 2)[:, None] * self.disp[ids]
+        acc[:, 2] -= descent * ddsa / t_app ** 2
+        return pos, self.yaw0[ids] + s * self.dyaw[ids], vel, acc
 
     def _nominal_world(self, ids: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Nominal EE positions (n, zeta, 3) under the body target at times t, on the surface."""
-        pos, yaw, _ = self._body(ids, t)
+        pos, yaw, _, _ = self._body(ids, t)
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         x = pos[:, None, 0] + c * self.nominal_ee[:, 0] - s * self.nominal_ee[:, 1]
         y = pos[:, None, 1] + s * self.nominal_ee[:, 0] + c * self.nominal_ee[:, 1]
@@ -151,7 +168,7 @@ class CrawlTargets:
         """Targets at times t (n,) for envs ids (all if None)."""
         ids = np.arange(self.n) if ids is None else ids
         p = self.p
-        pos, yaw, vel = self._body(ids, t)
+        pos, yaw, vel, acc = self._body(ids, t)
         rot = euler_to_mat(np.stack([np.zeros_like(yaw), np.zeros_like(yaw), yaw], -1))
         tc = (t - self.t_crawl[ids])[:, None]  # (n, 1)
         # Per arm: how many swings have ended, and whether one is under way.
@@ -165,7 +182,7 @@ class CrawlTargets:
         idx = np.minimum(started, self.n_steps)  # footholds reached after `started` swings
         start_fh = np.take_along_axis(fh, np.maximum(idx - 1, 0)[..., None, None], 2)[:, :, 0]
         end_fh = np.take_along_axis(fh, idx[..., None, None], 2)[:, :, 0]
-        s, _ = _minjerk(phase)
+        s, _, _ = _minjerk(phase)
         ee = np.where(swinging[..., None], start_fh + s[..., None] * (end_fh - start_fh), end_fh)
         ee[..., 2] += np.where(swinging, 4 * p.swing_height * phase * (1 - phase), 0.0)
         contact = ~swinging
@@ -178,7 +195,7 @@ class CrawlTargets:
                             pos[:, None, 2] + self.nominal_ee[:, 2]], -1)
             ee = np.where(flying[:, None, None], nom, ee)
             contact = contact & ~flying[:, None]
-        return TargetSample(pos, rot, vel, ee, contact)
+        return TargetSample(pos, rot, vel, ee, contact, base_acc=acc)
 
 
 class PlanTargets:
@@ -186,21 +203,28 @@ class PlanTargets:
     interpolated linearly at any time; held at the last sample after the end."""
 
     def __init__(self, t: np.ndarray, base_pos: np.ndarray, base_euler: np.ndarray, base_vel: np.ndarray,
-                 ee_pos: np.ndarray, contact: np.ndarray):
+                 ee_pos: np.ndarray, contact: np.ndarray, base_acc: np.ndarray | None = None,
+                 thrust_body: np.ndarray | None = None):
         self.t, self.base_pos, self.base_euler = np.asarray(t, float), np.asarray(base_pos), np.asarray(base_euler)
         self.base_vel, self.ee_pos, self.contact = np.asarray(base_vel), np.asarray(ee_pos), np.asarray(contact, bool)
+        self.base_acc = None if base_acc is None else np.asarray(base_acc, float)
+        self.thrust_body = None if thrust_body is None else np.asarray(thrust_body, float)
 
     @classmethod
     def from_plan(cls, plan) -> "PlanTargets":
         """From a loaded plan: an object with these attributes or a mapping with these keys."""
-        get = (lambda k: plan[k]) if hasattr(plan, "__getitem__") and not hasattr(plan, "t") else \
-            (lambda k: getattr(plan, k))
-        return cls(get("t"), get("base_pos"), get("base_euler"), get("base_vel"), get("ee_pos"), get("contact"))
+        if hasattr(plan, "__getitem__") and not hasattr(plan, "t"):
+            get = lambda k: plan[k] if k in plan else None  # noqa: E731
+        else:
+            get = lambda k: getattr(plan, k, None)  # noqa: E731
+        return cls(get("t"), get("base_pos"), get("base_euler"), get("base_vel"), get("ee_pos"), get("contact"),
+                   get("base_acc"), get("thrust_body"))
 
     def sample(self, t: np.ndarray, ids: np.ndarray | None = None) -> TargetSample:
         t = np.clip(np.asarray(t, float), self.t[0], self.t[-1])
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
         w = ((t - self.t[i]) / (self.t[i + 1] - self.t[i]))[:, None]
         lerp = lambda a: a[i] + (w.reshape((-1,) + (1,) * (a.ndim - 1))) * (a[i + 1] - a[i])  # noqa: E731
+        opt = lambda a: None if a is None else lerp(a)  # noqa: E731
         return TargetSample(lerp(self.base_pos), euler_to_mat(lerp(self.base_euler)), lerp(self.base_vel),
-                            lerp(self.ee_pos), self.contact[i])
+                            lerp(self.ee_pos), self.contact[i], opt(self.base_acc), opt(self.thrust_body))
