@@ -8,7 +8,7 @@ whole-body problem is posed per arm in the *planned* body frame:
   relative pose. Position-servoing the joints there makes the closed chains push the body onto
   its planned pose (the joint servos' stiffness kp=100, damping kd=10 are what moves the body).
   A newly docked arm's body reference moves from the measured to the planned body over
-  `dock_blend` s, so that it takes over the body's tracking error gradually;
+  `dock_blend` (1) s, so that it takes over the body's tracking error gradually;
 - a free (swing) arm must put its EE at the planned world position with the docking face pointing
   into the surface (the nominal-stance face orientation, tilted onto the surface normal under the
   target). It is posed relative to the *measured* body pose, so a body tracking error does not
@@ -45,8 +45,9 @@ class DiffIKGains:
     thrust_kd: float = 300.0
     # s over which a newly docked arm's body reference moves from the measured body to the planned one:
     # at touchdown the body lags the plan by centimetres, and imposing that at once through a nearly
-    # stretched arm jerks the joints and spikes the dock force (case1-x, diffik: peak 249 N without, 118 N with)
-    dock_blend: float = 0.5
+    # stretched arm jerks the joints and spikes the dock force (first case1-x plan, diffik: peak 249 N
+    # without, 118 N with 0.5 s; the final case1-xy plan broke a dock with 0.5 s, none with 1 s)
+    dock_blend: float = 1.0
     hover: float = 0.003  # m, least height of a free EE's goal above the surface (see ee_goals)
     # engage docks once the EE reached its planned touchdown point (control/docking.py); None: dock
     # on the plan's contact flags alone (capture wherever the EE is within the capture distance)
