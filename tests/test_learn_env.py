@@ -128,3 +128,29 @@ def test_plan_targets_interpolate():
     s = PlanTargets.from_plan(plan).sample(np.array([0.25, 2.0]))
     np.testing.assert_allclose(s.base_pos[:, 0], [0.25, 1.0])
     np.testing.assert_allclose(s.base_rot[0], np.eye(3))
+
+
+def test_target_velocity_and_acceleration_match_positions(env: SpaceCrawlEnv):
+    """The feed-forward thrust rests on the targets' acceleration: check it (and the velocity)
+    against finite differences of the target positions, for crawl and approach motions."""
+    ids = np.arange(env.n)
+    appr = np.arange(env.n) % 2 == 0
+    env.targets.reset(ids, env.sim.base_pos, np.zeros(env.n), env.sim.ee_pos, 0.5, approach=appr)
+    h = 1e-3
+    for t in (1.0, 3.3, 9.0):
+        s = [env.targets.sample(np.full(env.n, t + k * h)) for k in (-1, 0, 1)]
+        vel = (s[2].base_pos - s[0].base_pos) / (2 * h)
+        acc = (s[2].base_pos - 2 * s[1].base_pos + s[0].base_pos) / h ** 2
+        np.testing.assert_allclose(s[1].base_vel, vel, atol=1e-5)
+        np.testing.assert_allclose(s[1].base_acc, acc, atol=1e-3)
+
+
+def test_untrained_policy_starts_at_the_reference():
+    from spacecrawl.learn.rsl_adapter import build_ppo
+    cfg = load_train_config("cpu")
+    cfg = replace(cfg, envs=4, n_threads=1)
+    e = SpaceCrawlEnv(cfg.env, 4, n_threads=1, seed=0)
+    alg = build_ppo(e, cfg)
+    with torch.inference_mode():
+        mean = alg.actor(e.get_observations())  # deterministic output
+    assert mean.abs().max() < 0.05  # residual actions: ~0 is the IK reference and the feed-forward thrust
