@@ -53,3 +53,17 @@ def test_bad_polys_flag(tmp_path, capsys):
 def test_missing_plan(tmp_path, capsys):
     assert main(["check", str(tmp_path / "nothing")]) == 1
     assert "no plan" in capsys.readouterr().err
+
+
+def test_ipopt_failure_is_one_line(tmp_path, capsys):
+    """An IPOPT failure names its status and the worst violated constraint, exit 1, no traceback."""
+    text = (CASE.replace("duration = 20.0", "duration = 8.0").replace("base_pos = [1.2, 0.0, 0.65]", "base_pos = [0.15, 0.0, 0.65]")
+            .replace("contacts = 4 ", "contacts = 2 ").replace("lead_in = 1.5", "lead_in = 1.0")
+            .replace("lead_out = 1.5", "lead_out = 1.0").replace("segments = 6", "segments = 2")
+            .replace("max_iter = 500", "max_iter = 2"))
+    rc = main(["plan", _write(tmp_path, text), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1
+    assert len(err.splitlines()) == 1, err
+    assert "Maximum_Iterations_Exceeded" in err and "worst violated constraint" in err
+    assert (tmp_path / "out" / "plan.json").is_file()

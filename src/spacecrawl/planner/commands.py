@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
 
 
 def register(sub) -> None:
+    # IPOPT's linear algebra on one thread, as the benchmark measures it: a multithreaded run of
+    # case2-approach ended in another local optimum (cost 2.23 vs 1.61 single-threaded), so one
+    # thread also keeps CLI plans equal to benchmarked ones. Set before CasADi is first loaded.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     p = sub.add_parser("plan", help="plan a scenario by trajectory optimization (paper §3)",
                        description="Solve SCENARIO (a built-in name: case1-x, case1-xy, case2-approach; or a "
                                    ".toml path) with IPOPT, showing its progress, and write DIR/plan.npz, "
