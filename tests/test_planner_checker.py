@@ -40,7 +40,7 @@ def _first_contact_run(p, arm=0):
     return i0, i1
 
 
-@pytest.mark.parametrize("what", ["slip", "dynamics", "swing_force", "thruster", "lift", "box"])
+@pytest.mark.parametrize("what", ["slip", "dynamics", "swing_force", "thruster", "lift", "box", "dig"])
 def test_corruption_is_caught(plan, what):
     p = plan.copy()
     if what == "slip":  # EE slides 5 mm while docked
@@ -61,6 +61,10 @@ def test_corruption_is_caught(plan, what):
         i0, i1 = _first_contact_run(p, 2)
         p.ee_pos[i0:i1, 2, 2] += 0.005
         name = "contact_on_surface"
+    elif what == "dig":  # a swinging EE 1 cm into the surface
+        sw = ~p.contact[:, 0]
+        p.ee_pos[sw, 0, 2] = -0.01
+        name = "swing_above_surface"
     else:
         p.ee_pos[:, 3, 0] += 0.3
         name = "kinematic_box"

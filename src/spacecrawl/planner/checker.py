@@ -7,7 +7,8 @@ Checks and limits (issue 3):
   contact_fixed      EE displacement within each contact phase <= 1 mm
   contact_on_surface |p_z - m(p_x, p_y)| in contact <= 1 mm
   swing_force_zero   |f| in swing <= 1e-6 N
-  swing_clearance    height >= -1 mm in swing and >= delta - 2 mm in mid-swing
+  swing_above_surface  EE height above the surface >= -1 mm throughout each swing
+  swing_mid_clearance  height - delta >= -2 mm in mid-swing (the middle half of each swing)
   kinematic_box      |R^T (p - d) - p_n| <= xi + 1 mm
   thrusters          every thruster in [0, max] (1 % slack), thrust_body = pairs' differences
   final_pose         |d_b(T) - goal| <= 1 cm (when the plan records its goal)
@@ -118,8 +119,8 @@ def check_plan(plan: Plan, model: CentroidalModel, surface: Surface | None = Non
     out.append(Check("swing_force_zero", swing_f, 1e-6, "N", swing_f <= 1e-6))
     swing_low = 0.0 if swing_low == np.inf else swing_low
     mid_low = 0.0 if mid_low == np.inf else mid_low
-    worst = min(swing_low + 1e-3, mid_low + 2e-3)
-    out.append(Check("swing_clearance", 1e3 * min(swing_low, mid_low), -1.0, "mm", worst >= 0.0))
+    out.append(Check("swing_above_surface", 1e3 * swing_low, -1.0, "mm", swing_low >= -1e-3))
+    out.append(Check("swing_mid_clearance", 1e3 * mid_low, -2.0, "mm", mid_low >= -2e-3))
 
     rel = np.einsum("kji,kaj->kai", R, plan.ee_pos - plan.base_pos[:, None]) - model.nominal_ee[None]
     excess = (np.abs(rel) - model.box_half_size[None]).max()
