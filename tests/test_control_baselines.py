@@ -44,14 +44,14 @@ def test_ik_recovers_a_reachable_pose(desc, kin):
 
 
 def test_ik_posture_keeps_the_nominal_branch_at_full_stretch(desc, kin):
-    # a goal just beyond the front arm's reach: the solution must stay elbow-down (elbow >= 0)
+    # a goal beyond the front arm's reach: the elbow must stay bent the nominal way, not flip through
     q_nom = np.tile(np.asarray(desc.nominal_joints), desc.n_arms)
     pos, rot = kin.fk(q_nom)
-    pos[0, 0] += 0.25
+    pos[0, 0] += 0.45
     q = q_nom.copy()
     for _ in range(100):
         q, _ = kin.solve(q, pos, rot, iterations=3)
-    assert q[2] > -0.05
+    assert np.sign(q[2]) == np.sign(q_nom[2]) and abs(q[2]) > 0.05
 
 
 def _hold_plan(desc, T=2.0):

@@ -75,3 +75,30 @@ def test_robot_show_png_writes_a_picture_or_explains(tmp_path, capsys):
         assert png.stat().st_size > 10_000
     else:  # no GL on this machine: a clear one-line message, no traceback
         assert "renderer" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["reference", "three_arm"])
+def test_every_corner_of_the_kinematic_box_is_reachable_face_down(name):
+    """The planner may put an EE anywhere in its box: the arm must reach it with the docking face
+    in its nominal (down) orientation, or plans ask for contacts the robot cannot make."""
+    import itertools
+
+    import numpy as np
+
+    from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
+    from spacecrawl.robot.model_builder import build_model
+
+    desc = load_robot(name)
+    kin = ArmKinematics(build_model(desc), desc)
+    q0 = kin.q_nominal.copy()
+    p0, R0 = kin.fk(q0)
+    box = np.array([m.box_half_size for m in desc.mounts])
+    exact = IKWeights(posture=0.0, damping=0.01, max_step=0.1)
+    worst = 0.0
+    for signs in itertools.product([-1, 0, 1], repeat=3):
+        target = p0 + np.array(signs) * box
+        q, _ = kin.solve(q0, target, R0, iterations=300, weights=exact, tol=1e-8)
+        p, R = kin.fk(q)
+        worst = max(worst, np.linalg.norm(p - target, axis=1).max())
+        assert np.abs(R[:, :, 2] - R0[:, :, 2]).max() < 1e-2  # face still down
+    assert worst < 2e-3

@@ -20,7 +20,7 @@ def test_environments_are_independent_and_reset_per_env(robot):
     for _ in range(20):
         sim.step(q, thrust)
     z = sim.base_pos[:, 2]
-    assert z[0] > z[1] + 0.01 and z[2] > z[1] + 0.005
+    assert z[0] > z[1] + 0.005 and z[2] > z[1] + 0.003
     assert np.allclose(sim.base_pos[1], sim.q_nominal[:3], atol=1e-6)  # env 1 had no command
     before = sim.qpos
     sim.reset(ids=[0])

@@ -33,7 +33,9 @@ class ArmKinematics:
     def __init__(self, desc: RobotDescription):
         self.zeta, self.nj = desc.n_arms, desc.n_joints
         self.mount_pos = np.array([m.position for m in desc.mounts])  # (zeta, 3)
+        # same mount orientation as the model builder: yaw about body z, then roll about the arm's x
         self.mount_rot = np.stack([_rot(np.array([0.0, 0.0, 1.0]), np.array(math.radians(m.yaw_deg)))
+                                   @ _rot(np.array([1.0, 0.0, 0.0]), np.array(math.radians(m.roll_deg)))
                                    for m in desc.mounts])  # (zeta, 3, 3)
         # Per link: offset from the previous link's origin (previous frame), hinge axis or None.
         self.links = []

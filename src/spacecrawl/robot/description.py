@@ -36,6 +36,7 @@ class Mount:
     position: tuple[float, float, float]  # arm base in the body frame
     yaw_deg: float  # rotation of the arm base about body z
     box_half_size: tuple[float, float, float]  # planner's kinematic box xi_i
+    roll_deg: float = 0.0  # then about the arm's own x (its reach): 180 hangs the arm base downward
 
 
 @dataclass(frozen=True)
@@ -160,7 +161,7 @@ def parse_robot(data: dict, source: str = "<robot>") -> RobotDescription:
     mounts = []
     for ms in top.sections("mounts"):
         mounts.append(Mount(ms.string("name"), ms.vector("position", 3), ms.number("yaw_deg"),
-                            ms.vector("box_half_size", 3, positive=True)))
+                            ms.vector("box_half_size", 3, positive=True), ms.number("roll_deg", 0.0)))
         ms.done()
     names = [m.name for m in mounts]
     if len(set(names)) != len(names):

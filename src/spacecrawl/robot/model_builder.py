@@ -6,7 +6,7 @@ Naming (used by the simulator, controllers and tests):
   mocap body '<ARM>_dock' and weld equality '<ARM>_dock' (inactive until docked),
   actuators '<ARM>_<joint>' (PD position servos) then 'thrust+x' ... 'thrust-z'.
 Sensors, in this order: per arm 'ee_pos_<ARM>' (3), 'ee_quat_<ARM>' (4), 'dock_force_<ARM>' (3);
-  'com' (3), 'com_vel' (3) of the whole robot; 'body_contact' (1: number of contacts of the body box); per arm 'pad_contact_<ARM>' (1);
+  'com' (3), 'com_vel' (3) of the whole robot; per body geom (box, arm bases) 'surface_contact_<geom>' (1: contacts with the surface); per arm 'pad_contact_<ARM>' (1);
   per arm and link 'link_contact_<ARM>_<link>' (1).
 """
 
@@ -38,6 +38,16 @@ def _quat_z_to(d: np.ndarray) -> list[float]:
     axis /= np.linalg.norm(axis)
     half = 0.5 * math.acos(c)
     return [math.cos(half), *(math.sin(half) * axis)]
+
+
+def mount_quat(mount) -> np.ndarray:
+    """Arm base orientation in the body frame: yaw about body z, then roll about the arm's x."""
+    yaw, roll = math.radians(mount.yaw_deg), math.radians(mount.roll_deg)
+    qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    qx = np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0])
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, qz, qx)
+    return out
 
 
 def _box_inertia(m: float, half: tuple[float, float, float]) -> list[float]:
@@ -83,9 +93,8 @@ def build_spec(desc: RobotDescription, surface: Surface | None = None) -> mujoco
 
 def _add_arm(spec: mujoco.MjSpec, body, desc: RobotDescription, mount) -> None:
     arm = mount.name
-    yaw = math.radians(mount.yaw_deg)
     parent = body.add_body(name=f"{arm}_{desc.links[0].name}", pos=list(mount.position),
-                           quat=[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+                           quat=mount_quat(mount).tolist())
     first = True
     offset = np.zeros(3)
     for link in desc.links:
@@ -112,6 +121,12 @@ def _add_arm(spec: mujoco.MjSpec, body, desc: RobotDescription, mount) -> None:
                         fromto=[0, 0, 0, *end], rgba=ROBOT_GROUP_RGBA, mass=0.0,
                         group=ROBOT_GEOM_GROUP)
         offset = end
+    # Links two apart sit side by side at a joint in a real arm (the UR5's lateral offsets); this
+    # capsule model has no offsets, so those pairs would touch at bent joints. MuJoCo already
+    # excludes parent-child pairs; exclude grandparent-grandchild ones too.
+    names = [f"{arm}_{link.name}" for link in desc.links] + [f"{arm}_pad"]
+    for a, b in zip(names, names[2:]):
+        spec.add_exclude(bodyname1=a, bodyname2=b)
     tool = np.array(desc.links[-1].direction)
     pad = parent.add_body(name=f"{arm}_pad", pos=offset.tolist(), quat=_quat_z_to(tool))
     if desc.pad_mass > 0:
@@ -149,8 +164,10 @@ def _add_sensors(spec: mujoco.MjSpec, desc: RobotDescription) -> None:
     spec.add_sensor(name="com", type=S.mjSENS_SUBTREECOM, objtype=mujoco.mjtObj.mjOBJ_BODY, objname="body")
     spec.add_sensor(name="com_vel", type=S.mjSENS_SUBTREELINVEL, objtype=mujoco.mjtObj.mjOBJ_BODY, objname="body")
     # contact sensors: intprm = [data spec (1 = found: number of contacts), reduce (0), one slot]
-    spec.add_sensor(name="body_contact", type=S.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
-                    objname="body", intprm=[1, 0, 1])
+    # the body (box and the arm bases fixed to it) against the surface: the collision event
+    for geom in ["body"] + [f"{a}_{link.name}" for a in desc.arm_names for link in desc.links if link.joint is None]:
+        spec.add_sensor(name=f"surface_contact_{geom}", type=S.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                        objname=geom, reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="surface", intprm=[1, 0, 1])
     for arm in desc.arm_names:
         spec.add_sensor(name=f"pad_contact_{arm}", type=S.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
                         objname=f"{arm}_pad", intprm=[1, 0, 1])

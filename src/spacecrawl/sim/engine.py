@@ -26,7 +26,7 @@ from spacecrawl.surface import FlatSurface, Surface
 class StepEvents:
     """What happened during the last step, per environment."""
 
-    body_collision: np.ndarray  # (N,) bool: the body (box or an arm base fixed to it) touched anything
+    body_collision: np.ndarray  # (N,) bool: the body (box or an arm base fixed to it) touched the surface
     link_contacts: np.ndarray  # (N,) int: moving arm links (not EE pads, not arm bases) touching anything
     dock_engaged: np.ndarray  # (N, zeta) bool: a dock engaged this step
     dock_broken: np.ndarray  # (N, zeta) bool: a dock broke away this step (force over the limit)
@@ -76,14 +76,13 @@ class BatchSim:
                              for a in desc.arm_names])
 
         self._s_ee_pos, self._s_ee_quat, self._s_dock_f = gather("ee_pos"), gather("ee_quat"), gather("dock_force")
-        self._s_body_c = sens("body_contact")
         self._s_com, self._s_com_vel = sens("com"), sens("com_vel")
         self._s_pad_c = gather("pad_contact")[:, 0]
-        # links fixed to the body (arm bases) count as the body; the moving ones as arm links
+        # the body box and the arm bases fixed to it, against the surface
         fixed = [link for link in desc.links if link.joint is None]
         moving = [link for link in desc.links if link.joint is not None]
-        self._s_body_fixed_c = np.array([sens(f"link_contact_{a}_{link.name}").start
-                                         for a in desc.arm_names for link in fixed], int)
+        self._s_body_c = np.array([sens(f"surface_contact_{g}").start for g in
+                                   ["body"] + [f"{a}_{link.name}" for a in desc.arm_names for link in fixed]])
         self._s_link_c = np.array([sens(f"link_contact_{a}_{link.name}").start
                                    for a in desc.arm_names for link in moving])
 
@@ -150,7 +149,7 @@ class BatchSim:
         self._eq_active[:, self.eq_ids] = self.docks.docked
         s = self._sens
         self._events = StepEvents(
-            body_collision=(s[:, self._s_body_c.start] > 0) | (s[:, self._s_body_fixed_c] > 0).any(axis=1),
+            body_collision=(s[:, self._s_body_c] > 0).any(axis=1),
             link_contacts=(s[:, self._s_link_c] > 0).sum(axis=1),
             dock_engaged=engaged, dock_broken=broken, dock_released=released)
         return self._events
