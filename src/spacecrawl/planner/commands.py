@@ -11,9 +11,8 @@ from spacecrawl.errors import SpacecrawlError
 
 
 def register(sub) -> None:
-    # IPOPT's linear algebra on one thread, as the benchmark measures it: a multithreaded run of
-    # case2-approach ended in another local optimum (cost 2.23 vs 1.61 single-threaded), so one
-    # thread also keeps CLI plans equal to benchmarked ones. Set before CasADi is first loaded.
+    # IPOPT's linear algebra on one thread, as the benchmark measures it (the planner is
+    # latency-bound on a shared 2-core machine). Set before CasADi is first loaded.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     p = sub.add_parser("plan", help="plan a scenario by trajectory optimization (paper §3)",
