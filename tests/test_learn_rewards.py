@@ -74,3 +74,16 @@ def test_zero_weight_terms_are_skipped_and_every_term_is_named():
     _, t = R.compute(inputs(), dict(PAPER_REWARD_WEIGHTS), DT)
     assert "dock_break" not in t  # weight 0 in the paper's table
     assert set(R.TERMS) == set(PAPER_REWARD_WEIGHTS)
+
+
+def test_curriculum_grows_the_body_range_only_on_small_errors():
+    from spacecrawl.learn.config import CurriculumConfig
+    from spacecrawl.learn.curriculum import BodyRangeCurriculum
+
+    c = BodyRangeCurriculum(CurriculumConfig(start=0.0, step=0.1, error_threshold=0.05, min_episodes=4), 0.25)
+    assert not c.observe(np.full(3, 0.01))  # too few episodes to judge
+    assert c.observe(np.full(1, 0.01)) and c.body_range == pytest.approx(0.1)
+    assert not c.observe(np.full(4, 0.08)) and c.body_range == pytest.approx(0.1)
+    c.observe(np.full(4, 0.0))
+    c.observe(np.full(4, 0.0))
+    assert c.body_range == pytest.approx(0.25)  # capped at the generator's ceiling

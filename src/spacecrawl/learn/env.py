@@ -82,6 +82,7 @@ class SpaceCrawlEnv:
         self.ep_body_err = np.zeros(N)
         self.ep_ee_err = np.zeros(N)
         self.ep_return = np.zeros(N)
+        self.ep_range = np.zeros(N)  # the curriculum's body range each episode started with
         self.ep_steps = np.zeros(N, dtype=int)  # steps actually simulated (episode_length_buf starts desynchronized)
         self._reset_envs(np.arange(N))
         # Desynchronize the first episodes so resets (and the curriculum's evidence) spread out.
@@ -164,6 +165,7 @@ class SpaceCrawlEnv:
             v[ids] = 0.0
         self.ep_body_err[ids] = self.ep_ee_err[ids] = self.ep_return[ids] = 0.0
         self.ep_steps[ids] = 0
+        self.ep_range[ids] = self.curriculum.body_range
         target, _ = self._targets_ahead(ids)
         self.dock_gate.reset(ids, sim.docked[ids])
         self._update_reference(target, 10, ids)  # converge from the reset pose
@@ -272,7 +274,10 @@ class SpaceCrawlEnv:
                                  **{f"reward/{k}": v[ids] / steps for k, v in self.ep_sums.items()}}
             # Only full-length episodes judge the curriculum (crashes and the desynchronized first
             # episodes end early, with errors that have had no time to grow).
+            # Only episodes run at the current range count: an episode lasts 15 s, so without this
+            # the range would keep growing on evidence gathered at the smaller ranges before it.
             full = (steps >= self.max_episode_length) & ~terminated[ids]
+            full &= np.isclose(self.ep_range[ids], self.curriculum.body_range)
             self.curriculum.observe(mean_body[full])
             self._reset_envs(ids)
         target_next, _ = self._targets_ahead()
