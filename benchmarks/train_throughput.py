@@ -28,7 +28,9 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print only the JSON line")
     args = ap.parse_args()
     cfg = with_overrides(load_train_config(args.config), envs=args.envs, n_threads=args.threads)
-    torch.set_num_threads(cfg.n_threads)
+    # One torch thread: the update is ~10x faster than collection already, and torch threads that
+    # spin-wait for a core lose badly on a shared machine (measured 14k vs 0.5k samples/s).
+    torch.set_num_threads(1)
     torch.manual_seed(0)
     env = SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=0)
     alg = build_ppo(env, replace(cfg))
@@ -51,7 +53,7 @@ def main() -> None:
             upd.append(t2 - t1)
     c, u = float(np.median(coll)), float(np.median(upd))
     out = {"benchmark": "train_throughput", "config": cfg.name, "envs": cfg.envs, "steps_per_env": cfg.steps_per_env,
-           "threads": cfg.n_threads, "epochs": cfg.ppo.epochs, "mini_batches": cfg.ppo.mini_batches,
+           "sim_threads": cfg.n_threads, "torch_threads": 1, "epochs": cfg.ppo.epochs, "mini_batches": cfg.ppo.mini_batches,
            "actor_hidden": list(cfg.policy.actor_hidden), "critic_hidden": list(cfg.policy.critic_hidden),
            "collect_samples_per_s": round(n / c, 1), "update_samples_per_s": round(n / u, 1),
            "total_samples_per_s": round(n / (c + u), 1), "iterations_timed": args.iterations}

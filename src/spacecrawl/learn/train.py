@@ -45,7 +45,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
         raise SpacecrawlError(f"{out} already holds a training run; pass --resume or choose another --out")
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.n_threads)
+    # One torch thread: the update is ~10x faster than collection already, and torch threads that
+    # spin-wait for a core lose badly on a shared machine (measured 14k vs 0.5k samples/s).
+    torch.set_num_threads(1)
 
     env = SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
     alg = build_ppo(env, cfg)
