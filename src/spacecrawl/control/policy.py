@@ -22,7 +22,7 @@ from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
-from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size
+from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, thrust_reference
 from spacecrawl.learn.targets import PlanTargets, TargetSample, euler_to_mat, thrust_feedforward
 from spacecrawl.sim.engine import quat_to_mat
 
@@ -98,18 +98,21 @@ class PolicyController:
         m = self.meta
         target = self._sample(state.t + self.dt, targets)
         previews = [self._sample(state.t + self.dt + d, targets) for d in self.preview_s]
+        s = ObsState(state.base_pos, quat_to_mat(state.base_quat), state.base_lin_vel, state.base_ang_vel,
+                     state.joint_pos, state.joint_vel, state.ee_pos, quat_to_mat(state.ee_quat)[..., :, 2],
+                     state.docked)
+        feedback = m.get("reference_feedback", False)
         if m["residual"]:
-            ee_b, nrm_b = ik_targets(target, self.surface)
+            ee_b, nrm_b = ik_targets(target, self.surface, s if feedback else None)
             q0 = self.q_ref.reshape(self.n, self.zeta, -1)
             self.q_ref = self.kin.ik(q0, ee_b, nrm_b, iters=self._ref_iters).reshape(self.n, -1)
             self._ref_iters = m["ik_iters"]
         else:
             self.q_ref = np.tile(self.q_nominal, (self.n, 1))
-        s = ObsState(state.base_pos, quat_to_mat(state.base_quat), state.base_lin_vel, state.base_ang_vel,
-                     state.joint_pos, state.joint_vel, state.ee_pos, quat_to_mat(state.ee_quat)[..., :, 2],
-                     state.docked)
         ff = (thrust_feedforward(target, self.sim_desc.total_mass) if m.get("thrust_feedforward", False)
               else np.zeros((self.n, 3)))
+        if feedback:
+            ff = thrust_reference(target, ff, s, m["thrust_kp"], m["thrust_kd"])
         obs = build_obs(s, target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, ff)
         with torch.inference_mode():
             a = self.net(torch.from_numpy(obs)).numpy().astype(float)

@@ -57,6 +57,9 @@ class EnvConfig:
     residual: bool = True  # joint targets = IK reference + scaled action (False: nominal + action)
     preview_s: tuple[float, ...] = (0.2, 0.5)
     thrust_feedforward: bool = True  # residual thrust around the plan's (or m a_target)
+    reference_feedback: bool = True  # IK reference from anchors / measured body (see observations.ik_targets)
+    thrust_kp: float = 100.0  # N/m, body position feedback in the thrust reference (0: feed-forward only)
+    thrust_kd: float = 300.0  # N s/m
     reference_lead_s: float = 0.0  # IK reference for the targets this far ahead (PD lag compensation)
     ik_iters: int = 3
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)

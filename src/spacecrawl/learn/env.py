@@ -31,7 +31,8 @@ from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
 from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
-from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, rotvec, surface_normal
+from spacecrawl.learn.observations import (ObsState, build_obs, ik_targets, obs_size, rotvec, surface_normal,
+                                           thrust_reference)
 from spacecrawl.learn.targets import CrawlTargets, TargetSample, thrust_feedforward
 from spacecrawl.robot import RobotDescription, load_robot
 from spacecrawl.sim.engine import BatchSim, quat_to_mat
@@ -103,7 +104,10 @@ class SpaceCrawlEnv:
         if not self.cfg.residual:
             self.q_ref[ids] = self.q_nominal
             return
-        ee_b, nrm_b = ik_targets(target, self.surface)
+        clean = self._measure(False) if self.cfg.reference_feedback else None
+        if clean is not None:
+            clean = ObsState(*(getattr(clean, f)[ids] for f in ObsState.__dataclass_fields__))
+        ee_b, nrm_b = ik_targets(target, self.surface, clean)
         q0 = self.q_ref[ids].reshape(len(ids), self.zeta, -1)
         self.q_ref[ids] = self.kin.ik(q0, ee_b, nrm_b, iters=iters).reshape(len(ids), -1)
 
@@ -194,8 +198,11 @@ class SpaceCrawlEnv:
     def _observe(self) -> TensorDict:
         target, previews = self._targets_ahead()
         self._target_next = target
-        self._thrust_ff = (thrust_feedforward(target, self.desc.total_mass) if self.cfg.thrust_feedforward
-                           else np.zeros((self.n, 3)))
+        ff = (thrust_feedforward(target, self.desc.total_mass) if self.cfg.thrust_feedforward
+              else np.zeros((self.n, 3)))
+        if self.cfg.reference_feedback:
+            ff = thrust_reference(target, ff, self._measure(False), self.cfg.thrust_kp, self.cfg.thrust_kd)
+        self._thrust_ff = ff
         args = (target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, self._thrust_ff)
         actor = build_obs(self._measure(True), *args)
         clean = build_obs(self._measure(False), *args)

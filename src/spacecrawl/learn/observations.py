@@ -98,10 +98,32 @@ def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q
     return np.concatenate(parts, -1).astype(np.float32)
 
 
-def ik_targets(target: TargetSample, surface: Surface) -> tuple[np.ndarray, np.ndarray]:
-    """EE position and docking-face normal targets (N, zeta, 3) in the target body frame: the
-    face points into the surface below the EE target."""
+def ik_targets(target: TargetSample, surface: Surface, state: ObsState | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """EE position and docking-face normal goals (N, zeta, 3) for the IK reference, in the frame
+    the IK works in (the body frame).
+
+    Without `state`: every EE on its target, for the body at its target pose, face into the surface.
+    With `state` (feedback reference, as the diff-IK baseline does): a docked arm holds its EE where
+    the dock holds it (the measured EE), posed from the *target* body pose, so that the closed
+    chains push the body onto its target; a free arm goes to its world target from the *measured*
+    body pose, so that a body error does not displace the touchdown point.
+    """
     RT = target.base_rot.swapaxes(-1, -2)
     ee_b = np.einsum("nij,nkj->nki", RT, target.ee_pos - target.base_pos[:, None])
     nrm = -surface_normal(surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
-    return ee_b, np.einsum("nij,nkj->nki", RT, nrm)
+    nrm_b = np.einsum("nij,nkj->nki", RT, nrm)
+    if state is None:
+        return ee_b, nrm_b
+    RmT = state.base_rot.swapaxes(-1, -2)
+    free_b = np.einsum("nij,nkj->nki", RmT, target.ee_pos - state.base_pos[:, None])
+    free_n = np.einsum("nij,nkj->nki", RmT, nrm)
+    dock_b = np.einsum("nij,nkj->nki", RT, state.ee_pos - target.base_pos[:, None])
+    dock_n = np.einsum("nij,nkj->nki", RT, state.ee_normal)
+    d = np.asarray(state.docked, bool)[..., None]
+    return np.where(d, dock_b, free_b), np.where(d, dock_n, free_n)
+
+
+def thrust_reference(target: TargetSample, ff: np.ndarray, state: ObsState, kp: float, kd: float) -> np.ndarray:
+    """(N, 3) body-frame thrust: feed-forward plus PD on the body position and velocity errors."""
+    f = kp * (target.base_pos - state.base_pos) + kd * (target.base_vel - state.lin_vel)
+    return ff + np.einsum("nji,nj->ni", state.base_rot, f)

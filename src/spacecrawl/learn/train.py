@@ -194,7 +194,9 @@ def export(alg, cfg: TrainConfig, dest: Path, env: SpaceCrawlEnv) -> None:
         policy.train()
     meta = {"obs_size": env.obs_size, "action_size": env.num_actions, "robot": env.desc.name,
             "joint_action_scale": cfg.env.joint_action_scale, "thrust_action_scale": cfg.env.thrust_action_scale,
-            "residual": cfg.env.residual, "thrust_feedforward": cfg.env.thrust_feedforward, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
+            "residual": cfg.env.residual, "thrust_feedforward": cfg.env.thrust_feedforward,
+            "reference_feedback": cfg.env.reference_feedback, "thrust_kp": cfg.env.thrust_kp,
+            "thrust_kd": cfg.env.thrust_kd, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
             "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
 
