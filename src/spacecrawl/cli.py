@@ -21,7 +21,8 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spacecrawl", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="spacecrawl", description="Plan and control free-flying multi-arm robots "
+                                     "crawling over a spacecraft hull (plan, track, train, reproduce).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
