@@ -12,9 +12,9 @@ import numpy as np
 from spacecrawl.planner.scenario import load_scenario
 
 
-def small_scenario(thrusters: bool = True, dx: float = 0.15, T: float = 8.0):
+def small_scenario(thrusters: bool = True, dx: float = 0.15, T: float = 10.0):
     sc = load_scenario("case1-x")
-    g = dataclasses.replace(sc.gait, contacts=2, lead_in=1.0, lead_out=1.0, window=0.1)
+    g = dataclasses.replace(sc.gait, contacts=2, lead_in=1.5, lead_out=1.5, window=0.1)
     return dataclasses.replace(sc, name="small", duration=T, goal_pos=(dx, 0.0, 0.65), gait=g,
                                thrusters=dataclasses.replace(sc.thrusters, enabled=thrusters, segments=2),
                                solver=dataclasses.replace(sc.solver, print_level=0))

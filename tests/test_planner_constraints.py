@@ -1,5 +1,5 @@
 """Each constraint family's residual is ~0 at a point known to be feasible, and responds to a
-violation by the expected amount (small problems: T = 8 s, two contacts per arm)."""
+violation by the expected amount (small problems: T = 10 s, two contacts per arm)."""
 
 from __future__ import annotations
 
