@@ -3,6 +3,7 @@ import os
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # headless offscreen rendering
 
 
 @pytest.fixture(scope="session")

@@ -17,7 +17,8 @@ from spacecrawl.learn.kinematics import ArmKinematics  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
 from spacecrawl.learn.targets import PlanTargets  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
-from spacecrawl.sim.engine import BatchSim, quat_to_mat  # noqa: E402
+from spacecrawl.frames import quat_to_matrix
+from spacecrawl.sim.engine import BatchSim  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,7 @@ def test_kinematics_match_mujoco():
     ee, normal, _, _ = kin.forward(sim.joint_pos.reshape(3, desc.n_arms, -1))
     RT = sim.base_rotation.swapaxes(-1, -2)
     ee_mj = np.einsum("nij,nkj->nki", RT, sim.ee_pos - sim.base_pos[:, None])
-    n_mj = np.einsum("nij,nkj->nki", RT, quat_to_mat(sim.ee_quat)[..., :, 2])
+    n_mj = np.einsum("nij,nkj->nki", RT, quat_to_matrix(sim.ee_quat)[..., :, 2])
     np.testing.assert_allclose(ee, ee_mj, atol=1e-9)
     np.testing.assert_allclose(normal, n_mj, atol=1e-9)
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from spacecrawl.control.frames import rotation_vector
+from spacecrawl.frames import rotation_vector
 from spacecrawl.robot.description import RobotDescription
 
 

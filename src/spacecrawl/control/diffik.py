@@ -29,7 +29,7 @@ import numpy as np
 
 from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
 from spacecrawl.control.docking import DockGate, DockGateOptions
-from spacecrawl.control.frames import align, euler_to_matrix, quat_to_matrix, rotation_from_vector, rotation_vector
+from spacecrawl.frames import align, euler_to_matrix, quat_to_matrix, rotation_from_vector, rotation_vector
 from spacecrawl.control.interface import Command, RobotState, Targets
 
 

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 from spacecrawl.control.diffik import DiffIKController, DiffIKGains
-from spacecrawl.control.frames import euler_to_matrix, quat_to_matrix
+from spacecrawl.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.control.interface import Command, RobotState, Targets
 
 

@@ -23,8 +23,9 @@ from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, thrust_reference
-from spacecrawl.learn.targets import PlanTargets, TargetSample, euler_to_mat, thrust_feedforward
-from spacecrawl.sim.engine import quat_to_mat
+from spacecrawl.frames import euler_to_matrix
+from spacecrawl.learn.targets import PlanTargets, TargetSample, thrust_feedforward
+from spacecrawl.frames import quat_to_matrix
 
 
 # Where the shipped policy lives (a training run's export/ copied into the package).
@@ -91,15 +92,15 @@ class PolicyController:
         if self.plan is not None:
             return self.plan.sample(np.full(self.n, t))
         # No plan given: hold the current targets over the preview (the paper's one-target feed).
-        return TargetSample(targets.base_pos, euler_to_mat(targets.base_euler), targets.base_vel, targets.ee_pos,
+        return TargetSample(targets.base_pos, euler_to_matrix(targets.base_euler), targets.base_vel, targets.ee_pos,
                             np.asarray(targets.contact, bool), thrust_body=targets.thrust_body)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         m = self.meta
         target = self._sample(state.t + self.dt, targets)
         previews = [self._sample(state.t + self.dt + d, targets) for d in self.preview_s]
-        s = ObsState(state.base_pos, quat_to_mat(state.base_quat), state.base_lin_vel, state.base_ang_vel,
-                     state.joint_pos, state.joint_vel, state.ee_pos, quat_to_mat(state.ee_quat)[..., :, 2],
+        s = ObsState(state.base_pos, quat_to_matrix(state.base_quat), state.base_lin_vel, state.base_ang_vel,
+                     state.joint_pos, state.joint_vel, state.ee_pos, quat_to_matrix(state.ee_quat)[..., :, 2],
                      state.docked)
         feedback = m.get("reference_feedback", False)
         if m["residual"]:

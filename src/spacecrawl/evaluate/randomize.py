@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spacecrawl.control.frames import matrix_to_quat, quat_to_matrix
+from spacecrawl.frames import matrix_to_quat, quat_to_matrix
 from spacecrawl.control.interface import RobotState
 from spacecrawl.robot.description import RobotDescription
 

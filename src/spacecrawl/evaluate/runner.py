@@ -20,7 +20,7 @@ import numpy as np
 
 from spacecrawl.control.arm_ik import ArmKinematics
 from spacecrawl.control.diffik import DiffIKController
-from spacecrawl.control.frames import align, euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
+from spacecrawl.frames import align, euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
 from spacecrawl.control.impedance import ImpedanceController
 from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError

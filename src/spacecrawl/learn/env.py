@@ -35,7 +35,8 @@ from spacecrawl.learn.observations import (ObsState, build_obs, ik_targets, obs_
                                            thrust_reference)
 from spacecrawl.learn.targets import CrawlTargets, TargetSample, thrust_feedforward
 from spacecrawl.robot import RobotDescription, load_robot
-from spacecrawl.sim.engine import BatchSim, quat_to_mat
+from spacecrawl.frames import quat_to_matrix
+from spacecrawl.sim.engine import BatchSim
 from spacecrawl.surface import Surface
 
 ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
@@ -184,7 +185,7 @@ class SpaceCrawlEnv:
         pos, Rm = sim.base_pos, sim.base_rotation
         v, w, q, qd = sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel
         ee = sim.ee_pos
-        normal = quat_to_mat(sim.ee_quat)[..., :, 2]
+        normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
         if noisy:
             u = lambda a, shape: self.rng.uniform(-a, a, shape)  # noqa: E731
             dp = u(nz.base_pos, (n, 3))
@@ -239,7 +240,7 @@ class SpaceCrawlEnv:
         rot_err = np.linalg.norm(rotvec(target.base_rot @ Rm.swapaxes(-1, -2)), axis=-1)
         ee = sim.ee_pos
         ee_err = np.linalg.norm(target.ee_pos - ee, axis=-1)
-        normal = quat_to_mat(sim.ee_quat)[..., :, 2]
+        normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
         want = -surface_normal(self.surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
         ee_rot_err = np.arccos(np.clip((normal * want).sum(-1), -1.0, 1.0))
         qd, v, w = sim.joint_vel, sim.base_lin_vel, sim.base_ang_vel

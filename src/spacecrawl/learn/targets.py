@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spacecrawl.frames import euler_to_matrix
 from spacecrawl.surface import Surface
 
 
@@ -45,16 +46,6 @@ def thrust_feedforward(target: TargetSample, mass: float) -> np.ndarray:
     if target.base_acc is None:
         return np.zeros_like(target.base_pos)
     return mass * np.einsum("nji,nj->ni", target.base_rot, target.base_acc)
-
-
-def euler_to_mat(e: np.ndarray) -> np.ndarray:
-    """(..., 3) roll, pitch, yaw -> (..., 3, 3), R = Rz Ry Rx (the planner's convention)."""
-    r, p, y = e[..., 0], e[..., 1], e[..., 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        np.stack([-sp, cp * sr, cp * cr], -1)], -2)
 
 
 def _minjerk(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -169,7 +160,7 @@ class CrawlTargets:
         ids = np.arange(self.n) if ids is None else ids
         p = self.p
         pos, yaw, vel, acc = self._body(ids, t)
-        rot = euler_to_mat(np.stack([np.zeros_like(yaw), np.zeros_like(yaw), yaw], -1))
+        rot = euler_to_matrix(np.stack([np.zeros_like(yaw), np.zeros_like(yaw), yaw], -1))
         tc = (t - self.t_crawl[ids])[:, None]  # (n, 1)
         # Per arm: how many swings have ended, and whether one is under way.
         started = (tc[:, :, None] >= self.swing_start[None]).sum(-1)  # (n, zeta)
@@ -226,5 +217,5 @@ class PlanTargets:
         w = ((t - self.t[i]) / (self.t[i + 1] - self.t[i]))[:, None]
         lerp = lambda a: a[i] + (w.reshape((-1,) + (1,) * (a.ndim - 1))) * (a[i + 1] - a[i])  # noqa: E731
         opt = lambda a: None if a is None else lerp(a)  # noqa: E731
-        return TargetSample(lerp(self.base_pos), euler_to_mat(lerp(self.base_euler)), lerp(self.base_vel),
+        return TargetSample(lerp(self.base_pos), euler_to_matrix(lerp(self.base_euler)), lerp(self.base_vel),
                             lerp(self.ee_pos), self.contact[i], opt(self.base_acc), opt(self.thrust_body))

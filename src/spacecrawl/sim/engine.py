@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from spacecrawl.frames import quat_to_matrix
 from spacecrawl.robot.description import RobotDescription
 from spacecrawl.robot.model_builder import build_model, nominal_qpos
 from spacecrawl.sim import perturbations
@@ -164,7 +165,7 @@ class BatchSim:
             e, a = np.nonzero(new)
             env = ids[e]
             quat = self.ee_quat[env, a]
-            zaxis = _quat_zaxis(quat)
+            zaxis = quat_to_matrix(quat)[..., :, 2]
             self._mocap_pos[env, self.mocap_ids[a]] = self.ee_pos[env, a] - self.pad_offset * zaxis
             self._mocap_quat[env, self.mocap_ids[a]] = quat
             self._eq_active[:, self.eq_ids] = self.docks.docked
@@ -203,7 +204,7 @@ class BatchSim:
 
     @property
     def base_rotation(self) -> np.ndarray:
-        return quat_to_mat(self._qpos[:, 3:7])
+        return quat_to_matrix(self._qpos[:, 3:7])
 
     @property
     def base_lin_vel(self) -> np.ndarray:
@@ -270,15 +271,3 @@ class BatchSim:
     def get_data(self, env: int = 0) -> mujoco.MjData:
         """One environment as an MjData (for rendering or MuJoCo functions)."""
         return self.batch.get_data(env)
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = (q[..., i] for i in range(4))
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
-
-
-def _quat_zaxis(q: np.ndarray) -> np.ndarray:
-    return quat_to_mat(q)[..., :, 2]

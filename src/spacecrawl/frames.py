@@ -1,4 +1,4 @@
-"""Rotation helpers shared by the controllers and the tracking metrics (NumPy, batched over '...').
+"""Rotation helpers shared by the simulator, controllers, learning and metrics (NumPy, batched over '...').
 
 Conventions (those of the plan file): Euler angles e = (roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll)
 mapping body to target frame; quaternions are (w, x, y, z) as MuJoCo stores them.
