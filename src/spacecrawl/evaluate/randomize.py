@@ -17,6 +17,7 @@ import numpy as np
 
 from spacecrawl.frames import matrix_to_quat, quat_to_matrix
 from spacecrawl.control.interface import RobotState
+from spacecrawl.learn.config import NoiseConfig
 from spacecrawl.robot.description import RobotDescription
 
 
@@ -25,12 +26,7 @@ class Randomization:
     base_pos: float = 0.2  # m, half-width of the initial body position offset, per axis
     joint_pos: float = 0.1  # rad, initial joint offsets
     mass_frac: float = 0.1  # relative system-mass change
-    noise_base_pos: float = 0.025
-    noise_base_rot: float = 0.02
-    noise_lin_vel: float = 0.05
-    noise_ang_vel: float = 0.05
-    noise_joint_pos: float = 0.02
-    noise_joint_vel: float = 0.1
+    noise: NoiseConfig = NoiseConfig()  # observation noise: the A.3 values, one definition with training's
 
 
 PAPER_A3 = Randomization()
@@ -60,19 +56,19 @@ class RunPerturbation:
         def u(width, shape):
             return rng.uniform(-width, width, shape)
 
-        # orientation noise as a small rotation vector of up to noise_base_rot per axis
-        w = u(s.noise_base_rot, (N, 3))
+        # orientation noise as a small rotation vector of up to noise.base_rot per axis
+        w = u(s.noise.base_rot, (N, 3))
         ang = np.linalg.norm(w, axis=-1, keepdims=True)
         axis = np.divide(w, ang, out=np.zeros_like(w), where=ang > 0)
         dq = np.concatenate([np.cos(ang / 2), axis * np.sin(ang / 2)], axis=-1)
         quat = matrix_to_quat(quat_to_matrix(dq) @ quat_to_matrix(state.base_quat))
         nq = state.joint_pos.shape[1]
         return RobotState(
-            t=state.t, base_pos=state.base_pos + u(s.noise_base_pos, (N, 3)), base_quat=quat,
-            base_lin_vel=state.base_lin_vel + u(s.noise_lin_vel, (N, 3)),
-            base_ang_vel=state.base_ang_vel + u(s.noise_ang_vel, (N, 3)),
-            joint_pos=state.joint_pos + u(s.noise_joint_pos, (N, nq)),
-            joint_vel=state.joint_vel + u(s.noise_joint_vel, (N, nq)),
+            t=state.t, base_pos=state.base_pos + u(s.noise.base_pos, (N, 3)), base_quat=quat,
+            base_lin_vel=state.base_lin_vel + u(s.noise.lin_vel, (N, 3)),
+            base_ang_vel=state.base_ang_vel + u(s.noise.ang_vel, (N, 3)),
+            joint_pos=state.joint_pos + u(s.noise.joint_pos, (N, nq)),
+            joint_vel=state.joint_vel + u(s.noise.joint_vel, (N, nq)),
             ee_pos=state.ee_pos, ee_quat=state.ee_quat, docked=state.docked)
 
 
