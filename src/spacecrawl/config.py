@@ -11,17 +11,21 @@ from spacecrawl import config_dir
 from spacecrawl.errors import ConfigError
 
 
+_SINGULAR = {"robots": "robot", "scenarios": "scenario", "training": "training"}
+
+
 def resolve_config(name_or_path: str | Path, kind: str) -> Path:
     """A built-in config by name (e.g. 'reference' in robots/) or a user's file path."""
+    what = _SINGULAR.get(kind, kind)
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or len(p.parts) > 1:
         if not p.is_file():
-            raise ConfigError(f"{kind[:-1]} config file not found: {p}")
+            raise ConfigError(f"{what} config file not found: {p}")
         return p
     builtin = config_dir() / kind / f"{p.name}.toml"
     if not builtin.is_file():
         names = sorted(q.stem for q in (config_dir() / kind).glob("*.toml"))
-        raise ConfigError(f"unknown {kind[:-1]} '{p}' (built-in: {', '.join(names)}; or give a .toml path)")
+        raise ConfigError(f"unknown {what} config '{p}' (built-in: {', '.join(names)}; or give a .toml path)")
     return builtin
 
 
