@@ -99,7 +99,8 @@ class BatchSim:
               qvel: np.ndarray | None = None, docked: np.ndarray | None = None) -> None:
         """Reset environments `ids` (all if None) to qpos (default: nominal stance), qvel (default 0).
 
-        docked: (len(ids), zeta) bool, docks to engage at the reset pose (default: none).
+        docked: (len(ids), zeta) bool, docks to engage at the reset pose, whatever the capture
+            distance (a start already docked; default: none).
         """
         ids = np.arange(self.n) if ids is None else np.asarray(ids)
         self._qpos[ids] = self.q_nominal if qpos is None else qpos
