@@ -65,13 +65,7 @@ def arm_splines(prob: Problem, arm: str, tl: Timeline, switch: list[Any], n: int
             F = prob.variable(f"ee.{arm}.force[{ci}].value", (n - 1, 3), 0.0)
             Fd = prob.variable(f"ee.{arm}.force[{ci}].deriv", (n - 1, 3), 0.0)
             nodes = [(zero, zero)] + [(F[k, :].T, Fd[k, :].T) for k in range(n - 1)] + [(zero, zero)]
-            idx = []
-            for k in range(n):
-                a, b = nodes[k], nodes[k + 1]
-                idx.append(len(out.force.pieces))
-                out.force.pieces.append(Piece(s0 + dur * k / n, dur / n, a[0], a[1], b[0], b[1],
-                                              *piece_ranges(tl, j, k, n)))
-            out.force_pieces.append(idx)
+            out.force_pieces.append(_chain(out.force.pieces, nodes, s0, dur, tl, j))
             ci += 1
         else:
             if ci > 0:
@@ -90,12 +84,18 @@ def arm_splines(prob: Problem, arm: str, tl: Timeline, switch: list[Any], n: int
             P = prob.variable(f"ee.{arm}.swing[{j}].value", (n - 1, 3), gp)
             V = prob.variable(f"ee.{arm}.swing[{j}].deriv", (n - 1, 3), gv)
             nodes = [(a_pos, zero)] + [(P[k, :].T, V[k, :].T) for k in range(n - 1)] + [(b_pos, zero)]
-            idx = []
-            for k in range(n):
-                a, b = nodes[k], nodes[k + 1]
-                idx.append(len(out.motion.pieces))
-                out.motion.pieces.append(Piece(s0 + dur * k / n, dur / n, a[0], a[1], b[0], b[1],
-                                               *piece_ranges(tl, j, k, n)))
-            out.swing_pieces.append(idx)
+            out.swing_pieces.append(_chain(out.motion.pieces, nodes, s0, dur, tl, j))
             out.force.pieces.append(Piece(s0, dur, zero, zero, zero, zero, *full, kind="zero"))
     return out
+
+
+def _chain(pieces: list, nodes: list, s0: float, dur: float, tl, j: int) -> list[int]:
+    """Append len(nodes) - 1 equal cubic Hermite pieces joining (value, derivative) nodes across
+    phase j (start s0, duration dur) to `pieces`; return their indices."""
+    n = len(nodes) - 1
+    idx = []
+    for k in range(n):
+        a, b = nodes[k], nodes[k + 1]
+        idx.append(len(pieces))
+        pieces.append(Piece(s0 + dur * k / n, dur / n, a[0], a[1], b[0], b[1], *piece_ranges(tl, j, k, n)))
+    return idx
