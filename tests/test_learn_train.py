@@ -12,24 +12,30 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 
-from spacecrawl.control.interface import RobotState, Targets  # noqa: E402
 from spacecrawl.control.policy import PolicyController  # noqa: E402
 from spacecrawl.errors import ConfigError  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.train import train  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
-from spacecrawl.sim.engine import BatchSim  # noqa: E402
 
 
-def tiny(iterations: int):
+def tiny(iterations: int, targets: str = "plans"):
     cfg = load_train_config("cpu")
     return replace(cfg, envs=4, steps_per_env=8, iterations=iterations, save_interval=1, n_threads=1,
-                   ppo=replace(cfg.ppo, epochs=1, mini_batches=2))
+                   ppo=replace(cfg.ppo, epochs=1, mini_batches=2), env=replace(cfg.env, targets=targets))
+
+
+def synthetic_plans():
+    from synthetic_plans import crawl_plan
+
+    desc = load_robot("reference")
+    return [crawl_plan(desc, T=3.0, dx=0.05).subsampled(desc.policy_hz)]
 
 
 def test_two_iterations_checkpoint_resume_export(tmp_path):
     out = tmp_path / "run"
-    m = train(tiny(2), out, log=lambda s: None)
+    plans = synthetic_plans()
+    m = train(tiny(2), out, log=lambda s: None, plans=plans)
     assert m["iteration"] == 1 and m["samples"] == 2 * 4 * 8
     ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
     assert ck["iteration"] == 1
@@ -40,9 +46,9 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     assert {"reward/body_pos", "track/body_err", "collect_sps", "update_sps"} <= set(lines[0])
 
     with pytest.raises(Exception, match="--resume"):
-        train(tiny(3), out, log=lambda s: None)
+        train(tiny(3), out, log=lambda s: None, plans=plans)
     w_before = ck["alg"]["actor_state_dict"]
-    m = train(tiny(3), out, resume=True, log=lambda s: None)
+    m = train(tiny(3), out, resume=True, log=lambda s: None, plans=plans)
     assert m["iteration"] == 2 and m["samples"] == 3 * 4 * 8
     ck2 = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
     assert ck2["iteration"] == 2
@@ -50,24 +56,15 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     lines = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in lines] == [0, 1, 2]
 
-    # The exported policy behind the Controller protocol, fed a (held) plan.
-    desc = load_robot("reference")
-    sim = BatchSim(desc, n_envs=2, n_threads=1)
-    sim.reset(docked=np.ones((2, desc.n_arms), bool))
-    ee = sim.ee_pos[0]
-    K = 11
-    plan = {"t": np.linspace(0, 1, K), "base_pos": np.tile(sim.base_pos[0], (K, 1)), "base_euler": np.zeros((K, 3)),
-            "base_vel": np.zeros((K, 3)), "ee_pos": np.tile(ee, (K, 1, 1)), "contact": np.ones((K, 4), bool)}
-    ctl = PolicyController(out / "export")
-    ctl.reset(sim, plan)
-    for k in range(5):
-        state = RobotState.from_sim(sim, k * sim.dt)
-        tg = Targets(k * sim.dt, sim.base_pos, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
-                     np.tile(ee, (2, 1, 1)), np.ones((2, 4), bool), np.zeros((2, 3)))
-        cmd = ctl.act(state, tg)
-        assert cmd.joint_targets.shape == (2, 24) and cmd.thrust.shape == (2, 3) and cmd.dock.shape == (2, 4)
-        assert np.isfinite(cmd.joint_targets).all()
-        sim.step(cmd.joint_targets, cmd.thrust, cmd.dock)
+    # The exported policy behind the Controller protocol: a residual on the impedance baseline.
+    from synthetic_plans import crawl_plan
+    from spacecrawl.control.policy import ResidualPolicyController, make_policy_controller
+    from spacecrawl.evaluate.runner import run_tracking
+
+    ctl = make_policy_controller(out / "export")
+    assert isinstance(ctl, ResidualPolicyController)
+    res = run_tracking(crawl_plan(load_robot("reference"), T=2.0, dx=0.05), controller=ctl)
+    assert res.completed and np.isfinite(res.series["achieved_base_pos"]).all()
 
 
 def test_configs_load_and_reject_unknown_keys(tmp_path):
@@ -84,14 +81,14 @@ def test_configs_load_and_reject_unknown_keys(tmp_path):
 
 
 def test_policy_runs_in_the_tracking_harness(tmp_path):
-    """The exported policy, registered as the harness's 'rl' controller, tracks a synthetic crawl
-    plan to its end (an untrained policy: only the plumbing is checked here)."""
+    """A policy trained on synthetic crawl targets (targets = "crawl"), behind the harness, tracks a
+    synthetic crawl plan to its end (an untrained policy: only the plumbing is checked here)."""
     pytest.importorskip("spacecrawl.evaluate.runner")
     from spacecrawl.evaluate.runner import run_tracking
     from synthetic_plans import crawl_plan
 
     out = tmp_path / "run"
-    train(tiny(1), out, log=lambda s: None)
+    train(tiny(1, targets="crawl"), out, log=lambda s: None)
     plan = crawl_plan(load_robot("reference"), T=2.0, dx=0.05)
     res = run_tracking(plan, controller=PolicyController(out / "export"))
     assert res.completed

@@ -92,15 +92,15 @@ class ArmKinematics:
             res = np.linalg.norm(err, axis=-1)
             if res.max() < tol:
                 break
-            for i in range(self.zeta):
-                J = self._jac(i) * w[:, None]
-                sl = slice(i * self.nj, (i + 1) * self.nj)
-                H = J.T @ J + (lam2 + mu2) * np.eye(self.nj)
-                dq = np.linalg.solve(H, J.T @ err[i] - mu2 * (q[sl] - self.q_nominal[sl]))
-                big = np.abs(dq).max()
-                if big > weights.max_step:
-                    dq *= weights.max_step / big
-                q[sl] = np.clip(q[sl] + dq, self.lo[sl], self.hi[sl])
+            # the arms are independent chains: one batched solve for all of them
+            J = np.stack([self._jac(i) for i in range(self.zeta)]) * w[None, :, None]  # (zeta, 6, n)
+            JT = np.swapaxes(J, -1, -2)
+            H = JT @ J + (lam2 + mu2) * np.eye(self.nj)
+            rhs = np.einsum("aij,aj->ai", JT, err) - mu2 * (q - self.q_nominal).reshape(self.zeta, self.nj)
+            dq = np.linalg.solve(H, rhs[..., None])[..., 0]
+            big = np.abs(dq).max(axis=-1, keepdims=True)
+            dq *= np.minimum(1.0, weights.max_step / np.maximum(big, 1e-12))
+            q = np.clip(q + dq.ravel(), self.lo, self.hi)
         else:
             p, R = self.fk(q)
             err = np.concatenate([pos - p, rotation_vector(rot @ np.swapaxes(R, -1, -2))], axis=-1) * w

@@ -102,21 +102,22 @@ class ImpedanceController(DiffIKController):
             RT, v_b, w_b = R_b[e].T, np.asarray(targets.base_vel[e]), np.asarray(targets.base_omega[e])
             a_b = self.base_acc[k]
             self.kin.fk(self.q_des[e])  # Jacobians at the commanded configuration
-            for i in range(self.zeta):
-                r = pos_w[e, i] - targets.base_pos[e]
-                docked = state.docked[e, i]
-                v_ee = np.zeros(3) if docked else self.ee_vel[k, i]
-                # twist of the EE goal relative to the body, body frame; a free arm's face keeps its
-                # body-frame orientation, a docked one is fixed in the world
-                v_rel = RT @ (v_ee - v_b - np.cross(w_b, r))
-                w_rel = -RT @ w_b if docked else np.zeros(3)
-                J = self.kin._jac(i) * W[:, None]
-                H = J.T @ J + lam2 * np.eye(self.nj)
-                sl = slice(i * self.nj, (i + 1) * self.nj)
-                qd[e, sl] = np.linalg.solve(H, J.T @ (W * np.r_[v_rel, w_rel]))
-                if not docked:
-                    a_rel = RT @ (self.ee_acc[k, i] - a_b)
-                    qdd[e, sl] = np.linalg.solve(H, J.T @ (W * np.r_[a_rel, np.zeros(3)]))
+            docked = np.asarray(state.docked[e], bool)[:, None]  # (zeta, 1)
+            r = pos_w[e] - targets.base_pos[e]  # (zeta, 3)
+            v_ee = np.where(docked, 0.0, self.ee_vel[k])
+            # twist of the EE goal relative to the body, body frame; a free arm's face keeps its
+            # body-frame orientation, a docked one is fixed in the world
+            v_rel = (v_ee - v_b - np.cross(w_b, r)) @ RT.T
+            w_rel = np.where(docked, -RT @ w_b, 0.0)
+            a_rel = np.where(docked, 0.0, (self.ee_acc[k] - a_b) @ RT.T)  # docked arms: no feed-forward
+            J = np.stack([self.kin._jac(i) for i in range(self.zeta)]) * W[None, :, None]  # (zeta, 6, n)
+            JT = np.swapaxes(J, -1, -2)
+            H = JT @ J + lam2 * np.eye(self.nj)
+            rhs = np.stack([np.einsum("aij,aj->ai", JT, W * np.concatenate([v_rel, w_rel], -1)),
+                            np.einsum("aij,aj->ai", JT, W * np.concatenate([a_rel, np.zeros_like(a_rel)], -1))], -1)
+            sol = np.linalg.solve(H, rhs)  # (zeta, n, 2): rates and accelerations
+            qd[e] = sol[..., 0].ravel()
+            qdd[e] = sol[..., 1].ravel()
         return np.clip(qd, -o.max_rate, o.max_rate), np.clip(qdd, -o.max_acc, o.max_acc)
 
     def _model_torque(self, state: RobotState, targets: Targets, qdd_d: np.ndarray) -> np.ndarray:

@@ -39,9 +39,15 @@ def default_policy_path() -> Path:
     return SHIPPED_POLICY
 
 
-def make_policy_controller(policy: str | Path | None = None, **_ignored) -> "PolicyController":
-    """Factory for the tracking harness: `register_controller("rl", make_policy_controller)`."""
-    return PolicyController(policy if policy is not None else default_policy_path())
+def make_policy_controller(policy: str | Path | None = None, **_ignored):
+    """Factory for the tracking harness: `register_controller("rl", make_policy_controller)`.
+    A policy trained on plan windows (policy.json `base_controller = "impedance"`) runs as a
+    residual on the impedance baseline; one trained on synthetic targets on its IK reference."""
+    path = policy if policy is not None else default_policy_path()
+    _, meta = resolve_policy(path)
+    if json.loads(meta.read_text()).get("base_controller") == "impedance":
+        return ResidualPolicyController(path)
+    return PolicyController(path)
 
 
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:
@@ -125,3 +131,56 @@ class PolicyController:
         dock = self.dock_gate(np.full(self.n, state.t + self.dt), target.contact, state.ee_pos, target.ee_pos,
                               state.docked)
         return Command(joint_targets=q_cmd, thrust=ff + m["thrust_action_scale"] * a[:, self.n_dof:], dock=dock)
+
+
+class ResidualPolicyController:
+    """The learned controller of learn/residual.py: impedance baseline + policy residual.
+
+    Training (learn/plan_env.py) and this controller call the same `observation` and `compose`;
+    the plan is indexed by the control step (the harness feeds it at 50 Hz, sample k at t_k)."""
+
+    name = "rl"
+
+    def __init__(self, policy_path: str | Path, n_threads: int = 1):
+        from spacecrawl.control.impedance import ImpedanceController
+
+        pt, meta = resolve_policy(policy_path)
+        self.meta = json.loads(meta.read_text())
+        torch.set_num_threads(n_threads)
+        self.net = torch.jit.load(str(pt), map_location="cpu").eval()
+        self.base = ImpedanceController()
+
+    def reset(self, sim, plan) -> None:
+        from spacecrawl.learn.residual import PlanBank, ResidualSpec
+
+        desc, m = sim.desc, self.meta
+        self.zeta, self.n_dof, self.n = desc.n_arms, desc.n_arms * desc.n_joints, sim.n
+        want = obs_size(self.zeta, self.n_dof, len(m["preview_s"]))
+        if want != m["obs_size"] or desc.action_size != m["action_size"]:
+            raise SpacecrawlError(f"policy was trained for robot '{m['robot']}' (obs {m['obs_size']}, "
+                                  f"action {m['action_size']}); this robot needs obs {want}, action {desc.action_size}")
+        if plan is None:
+            raise SpacecrawlError("the residual policy tracks a plan; none was given")
+        self.surface, self.dt = sim.surface, float(plan.t[1] - plan.t[0])
+        self.t0 = float(plan.t[0])
+        self.bank = PlanBank([plan])
+        self.spec = ResidualSpec(m["joint_action_scale"], m["thrust_action_scale"],
+                                 tuple(int(round(p * m["policy_hz"])) for p in m["preview_s"]))
+        self.q_nominal = np.tile(np.asarray(desc.nominal_joints, float), self.zeta)
+        self.lower = np.tile([j.range[0] for j in desc.joints], self.zeta)
+        self.upper = np.tile([j.range[1] for j in desc.joints], self.zeta)
+        self.prev_action = np.zeros((self.n, desc.action_size))
+        self.base.reset(sim, plan)
+
+    def act(self, state: RobotState, targets: Targets) -> Command:
+        from spacecrawl.learn.residual import compose, obs_state, observation
+
+        base = self.base.act(state, targets)
+        k = np.full(self.n, int(round((state.t - self.t0) / self.dt)))
+        obs = observation(obs_state(state), self.bank, np.zeros(self.n, int), k, self.spec, base, self.q_nominal,
+                          self.prev_action, self.surface)
+        with torch.inference_mode():
+            a = self.net(torch.from_numpy(obs)).numpy().astype(float)
+        a = np.clip(a, -self.meta["action_clip"], self.meta["action_clip"])
+        self.prev_action = a
+        return compose(base, a, self.spec, self.lower, self.upper)

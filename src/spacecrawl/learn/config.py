@@ -50,6 +50,21 @@ class CurriculumConfig:  # §5.1.2: body range grows by `step` whenever the mean
 
 
 @dataclass(frozen=True)
+class LibraryConfig:  # the plan library that `targets = "plans"` trains on (learn/plan_library.py)
+    n_plans: int = 12
+    seed: int = 0
+    crawl_scenario: str = "case1-x"  # docked-start template (its goal is redrawn)
+    approach_scenario: str = "case2-approach"  # free-start template
+    approach_share: float = 0.25  # share of plans that start free, above the surface
+    distance: tuple[float, float] = (0.4, 1.4)  # m, body travel, direction uniform in the plane
+    # s; a few fixed horizons, so that plans share their symbolic problem (the solver cache is keyed
+    # by structure, and a new structure costs ~40 s of solver set-up)
+    durations: tuple[float, ...] = (12.0, 16.0, 20.0)
+    yaw_deg: float = 20.0  # +- goal yaw change
+    directory: str = ""  # where plans are cached; "" = OUT/library
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     episode_s: float = 15.0
     joint_action_scale: float = 0.25  # rad per unit action, around the IK reference
@@ -62,12 +77,17 @@ class EnvConfig:
     thrust_kd: float = 300.0  # N s/m
     reference_lead_s: float = 0.0  # IK reference for the targets this far ahead (PD lag compensation)
     ik_iters: int = 3
+    # what the policy tracks: "crawl" (synthetic crawl targets around a numpy IK reference, learn/env.py)
+    # or "plans" (windows of planner trajectories, residual on the impedance baseline, learn/plan_env.py)
+    targets: str = "crawl"
+    randomize_share: float = 0.5  # "plans": share of episodes with the A.3 perturbation and noise
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)
     reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_REWARD_WEIGHTS))
     crawl: CrawlParams = CrawlParams()
     randomization: RandomizationConfig = RandomizationConfig()
     noise: NoiseConfig = NoiseConfig()
     curriculum: CurriculumConfig = CurriculumConfig()
+    library: LibraryConfig = LibraryConfig()
 
 
 @dataclass(frozen=True)
@@ -157,7 +177,10 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
                 crawl=_read(CrawlParams, env_sec.section("crawl", {})),
                 randomization=_read(RandomizationConfig, env_sec.section("randomization", {})),
                 noise=_read(NoiseConfig, env_sec.section("noise", {})),
-                curriculum=_read(CurriculumConfig, env_sec.section("curriculum", {})))
+                curriculum=_read(CurriculumConfig, env_sec.section("curriculum", {})),
+                library=_read(LibraryConfig, env_sec.section("library", {})))
+    if env.targets not in ("crawl", "plans"):
+        env_sec.fail("env.targets", f"must be \"crawl\" or \"plans\" (got {env.targets!r})")
     env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))
     cfg = _read(TrainConfig, root, name=Path(path).stem, env=env,
                 policy=_read(PolicyConfig, root.section("policy", {})), ppo=_read(PPOConfig, root.section("ppo", {})))

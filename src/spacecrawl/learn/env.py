@@ -39,7 +39,7 @@ from spacecrawl.frames import quat_to_matrix
 from spacecrawl.sim.engine import BatchSim
 from spacecrawl.surface import Surface
 
-ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
+from spacecrawl.learn.residual import ACTION_CLIP  # noqa: E402  (one definition)
 
 
 class SpaceCrawlEnv:

@@ -37,8 +37,9 @@ def config_dict(cfg: TrainConfig) -> dict:
 
 
 def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str], None] = print,
-          max_wall_s: float | None = None) -> dict:
-    """Train for cfg.iterations (total, counting resumed ones); returns the last iteration's metrics."""
+          max_wall_s: float | None = None, plans: list | None = None) -> dict:
+    """Train for cfg.iterations (total, counting resumed ones); returns the last iteration's metrics.
+    `plans` (TrackPlans at the control rate) replaces the config's plan library when targets = "plans"."""
     out = Path(out)
     ckpt_dir = out / "checkpoints"
     if out.exists() and any(out.iterdir()) and not resume and (ckpt_dir / "latest.pt").exists():
@@ -49,7 +50,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     # spin-wait for a core lose badly on a shared machine (measured 14k vs 0.5k samples/s).
     torch.set_num_threads(1)
 
-    env = SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
+    env = make_env(cfg, out, log, plans)
     alg = build_ppo(env, cfg)
     start_it, samples, wall_before = 0, 0, 0.0
     if resume:
@@ -57,12 +58,13 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
             raise SpacecrawlError(f"--resume: no checkpoint in {ckpt_dir}")
         ck = torch.load(ckpt_dir / "latest.pt", weights_only=False)
         alg.load(ck["alg"], None, strict=True)
-        env.curriculum.load_state_dict(ck["curriculum"])
+        if env.curriculum is not None:
+            env.curriculum.load_state_dict(ck["curriculum"])
         env.rng.bit_generator.state = ck["env_rng"]
         torch.set_rng_state(ck["torch_rng"])
         start_it, samples, wall_before = ck["iteration"] + 1, ck["samples"], ck["wall_s"]
         _truncate_metrics(out / "metrics.jsonl", ck["iteration"])
-        log(f"resumed from iteration {ck['iteration']} ({samples} samples, body range {env.curriculum.body_range:.2f} m)")
+        log(f"resumed from iteration {ck['iteration']} ({samples} samples{_range_text(env)})")
     (out / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
 
     from torch.utils.tensorboard import SummaryWriter
@@ -122,7 +124,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
             f.write(json.dumps(metrics) + "\n")
         log(f"it {it + 1}/{cfg.iterations} | reward/step {metrics['step_reward']:7.3f} | "
             f"body {100 * metrics['track/body_err']:5.2f} cm | ee {100 * metrics['track/ee_err']:5.2f} cm | "
-            f"range {env.curriculum.body_range:.1f} m | {metrics['total_sps']:5.0f} sps "
+            f"{_range_text(env)}{metrics['total_sps']:5.0f} sps "
             f"(collect {metrics['collect_sps']:.0f}, update {metrics['update_sps']:.0f}) | "
             f"ETA {datetime.timedelta(seconds=int(eta))}")
 
@@ -135,6 +137,29 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     export(alg, cfg, out / "export", env)
     plot_metrics(out / "metrics.jsonl", out / "curve.png")
     return metrics
+
+
+def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, plans: list | None = None):
+    """The training environment the config asks for: synthetic crawl targets or planner windows."""
+    if cfg.env.targets == "plans" and plans is not None:
+        from spacecrawl.learn.plan_env import PlanTrackingEnv
+
+        return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed)
+    if cfg.env.targets == "plans":
+        from spacecrawl.learn.plan_env import PlanTrackingEnv
+        from spacecrawl.learn.plan_library import build_library, load_library
+        from spacecrawl.robot import load_robot
+
+        lib = cfg.env.library
+        dirs = build_library(Path(lib.directory) if lib.directory else out / "library", lib, log)
+        plans = load_library(dirs, load_robot("reference").policy_hz)
+        log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s of motion)")
+        return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed)
+    return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
+
+
+def _range_text(env) -> str:
+    return "" if env.curriculum is None else f"range {env.curriculum.body_range:.1f} m | "
 
 
 def _init_value_offset(alg, mean_reward: float, gamma: float) -> None:
@@ -152,9 +177,9 @@ def _init_value_offset(alg, mean_reward: float, gamma: float) -> None:
     alg.storage.values += offset  # stored during the rollout, in inference mode
 
 
-def _save(ckpt_dir: Path, it: int, alg, env: SpaceCrawlEnv, samples: int, wall_s: float) -> None:
+def _save(ckpt_dir: Path, it: int, alg, env, samples: int, wall_s: float) -> None:
     ck = {"alg": alg.save(), "iteration": it, "samples": samples, "wall_s": wall_s,
-          "curriculum": env.curriculum.state_dict(), "env_rng": env.rng.bit_generator.state,
+          "curriculum": None if env.curriculum is None else env.curriculum.state_dict(), "env_rng": env.rng.bit_generator.state,
           "torch_rng": torch.get_rng_state()}
     path = ckpt_dir / f"model_{it + 1}.pt"
     tmp = ckpt_dir / "latest.pt.tmp"
@@ -174,7 +199,7 @@ def _truncate_metrics(path: Path, last_it: int) -> None:
     path.write_text("".join(ln + "\n" for ln in keep))
 
 
-def export(alg, cfg: TrainConfig, dest: Path, env: SpaceCrawlEnv) -> None:
+def export(alg, cfg: TrainConfig, dest: Path, env) -> None:
     """TorchScript and ONNX of the deterministic actor (observation normalizer included), plus the
     metadata control/policy.py needs to rebuild observations and map actions."""
     dest.mkdir(parents=True, exist_ok=True)
@@ -197,7 +222,8 @@ def export(alg, cfg: TrainConfig, dest: Path, env: SpaceCrawlEnv) -> None:
             "residual": cfg.env.residual, "thrust_feedforward": cfg.env.thrust_feedforward,
             "reference_feedback": cfg.env.reference_feedback, "thrust_kp": cfg.env.thrust_kp,
             "thrust_kd": cfg.env.thrust_kd, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
-            "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name}
+            "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name,
+            "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.targets == "plans" else "ik"}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
 
 
@@ -219,9 +245,10 @@ def plot_metrics(path: Path, png: Path) -> None:
     ax[1].set_xlabel("samples (M)")
     ax[1].set_ylabel("tracking error (cm)")
     ax[1].legend()
-    ax2 = ax[1].twinx()
-    ax2.plot(s, [r["curriculum/body_range"] for r in rows], "k:", lw=1)
-    ax2.set_ylabel("body target range (m), dotted")
+    if "curriculum/body_range" in rows[0]:  # synthetic targets only (plan windows have no curriculum)
+        ax2 = ax[1].twinx()
+        ax2.plot(s, [r["curriculum/body_range"] for r in rows], "k:", lw=1)
+        ax2.set_ylabel("body target range (m), dotted")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

@@ -1,0 +1,269 @@
+"""The RL environment on planner trajectories (rsl_rl VecEnv contract, as learn/env.py).
+
+Each environment tracks a window of one plan from the plan library (learn/plan_library.py),
+driven by the residual controller of learn/residual.py: its own impedance baseline
+(control/impedance.py, the deployment baseline, n=1) plus the policy's action. So what the policy
+learns on is exactly what `spacecrawl track --controller rl` runs.
+
+Episodes: a window of `episode_s` (15 s) starting at a random plan sample (clipped at the plan's
+end, which is a time-out, bootstrapped), from the plan's pose at that sample with the docks the
+plan has in contact there. A share `randomize_share` of episodes draws the Appendix A.3
+perturbation (initial body offset, joint offsets, mass, observation noise) with the same code as
+`track --randomize` (evaluate/randomize.py); the rest run clean, as the nominal evaluation does.
+The §5.1.2 distance curriculum is replaced by the plan library's distribution: every target is
+one the planner produced, so there is no target range to grow (documented choice).
+
+Rewards: the same named terms and weights as learn/env.py (learn/rewards.py); a body collision
+terminates the episode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from spacecrawl.control.impedance import ImpedanceController
+from spacecrawl.control.interface import RobotState
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate import randomize as rnd
+from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.evaluate.runner import initial_pose
+from spacecrawl.frames import quat_to_matrix
+from spacecrawl.learn import rewards as R
+from spacecrawl.learn.config import EnvConfig
+from spacecrawl.learn.observations import obs_size, rotvec, surface_normal
+from spacecrawl.learn.residual import ACTION_CLIP, PlanBank, ResidualSpec, compose, obs_state, observation
+from spacecrawl.sim.engine import BatchSim
+
+
+class _EnvView:
+    """What a controller's reset reads of the simulator, for one environment of the batch."""
+
+    def __init__(self, sim: BatchSim, e: int):
+        self.desc, self.surface, self.model = sim.desc, sim.surface, sim.model
+        self.n, self.zeta, self.nj, self.dt = 1, sim.zeta, sim.nj, sim.dt
+        self.arm_qadr, self.arm_vadr, self.q_nominal = sim.arm_qadr, sim.arm_vadr, sim.q_nominal
+        self.joint_pos = sim.joint_pos[e:e + 1].copy()
+        self.docked = sim.docked[e:e + 1].copy()
+
+
+def _window(plan: TrackPlan, k0: int) -> TrackPlan:
+    """The plan from sample k0 on, its clock restarted at 0 (controllers index plans by time)."""
+    cut = {k: getattr(plan, k)[k0:] for k in ("t", "base_pos", "base_euler", "base_vel", "base_omega",
+                                               "thrust_body", "ee_pos", "ee_force", "contact")}
+    cut["t"] = cut["t"] - cut["t"][0]
+    if plan.base_acc is not None:
+        cut["base_acc"] = plan.base_acc[k0:]
+    return replace(plan, **cut)
+
+
+class PlanTrackingEnv:
+    """N robots, each tracking a plan window with the residual controller."""
+
+    def __init__(self, cfg: EnvConfig, n_envs: int, plans: list[TrackPlan], n_threads: int = 1, seed: int = 0,
+                 device: str = "cpu"):
+        if not plans:
+            raise SpacecrawlError("training on plans needs at least one plan")
+        self.cfg, self.device, self.plans = cfg, device, plans
+        self.desc, surface = plans[0].robot, plans[0].surface
+        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads)
+        self.surface = self.sim.surface
+        self.num_envs = self.n = n_envs
+        self.zeta, self.n_dof = self.sim.zeta, self.sim.n_arm_dof
+        self.num_actions = self.desc.action_size
+        self.dt = self.sim.dt
+        self.max_episode_length = int(round(cfg.episode_s / self.dt))
+        self.rng = np.random.default_rng(seed)
+        self.bank = PlanBank(plans)
+        self.spec = ResidualSpec(cfg.joint_action_scale, cfg.thrust_action_scale,
+                                 tuple(int(round(p / self.dt)) for p in cfg.preview_s))
+        self.q_nominal = np.tile(np.asarray(self.desc.nominal_joints, float), self.zeta)
+        self.lower = np.tile([j.range[0] for j in self.desc.joints], self.zeta)
+        self.upper = np.tile([j.range[1] for j in self.desc.joints], self.zeta)
+        rz = cfg.randomization
+        self.rand_spec = rnd.Randomization(base_pos=float(max(rz.init_body_pos)), joint_pos=rz.init_joint,
+                                           mass_frac=rz.mass, noise=cfg.noise)
+        self.weights = dict(cfg.reward_weights)
+        self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
+        self._mass = self.sim.batch.expand("body_mass")
+        self._mass0 = self._mass[0].copy()
+        self._inertia = self.sim.batch.expand("body_inertia")
+        self._inertia0 = self._inertia[0].copy()
+
+        N = n_envs
+        self.ctrl = [ImpedanceController() for _ in range(N)]
+        self.window: list[TrackPlan | None] = [None] * N
+        self.pert: list[rnd.RunPerturbation | None] = [None] * N
+        self.plan_id = np.zeros(N, int)
+        self.k0 = np.zeros(N, int)  # window start in the plan
+        self.k = np.zeros(N, int)  # current sample in the window
+        self.k_end = np.zeros(N, int)  # last sample of the window
+        self.mass_scale = np.ones(N)
+        self.episode_length_buf = torch.zeros(N, dtype=torch.long)
+        self.prev_action = np.zeros((N, self.num_actions))
+        self.prev_joint_target = np.zeros((N, self.n_dof))
+        self.prev_joint_vel = np.zeros((N, self.n_dof))
+        self.prev_lin_vel = np.zeros((N, 3))
+        self.prev_ang_vel = np.zeros((N, 3))
+        self.ep_sums: dict[str, np.ndarray] = {}
+        self.ep_body_err = np.zeros(N)
+        self.ep_ee_err = np.zeros(N)
+        self.ep_return = np.zeros(N)
+        self.ep_steps = np.zeros(N, dtype=int)
+        self.curriculum = None  # the plan library replaces the distance curriculum
+        for e in range(N):
+            self._reset_env(e)
+        self._obs = self._observe()
+
+    # ------------------------------------------------------------------ reset
+    def _reset_env(self, e: int) -> None:
+        sim = self.sim
+        for _ in range(20):  # a randomized start can be out of reach of a docked stance: redraw
+            p = int(self.rng.integers(len(self.plans)))
+            plan = self.plans[p]
+            k0 = int(self.rng.integers(0, max(1, plan.n_samples - 2)))
+            win = _window(plan, k0)
+            randomized = self.rng.uniform() < self.cfg.randomize_share
+            pert = rnd.draw(self.rng, self.n_dof, self.rand_spec if randomized else None)
+            try:
+                qpos, docked = initial_pose(_EnvView(sim, e), win, pert)
+                break
+            except SpacecrawlError:
+                continue
+        else:
+            raise SpacecrawlError("could not place a robot at any plan window start")
+        ids = np.array([e])
+        b = sim.body_id
+        # the system mass change goes to the body (the fuel), as evaluate/randomize.py does
+        self.mass_scale[e] = 1.0 + (pert.mass_scale - 1.0) * self.desc.total_mass / self._mass0[b]
+        self._mass[e, b] = self._mass0[b] * self.mass_scale[e]
+        self._inertia[e, b] = self._inertia0[b] * self.mass_scale[e]
+        sim.batch.set_const(ids)
+        sim.reset(ids, qpos=qpos[None], docked=docked[None])
+        self.plan_id[e], self.k0[e], self.k[e] = p, k0, 0
+        self.k_end[e] = min(win.n_samples - 1, self.max_episode_length)
+        self.window[e], self.pert[e] = win, pert
+        self.ctrl[e].reset(_EnvView(sim, e), win)
+        self.episode_length_buf[e] = 0
+        self.prev_action[e] = 0.0
+        self.prev_joint_target[e] = sim.joint_pos[e]
+        self.prev_joint_vel[e] = 0.0
+        self.prev_lin_vel[e] = 0.0
+        self.prev_ang_vel[e] = 0.0
+        for v in self.ep_sums.values():
+            v[e] = 0.0
+        self.ep_body_err[e] = self.ep_ee_err[e] = self.ep_return[e] = 0.0
+        self.ep_steps[e] = 0
+
+    # ------------------------------------------------------------------ observation
+    def _state(self, noisy: bool) -> RobotState:
+        s = RobotState.from_sim(self.sim, 0.0)
+        if not noisy:
+            return s
+        noisy_ids = np.array([p.spec is not None for p in self.pert])
+        if not noisy_ids.any():
+            return s
+        ns = rnd.RunPerturbation(np.zeros(3), np.zeros(self.n_dof), 1.0, self.rand_spec).observe(s, self.rng)
+        m = noisy_ids[:, None]
+        return RobotState(0.0, np.where(m, ns.base_pos, s.base_pos), np.where(m, ns.base_quat, s.base_quat),
+                          np.where(m, ns.base_lin_vel, s.base_lin_vel), np.where(m, ns.base_ang_vel, s.base_ang_vel),
+                          np.where(m, ns.joint_pos, s.joint_pos), np.where(m, ns.joint_vel, s.joint_vel),
+                          s.ee_pos, s.ee_quat, s.docked)
+
+    def _observe(self) -> TensorDict:
+        """Baseline commands for every env (from the noisy state, as deployed) and the observations."""
+        noisy = self._state(True)
+        cmds = []
+        for e in range(self.n):
+            st = RobotState(float(self.window[e].t[self.k[e]]), *(getattr(noisy, f)[e:e + 1] for f in
+                                                                   ("base_pos", "base_quat", "base_lin_vel",
+                                                                    "base_ang_vel", "joint_pos", "joint_vel",
+                                                                    "ee_pos", "ee_quat", "docked")))
+            cmds.append(self.ctrl[e].act(st, self.window[e].targets(int(self.k[e]))))
+        self._base = _stack_commands(cmds)
+        k_plan = self.k0 + self.k
+        args = (self.bank, self.plan_id, k_plan, self.spec, self._base, self.q_nominal, self.prev_action,
+                self.surface)
+        actor = observation(obs_state(noisy), *args)
+        clean = observation(obs_state(self._state(False)), *args)
+        priv = np.concatenate([self.mass_scale[:, None], self.sim.dock_force_norm() / 100.0], -1).astype(np.float32)
+        critic = np.concatenate([clean, priv], -1)
+        return TensorDict({"policy": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
+                          batch_size=[self.n])
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    @property
+    def obs_size(self) -> int:
+        return obs_size(self.zeta, self.n_dof, len(self.cfg.preview_s))
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        sim, cfg = self.sim, self.cfg
+        a = actions.detach().cpu().numpy().astype(float)
+        cmd = compose(self._base, a, self.spec, self.lower, self.upper)
+        ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
+        self.k += 1
+        self.episode_length_buf += 1
+        target = self.bank.sample(self.plan_id, self.k0 + self.k)
+
+        pos, Rm = sim.base_pos, sim.base_rotation
+        body_err = np.linalg.norm(target.base_pos - pos, axis=-1)
+        rot_err = np.linalg.norm(rotvec(target.base_rot @ Rm.swapaxes(-1, -2)), axis=-1)
+        ee = sim.ee_pos
+        ee_err = np.linalg.norm(target.ee_pos - ee, axis=-1)
+        normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
+        want = -surface_normal(self.surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
+        ee_rot_err = np.arccos(np.clip((normal * want).sum(-1), -1.0, 1.0))
+        qd, v, w = sim.joint_vel, sim.base_lin_vel, sim.base_ang_vel
+        inputs = R.RewardInputs(
+            body_pos_err=body_err, body_rot_err=rot_err, ee_pos_err=ee_err, ee_rot_err=ee_rot_err,
+            joint_vel=qd, joint_torque=self._qfrc_act[:, sim.arm_vadr], joint_acc=(qd - self.prev_joint_vel) / self.dt,
+            base_lin_acc=(v - self.prev_lin_vel) / self.dt, base_ang_acc=(w - self.prev_ang_vel) / self.dt,
+            joint_target=cmd.joint_targets, prev_joint_target=self.prev_joint_target, thrust=cmd.thrust,
+            link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
+            n_arms=self.zeta, epsilon=cfg.epsilon)
+        reward, terms = R.compute(inputs, self.weights, self.dt)
+        self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
+        self.prev_joint_target = cmd.joint_targets
+        self.prev_action = np.clip(a, -ACTION_CLIP, ACTION_CLIP)
+
+        for k, val in terms.items():
+            self.ep_sums.setdefault(k, np.zeros(self.n))[:] += val
+        self.ep_body_err += body_err
+        self.ep_ee_err += ee_err.mean(-1)
+        self.ep_return += reward
+        self.ep_steps += 1
+
+        terminated = ev.body_collision.copy()
+        time_out = self.k >= self.k_end
+        done = terminated | time_out
+        log = {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
+        log.update({"/track/body_err": float(body_err.mean()), "/track/ee_err": float(ee_err.mean()),
+                    "/track/rot_err": float(rot_err.mean()), "/events/body_collision": float(terminated.mean()),
+                    "/events/dock_broken": float(ev.dock_broken.any(-1).mean()),
+                    "/events/docked": float(sim.docked.mean())})
+        extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
+        ids = np.nonzero(done)[0]
+        if len(ids):
+            steps = np.maximum(self.ep_steps[ids], 1)
+            extras["episode"] = {"body_err": self.ep_body_err[ids] / steps, "ee_err": self.ep_ee_err[ids] / steps,
+                                 "return": self.ep_return[ids].copy(), "length_s": steps * self.dt,
+                                 **{f"reward/{k}": v[ids] / steps for k, v in self.ep_sums.items()}}
+            for e in ids:
+                self._reset_env(int(e))
+        self._obs = self._observe()
+        return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
+
+
+def _stack_commands(cmds: list) -> "Command":
+    from spacecrawl.control.interface import Command
+
+    return Command(joint_targets=np.concatenate([c.joint_targets for c in cmds]),
+                   thrust=np.concatenate([c.thrust for c in cmds]),
+                   dock=np.concatenate([c.dock for c in cmds]),
+                   joint_torque=np.concatenate([c.joint_torque for c in cmds]))

@@ -1,0 +1,96 @@
+"""A library of planner trajectories to train the tracking policy on.
+
+The paper trained on synthetic targets because its planner took ~10 s per plan; ours solves a
+case in seconds, so the policy trains on what it will track in deployment: whole-body plans with
+their contact forces, thrust and gait. The library is drawn from a scenario family, not from the
+evaluation cases: each plan takes a base scenario (docked crawl or free approach) and draws a
+goal direction, distance and duration (`LibraryConfig`). Plans are solved once and cached in a
+directory (`DIR/plan_NNN/plan.npz`), so training runs and resumes reuse them.
+
+Windows: an episode tracks `episode_s` seconds of a plan starting at a random sample (see
+`learn/plan_env.py`), so every phase of the gait (lead-in, swings, touch-downs, approach) is seen.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from spacecrawl.config import load_toml, resolve_config
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate.plan_view import TrackPlan, load_track_plan
+from spacecrawl.learn.config import LibraryConfig
+
+
+def draw_scenarios(spec: LibraryConfig) -> list[tuple[str, dict]]:
+    """(name, scenario TOML dict) for each library plan, from the spec's seed."""
+    rng = np.random.default_rng(spec.seed)
+    out = []
+    for k in range(spec.n_plans):
+        free = rng.uniform() < spec.approach_share
+        base = load_toml(resolve_config(spec.approach_scenario if free else spec.crawl_scenario, "scenarios"))
+        data = copy.deepcopy(base)
+        ang = rng.uniform(-np.pi, np.pi)
+        dist = rng.uniform(*spec.distance)
+        duration = float(rng.choice(spec.durations))
+        start = np.asarray(data["start"]["base_pos"], float)
+        goal = np.asarray(data["goal"]["base_pos"], float).copy()
+        goal[0], goal[1] = start[0] + dist * np.cos(ang), start[1] + dist * np.sin(ang)
+        data["goal"]["base_pos"] = [float(g) for g in goal]
+        e = list(data["goal"].get("base_euler", [0.0, 0.0, 0.0]))
+        e[2] = float(np.deg2rad(rng.uniform(-spec.yaw_deg, spec.yaw_deg)))
+        data["goal"]["base_euler"] = e
+        # the free-start template's duration also covers its approach swing
+        extra = float(data["gait"].get("approach", 0.0)) if free else 0.0
+        data["duration"] = duration + extra
+        data.setdefault("solver", {})["print_level"] = 0
+        out.append((f"plan_{k:03d}", data))
+    return out
+
+
+def build_library(out_dir: str | Path, spec: LibraryConfig, log=print) -> list[Path]:
+    """Solve every library scenario that is not cached in `out_dir` yet; returns the plan dirs."""
+    from spacecrawl.planner.plan_io import save_plan
+    from spacecrawl.planner.scenario import parse_scenario
+    from spacecrawl.planner.solve import solve
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "spec.json").write_text(json.dumps(dataclasses.asdict(spec), indent=1))
+    dirs, t0 = [], time.perf_counter()
+    todo = draw_scenarios(spec)
+    for k, (name, data) in enumerate(todo):
+        d = out / name
+        if (d / "plan.npz").is_file():
+            dirs.append(d)
+            continue
+        sc = parse_scenario(data, source=f"library {name}", name=name)
+        r = solve(sc)
+        if not r.success:
+            log(f"plan library: {name} failed ({r.status}); skipped")
+            continue
+        save_plan(r.plan, d)
+        dirs.append(d)
+        el = time.perf_counter() - t0
+        log(f"plan library: {k + 1}/{len(todo)} {name} solved in {r.solve_s:.1f} s "
+            f"(elapsed {el:.0f} s, ETA {el / (k + 1) * (len(todo) - k - 1):.0f} s)")
+    if not dirs:
+        raise SpacecrawlError(f"plan library in {out} is empty: no scenario solved")
+    return dirs
+
+
+def load_library(dirs: list[Path], hz: float) -> list[TrackPlan]:
+    """The library's plans, subsampled to the control rate."""
+    return [load_track_plan(d).subsampled(hz) for d in dirs]
+
+
+if __name__ == "__main__":  # python -m spacecrawl.learn.plan_library DIR [N]
+    import sys
+
+    n = int(sys.argv[2]) if len(sys.argv) > 2 else LibraryConfig.n_plans
+    build_library(sys.argv[1], LibraryConfig(n_plans=n))

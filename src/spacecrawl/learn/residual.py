@@ -1,0 +1,86 @@
+"""The learned controller as a residual on the impedance baseline: one definition for training
+(learn/plan_env.py) and deployment (control/policy.py).
+
+    joint targets = baseline joint targets + joint_action_scale * a[:n_dof]   (clipped to the limits)
+    thrust        = baseline thrust        + thrust_action_scale * a[n_dof:]   (N, body axes)
+    joint torque  = the baseline's feed-forward (model terms and planned contact forces)
+    docks         = the baseline's arrival-gated dock commands (the plan's gait)
+
+Why: on 2 CPU cores the policy gets ~10^6-10^7 samples, three orders of magnitude fewer than the
+paper's. A zero action reproduces the impedance baseline exactly, so PPO starts from a controller
+that already tracks and only has to learn corrections (the momentum coupling the baseline's
+per-arm IK ignores, the lag of the PD servos, mass mismatch, noise). The policy sees the plan one
+step ahead and at preview offsets (`PlanBank.sample`), removing the lag the paper reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.frames import euler_to_matrix, quat_to_matrix
+from spacecrawl.learn.observations import ObsState, build_obs
+from spacecrawl.learn.targets import TargetSample
+from spacecrawl.surface import Surface
+
+ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
+
+
+class PlanBank:
+    """Plans stacked into (P, K_max, ...) arrays (each padded with its last sample) for gathering
+    the targets of many environments, each at its own plan and sample index, in one call."""
+
+    KEYS = ("base_pos", "base_euler", "base_vel", "ee_pos", "contact", "thrust_body")
+
+    def __init__(self, plans: list[TrackPlan]):
+        self.lengths = np.array([p.n_samples for p in plans])
+        K = int(self.lengths.max())
+        self.dt = plans[0].dt
+        self.arrays = {}
+        for key in self.KEYS:
+            rows = []
+            for p in plans:
+                a = np.asarray(getattr(p, key))
+                pad = np.repeat(a[-1:], K - len(a), axis=0)
+                rows.append(np.concatenate([a, pad], 0))
+            self.arrays[key] = np.stack(rows)
+
+    def sample(self, plan_id: np.ndarray, k: np.ndarray) -> TargetSample:
+        """Targets of plan `plan_id[e]` at sample `k[e]` (held at the plan's last sample after its end)."""
+        k = np.minimum(k, self.lengths[plan_id] - 1)
+        g = {key: a[plan_id, k] for key, a in self.arrays.items()}
+        return TargetSample(g["base_pos"], euler_to_matrix(g["base_euler"]), g["base_vel"], g["ee_pos"],
+                            g["contact"].astype(bool), thrust_body=g["thrust_body"])
+
+
+@dataclass(frozen=True)
+class ResidualSpec:
+    joint_action_scale: float
+    thrust_action_scale: float
+    preview_steps: tuple[int, ...]  # preview offsets in control steps after the next sample
+
+
+def obs_state(s: RobotState) -> ObsState:
+    return ObsState(s.base_pos, quat_to_matrix(s.base_quat), s.base_lin_vel, s.base_ang_vel, s.joint_pos,
+                    s.joint_vel, s.ee_pos, quat_to_matrix(s.ee_quat)[..., :, 2], s.docked)
+
+
+def observation(s: ObsState, bank: PlanBank, plan_id: np.ndarray, k: np.ndarray, spec: ResidualSpec,
+                base: Command, q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface) -> np.ndarray:
+    """The policy observation at plan sample k (the current time): targets for k+1 and previews."""
+    target = bank.sample(plan_id, k + 1)
+    previews = [bank.sample(plan_id, k + 1 + d) for d in spec.preview_steps]
+    return build_obs(s, target, previews, base.joint_targets, q_nominal, prev_action, surface, base.thrust)
+
+
+def compose(base: Command, action: np.ndarray, spec: ResidualSpec, lower: np.ndarray,
+            upper: np.ndarray) -> Command:
+    """The command sent to the robot: baseline plus the scaled (clipped) action."""
+    a = np.clip(action, -ACTION_CLIP, ACTION_CLIP)
+    n_dof = base.joint_targets.shape[1]
+    q = np.clip(base.joint_targets + spec.joint_action_scale * a[:, :n_dof], lower, upper)
+    thrust = base.thrust + spec.thrust_action_scale * a[:, n_dof:]
+    return Command(joint_targets=q, thrust=thrust, dock=base.dock, joint_torque=base.joint_torque)

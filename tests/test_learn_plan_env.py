@@ -1,0 +1,143 @@
+"""The plan-window RL environment and the residual controller: a zero action is exactly the
+impedance baseline (in training and in deployment), the VecEnv contract holds, windows start on
+the plan, and a body collision ends the episode with its penalty."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("rsl_rl")
+
+from synthetic_plans import crawl_plan  # noqa: E402
+
+from spacecrawl.control.impedance import ImpedanceController  # noqa: E402
+from spacecrawl.control.policy import ResidualPolicyController, make_policy_controller  # noqa: E402
+from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
+from spacecrawl.learn.config import load_train_config  # noqa: E402
+from spacecrawl.learn.observations import obs_size  # noqa: E402
+from spacecrawl.learn.plan_env import PlanTrackingEnv  # noqa: E402
+from spacecrawl.learn.plan_library import draw_scenarios  # noqa: E402
+from spacecrawl.learn.residual import PlanBank  # noqa: E402
+from spacecrawl.robot import load_robot  # noqa: E402
+
+N = 6
+
+
+@pytest.fixture(scope="module")
+def plans():
+    desc = load_robot("reference")
+    return [crawl_plan(desc, T=4.0, dx=0.08).subsampled(desc.policy_hz),
+            crawl_plan(desc, T=5.0, dx=-0.06).subsampled(desc.policy_hz)]
+
+
+@pytest.fixture(scope="module")
+def env(plans) -> PlanTrackingEnv:
+    cfg = replace(load_train_config("cpu").env, randomize_share=0.5)
+    return PlanTrackingEnv(cfg, N, plans, n_threads=1, seed=2)
+
+
+def test_plan_bank_gathers_each_env_at_its_own_sample(plans):
+    bank = PlanBank(plans)
+    s = bank.sample(np.array([0, 1, 1]), np.array([3, 10, 10_000]))
+    np.testing.assert_allclose(s.base_pos[0], plans[0].base_pos[3])
+    np.testing.assert_allclose(s.ee_pos[1], plans[1].ee_pos[10])
+    np.testing.assert_allclose(s.base_pos[2], plans[1].base_pos[-1])  # held after the end
+    np.testing.assert_array_equal(s.contact[1], plans[1].contact[10])
+
+
+def test_shapes_and_no_nan_under_random_actions(env: PlanTrackingEnv):
+    obs = env.get_observations()
+    size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s))
+    assert obs["policy"].shape == (N, size) and obs["critic"].shape == (N, size + 1 + env.zeta)
+    rng = torch.Generator().manual_seed(0)
+    for _ in range(250):  # 5 s: longer than either plan, so windows end and reset
+        obs, rew, done, extras = env.step(torch.randn(N, 27, generator=rng))
+        assert rew.shape == (N,) and done.shape == (N,) and extras["time_outs"].shape == (N,)
+        assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
+        assert torch.isfinite(rew).all()
+    assert "/reward/ee_pos" in extras["log"] and "/track/body_err" in extras["log"]
+
+
+def test_windows_start_on_the_plan_and_end_with_it(env: PlanTrackingEnv):
+    for e in range(N):
+        env._reset_env(e)
+        w = env.window[e]
+        if env.pert[e].spec is None:  # clean starts sit on the plan's pose at the window start
+            np.testing.assert_allclose(env.sim.base_pos[e], w.base_pos[0], atol=1e-9)
+        np.testing.assert_array_equal(env.sim.docked[e], w.contact[0])
+        assert env.k_end[e] == min(w.n_samples - 1, env.max_episode_length)
+    env.k[:] = env.k_end - 1
+    _, _, done, extras = env.step(torch.zeros(N, 27))
+    assert done.all() and extras["time_outs"].all() and (env.k == 0).all()
+
+
+def test_zero_action_is_the_impedance_baseline(env: PlanTrackingEnv):
+    """The residual's origin: with a zero action the robot gets the baseline's command unchanged."""
+    sent = {}
+    step = env.sim.step
+
+    def spy(q, thrust, dock, tau):
+        sent.update(q=q.copy(), thrust=thrust.copy(), dock=dock.copy(), tau=tau.copy())
+        return step(q, thrust, dock, tau)
+
+    base = env._base
+    env.sim.step = spy
+    try:
+        env.step(torch.zeros(N, 27))
+    finally:
+        env.sim.step = step
+    np.testing.assert_array_equal(sent["q"], np.clip(base.joint_targets, env.lower, env.upper))
+    np.testing.assert_array_equal(sent["thrust"], base.thrust)
+    np.testing.assert_array_equal(sent["dock"], base.dock)
+    np.testing.assert_array_equal(sent["tau"], base.joint_torque)
+
+
+def test_body_collision_penalized_and_terminates(env: PlanTrackingEnv):
+    qpos = env.sim.qpos
+    qpos[0, 2] = env.desc.body_half_size[2] - 0.01  # body box pressed into the surface
+    env.sim.reset(np.array([0]), qpos=qpos[[0]])
+    env.k[:] = 0
+    _, rew, done, extras = env.step(torch.zeros(N, 27))
+    assert done[0] and not extras["time_outs"][0]
+    assert extras["log"]["/reward/body_collision"] <= -200.0 * env.dt / N + 1e-9
+
+
+class _Zero(torch.nn.Module):
+    def __init__(self, n: int):
+        super().__init__()
+        self.n = n
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.zeros(x.shape[0], self.n)
+
+
+def test_deployed_zero_policy_tracks_exactly_like_impedance(tmp_path, plans):
+    """Deployment composes the same way: a policy that outputs zeros reproduces the baseline run."""
+    desc = load_robot("reference")
+    torch.jit.script(_Zero(desc.action_size)).save(str(tmp_path / "policy.pt"))
+    meta = {"obs_size": obs_size(desc.n_arms, desc.n_arms * desc.n_joints, 2), "action_size": desc.action_size,
+            "robot": desc.name, "joint_action_scale": 0.03, "thrust_action_scale": 4.0, "preview_s": [0.2, 0.5],
+            "action_clip": 5.0, "policy_hz": desc.policy_hz, "base_controller": "impedance"}
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    ctl = make_policy_controller(tmp_path)
+    assert isinstance(ctl, ResidualPolicyController)
+    plan = crawl_plan(desc, T=3.0, dx=0.05)
+    a = run_tracking(plan, ctl).summary["mean_error_m"]
+    b = run_tracking(plan, ImpedanceController()).summary["mean_error_m"]
+    assert a == b
+
+
+def test_library_scenarios_are_drawn_reproducibly_and_not_the_cases():
+    lib = load_train_config("cpu").env.library
+    a, b = draw_scenarios(lib), draw_scenarios(lib)
+    assert [x[1]["goal"] for x in a] == [x[1]["goal"] for x in b] and len(a) == lib.n_plans
+    for _, sc in a:
+        travel = np.hypot(sc["goal"]["base_pos"][0] - sc["start"]["base_pos"][0],
+                          sc["goal"]["base_pos"][1] - sc["start"]["base_pos"][1])
+        assert lib.distance[0] <= travel <= lib.distance[1]
+        assert sc["duration"] in [d + (6.0 if not sc["start"]["docked"] else 0.0) for d in lib.durations]
