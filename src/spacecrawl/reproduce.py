@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="tracking controllers (default: diffik impedance, plus rl when a policy is shipped)")
     rep.add_argument("--no-studies", action="store_true", help="skip the polynomial and contact studies")
     rep.add_argument("--video", action="store_true", help="also render a GIF of each tracking run")
+    rep.add_argument("--seeds", type=int, default=0,
+                     help="also track each case with --randomize (Appendix A.3) for seeds 1..N and tabulate "
+                          "mean and worst errors (default 0: skip)")
     rep.set_defaults(func=_reproduce)
     demo = sub.add_parser("demo", help="the main job on built-in defaults: plan case1-x and track it")
     demo.add_argument("--out", type=Path, default=Path("out/demo"))
@@ -53,11 +56,11 @@ def _run(argv: list[str]) -> None:
 def _default_controllers() -> list[str]:
     ctrls = ["diffik", "impedance"]
     try:
-        from spacecrawl.control.policy import shipped_policy_path
+        from spacecrawl.control.policy import SHIPPED_POLICY
 
-        if shipped_policy_path().is_file():
+        if (SHIPPED_POLICY / "policy.pt").is_file():
             ctrls.append("rl")
-    except (ImportError, AttributeError):
+    except ImportError:  # torch (the 'learn' extra) is not installed
         pass
     return ctrls
 
@@ -79,6 +82,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     for case in args.cases:
         if case not in CASES:
             raise SpacecrawlError(f"unknown case '{case}' (choose from {', '.join(CASES)})")
+    if args.seeds < 0:
+        raise SpacecrawlError(f"--seeds must be >= 0 (got {args.seeds})")
     controllers = args.controllers or _default_controllers()
     plans = out / "plans"
     for case in args.cases:
@@ -93,6 +98,9 @@ def _reproduce(args: argparse.Namespace) -> int:
         for ctrl in controllers:
             argv = ["track", str(plans / case), "--controller", ctrl, "--out", str(out / "tracking" / case / ctrl)]
             _run(argv + (["--video"] if args.video else []))
+            for seed in range(1, args.seeds + 1):
+                _run(["track", str(plans / case), "--controller", ctrl, "--randomize", "--seed", str(seed),
+                      "--no-plots", "--out", str(out / "randomized" / case / ctrl / f"seed{seed}")])
     summary = summarize(out, args.cases, controllers)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "summary.md").write_text(summary_markdown(summary))
@@ -122,7 +130,19 @@ def summarize(out: Path, cases, controllers) -> dict:
                 tracking.setdefault(case, {})[ctrl] = {k: tj.get(k) for k in (
                     "mean_error_m", "max_error_m", "mean_orientation_error_rad", "body_collision",
                     "dock_breakaways", "peak_dock_force_N", "wall_time_s")}
-    return {"plans": plans, "tracking": tracking}
+    randomized = {}
+    for case in cases:
+        for ctrl in controllers:
+            runs = [_load(p / "tracking.json") for p in sorted((out / "randomized" / case / ctrl).glob("seed*"))]
+            runs = [r for r in runs if r]
+            if runs:
+                errs = {b: [r["mean_error_m"][b] for r in runs if b in r["mean_error_m"]] for b in runs[0]["mean_error_m"]}
+                randomized.setdefault(case, {})[ctrl] = {
+                    "seeds": len(runs), "mean": {b: sum(v) / len(v) for b, v in errs.items()},
+                    "worst": {b: max(v) for b, v in errs.items()},
+                    "body_collisions": sum(bool(r["body_collision"]) for r in runs),
+                    "dock_breakaways": sum(int(r["dock_breakaways"]) for r in runs)}
+    return {"plans": plans, "tracking": tracking, "randomized": randomized}
 
 
 def summary_markdown(s: dict) -> str:
@@ -145,6 +165,16 @@ def summary_markdown(s: dict) -> str:
         lines.append(f"| {case} | paper RL (Table 5) | " + " | ".join(_f(paper.get(b), ".1e") for b in BODIES)
                      + " | | |")
     lines += ["", "Paper §5.4 baselines on case1-x: diff IK 9.2e-2 m, IK + impedance 7.6e-2 m.", ""]
+    if s.get("randomized"):
+        lines += ["## Tracking with Appendix A.3 randomization (mean / worst over seeds, m)", "",
+                  "| case | controller | seeds | " + " | ".join(BODIES) + " | collisions | breakaways |",
+                  "|---|---|---|" + "---|" * len(BODIES) + "---|---|"]
+        for case, by_ctrl in s["randomized"].items():
+            for ctrl, r in by_ctrl.items():
+                lines.append(f"| {case} | {ctrl} | {r['seeds']} | " + " | ".join(
+                    f"{_f(r['mean'].get(b), '.1e')} / {_f(r['worst'].get(b), '.1e')}" for b in BODIES)
+                    + f" | {r['body_collisions']} | {r['dock_breakaways']} |")
+        lines.append("")
     return "\n".join(lines)
 
 

@@ -3,7 +3,9 @@
 Read in this order: config.py (TrainConfig, TOML in configs/training/), targets.py (what is
 tracked: synthetic crawl motions with the gait, or a plan), kinematics.py (IK reference of the
 residual action), observations.py (one observation builder for training and deployment),
-rewards.py (named terms), dock_gate.py, curriculum.py, env.py (the VecEnv), rsl_adapter.py (the
-only place rsl_rl's config schema appears), train.py (the loop), commands.py (`spacecrawl train`).
-The deployed controller is control/policy.py.
+rewards.py (named terms), dock_gate.py, curriculum.py, env.py (the VecEnv on synthetic targets),
+plan_library.py + residual.py + plan_env.py (the VecEnv on planner windows, residual on the
+impedance baseline: what the shipped `cpu` policy trains on), rsl_adapter.py (the only place
+rsl_rl's config schema appears), train.py (the loop), commands.py (`spacecrawl train`).
+The deployed controller is control/policy.py; the shipped policy lives in learn/policy/.
 """
