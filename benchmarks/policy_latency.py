@@ -1,6 +1,7 @@
 """Inference latency of an exported policy on one thread: the network alone (TorchScript, one
 observation) and the whole controller step (IK reference, observation, network, action map) of
-control/policy.py for one robot. Median and 95th percentile in microseconds. Prints one JSON line.
+control/policy.py for one robot (for the shipped residual policy: the impedance baseline it
+corrects, the observation, the network and the action map). Median and 95th percentile in microseconds. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ import time
 import numpy as np
 import torch
 
-from spacecrawl.control.interface import RobotState, Targets
-from spacecrawl.control.policy import PolicyController, default_policy_path
+from spacecrawl.control.interface import RobotState
+from spacecrawl.control.policy import default_policy_path, make_policy_controller
+from spacecrawl.evaluate.plan_view import TrackPlan
 from spacecrawl.robot import load_robot
 from spacecrawl.sim.engine import BatchSim
 
@@ -31,14 +33,17 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     path = args.policy or default_policy_path()
-    ctl = PolicyController(path, n_threads=1)
+    ctl = make_policy_controller(path)
     desc = load_robot("reference")
     sim = BatchSim(desc, n_envs=1, n_threads=1)
     sim.reset(docked=np.ones((1, desc.n_arms), bool))
-    K = 11
+    K = 501  # a 10 s plan at 50 Hz that holds the start pose
     ee = sim.ee_pos[0]
-    plan = {"t": np.linspace(0, 10, K), "base_pos": np.tile(sim.base_pos[0], (K, 1)), "base_euler": np.zeros((K, 3)),
-            "base_vel": np.zeros((K, 3)), "ee_pos": np.tile(ee, (K, 1, 1)), "contact": np.ones((K, desc.n_arms), bool)}
+    z = np.zeros((K, 3))
+    plan = TrackPlan(t=np.arange(K) / desc.policy_hz, base_pos=np.tile(sim.base_pos[0], (K, 1)), base_euler=z,
+                     base_vel=z, base_omega=z, thrust_body=z, ee_pos=np.tile(ee, (K, 1, 1)),
+                     ee_force=np.zeros((K, desc.n_arms, 3)), contact=np.ones((K, desc.n_arms), bool),
+                     arm_names=desc.arm_names, robot=desc, surface=sim.surface, name="hold")
     ctl.reset(sim, plan)
     obs = torch.zeros(1, ctl.meta["obs_size"])
     net, act = [], []
@@ -50,8 +55,7 @@ def main() -> None:
             ctl.net(obs)
             net.append(time.perf_counter() - t0)
     state = RobotState.from_sim(sim, 0.0)
-    tg = Targets(0.0, sim.base_pos, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), ee[None],
-                 np.ones((1, desc.n_arms), bool), np.zeros((1, 3)))
+    tg = plan.targets(0)
     for k in range(min(args.repeats, 500)):
         t0 = time.perf_counter()
         ctl.act(state, tg)
