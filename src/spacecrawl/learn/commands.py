@@ -18,6 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-minutes", type=float, help="stop (checkpoint, export) after this wall time")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/latest.pt")
+    p.add_argument("--export-only", action="store_true",
+                   help="export OUT/checkpoints/latest.pt to OUT/export without training (e.g. after a kill)")
     p.set_defaults(func=_train)
 
 
@@ -28,7 +30,7 @@ def _train(args: argparse.Namespace) -> int:
     except ModuleNotFoundError as e:
         raise SpacecrawlError(f"training needs the 'learn' extra ({e.name} missing): pip install -e '.[learn]'")
     from spacecrawl.learn.config import load_train_config, with_overrides
-    from spacecrawl.learn.train import train
+    from spacecrawl.learn.train import export_latest, train
 
     for name in ("iterations", "envs", "threads"):
         v = getattr(args, name)
@@ -36,6 +38,9 @@ def _train(args: argparse.Namespace) -> int:
             raise SpacecrawlError(f"--{name} must be >= 1 (got {v})")
     cfg = with_overrides(load_train_config(args.config), envs=args.envs, iterations=args.iterations,
                          seed=args.seed, n_threads=args.threads)
+    if args.export_only:
+        export_latest(cfg, args.out)
+        return 0
     max_wall = None if args.max_minutes is None else 60.0 * args.max_minutes
     m = train(cfg, args.out, resume=args.resume, max_wall_s=max_wall)
     print(f"done: {m.get('samples', 0)} samples in {m.get('wall_s', 0.0):.0f} s; policy in {args.out / 'export'}")

@@ -139,6 +139,29 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     return metrics
 
 
+def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, checkpoint: Path | None = None,
+                  dest: Path | None = None) -> Path:
+    """Export a run's checkpoint (default: latest.pt) without training, e.g. while it still trains
+    or after it was killed: OUT/export (or dest) gets policy.pt, policy.onnx and policy.json."""
+    out = Path(out)
+    ck_path = Path(checkpoint) if checkpoint else out / "checkpoints" / "latest.pt"
+    if not ck_path.is_file():
+        raise SpacecrawlError(f"no checkpoint at {ck_path}")
+    torch.set_num_threads(1)
+    ck = torch.load(ck_path, weights_only=False)
+    env = make_env(replace_envs(cfg, 1), out, log)
+    alg = build_ppo(env, cfg)
+    alg.load(ck["alg"], None, strict=True)
+    dest = Path(dest) if dest else out / "export"
+    export(alg, cfg, dest, env)
+    log(f"exported iteration {ck['iteration'] + 1} ({ck['samples']} samples) to {dest}")
+    return dest
+
+
+def replace_envs(cfg: TrainConfig, n: int) -> TrainConfig:
+    return dataclasses.replace(cfg, envs=n)
+
+
 def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, plans: list | None = None):
     """The training environment the config asks for: synthetic crawl targets or planner windows."""
     if cfg.env.targets == "plans" and plans is not None:
