@@ -63,27 +63,35 @@ def resolve_policy(path: str | Path) -> tuple[Path, Path]:
     return p, meta
 
 
+def load_policy(policy_path: str | Path, n_threads: int = 1) -> tuple[dict, torch.jit.ScriptModule]:
+    """policy.json's metadata and the TorchScript network, for inference on n_threads."""
+    pt, meta = resolve_policy(policy_path)
+    torch.set_num_threads(n_threads)
+    return json.loads(meta.read_text()), torch.jit.load(str(pt), map_location="cpu").eval()
+
+
+def check_robot(meta: dict, desc) -> None:
+    """One-line error when the policy was trained for a robot of other observation/action sizes."""
+    want = obs_size(desc.n_arms, desc.n_arms * desc.n_joints, len(meta["preview_s"]))
+    if want != meta["obs_size"] or desc.action_size != meta["action_size"]:
+        raise SpacecrawlError(f"policy was trained for robot '{meta['robot']}' (obs {meta['obs_size']}, "
+                              f"action {meta['action_size']}); this robot needs obs {want}, action {desc.action_size}")
+
+
 class PolicyController:
     """Controller protocol implementation for `--controller rl`."""
 
     name = "rl"
 
     def __init__(self, policy_path: str | Path, n_threads: int = 1):
-        pt, meta = resolve_policy(policy_path)
-        self.meta = json.loads(meta.read_text())
-        torch.set_num_threads(n_threads)
-        self.net = torch.jit.load(str(pt), map_location="cpu").eval()
+        self.meta, self.net = load_policy(policy_path, n_threads)
         self.preview_s = tuple(self.meta["preview_s"])
 
     def reset(self, sim, plan) -> None:
         desc = sim.desc
         self.sim_desc, self.surface, self.n = desc, sim.surface, sim.n
         self.zeta, self.n_dof = desc.n_arms, desc.n_arms * desc.n_joints
-        want = obs_size(self.zeta, self.n_dof, len(self.preview_s))
-        if want != self.meta["obs_size"] or desc.action_size != self.meta["action_size"]:
-            raise SpacecrawlError(f"policy was trained for robot '{self.meta['robot']}' (obs {self.meta['obs_size']}, "
-                                  f"action {self.meta['action_size']}); this robot needs obs {want}, "
-                                  f"action {desc.action_size}")
+        check_robot(self.meta, desc)
         self.dt = 1.0 / desc.policy_hz
         self.kin = ArmKinematics(desc)
         self.q_nominal = np.tile(self.kin.q_nominal, self.zeta)
@@ -144,10 +152,7 @@ class ResidualPolicyController:
     def __init__(self, policy_path: str | Path, n_threads: int = 1):
         from spacecrawl.control.impedance import ImpedanceController
 
-        pt, meta = resolve_policy(policy_path)
-        self.meta = json.loads(meta.read_text())
-        torch.set_num_threads(n_threads)
-        self.net = torch.jit.load(str(pt), map_location="cpu").eval()
+        self.meta, self.net = load_policy(policy_path, n_threads)
         self.base = ImpedanceController()
 
     def reset(self, sim, plan) -> None:
@@ -155,10 +160,7 @@ class ResidualPolicyController:
 
         desc, m = sim.desc, self.meta
         self.zeta, self.n_dof, self.n = desc.n_arms, desc.n_arms * desc.n_joints, sim.n
-        want = obs_size(self.zeta, self.n_dof, len(m["preview_s"]))
-        if want != m["obs_size"] or desc.action_size != m["action_size"]:
-            raise SpacecrawlError(f"policy was trained for robot '{m['robot']}' (obs {m['obs_size']}, "
-                                  f"action {m['action_size']}); this robot needs obs {want}, action {desc.action_size}")
+        check_robot(m, desc)
         if plan is None:
             raise SpacecrawlError("the residual policy tracks a plan; none was given")
         self.surface, self.dt = sim.surface, float(plan.t[1] - plan.t[0])

@@ -26,12 +26,12 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from spacecrawl.learn import rewards as R
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
 from spacecrawl.learn.dock_gate import ArrivalDockGate
+from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.learn.kinematics import ArmKinematics
-from spacecrawl.learn.observations import (ObsState, build_obs, ik_targets, obs_size, rotvec, surface_normal,
+from spacecrawl.learn.observations import (ObsState, build_obs, ik_targets, obs_groups, obs_size,
                                            thrust_reference)
 from spacecrawl.learn.targets import CrawlTargets, TargetSample, thrust_feedforward
 from spacecrawl.robot import RobotDescription, load_robot
@@ -62,7 +62,6 @@ class SpaceCrawlEnv:
         ee_nom, _, _, _ = self.kin.forward(self.kin.q_nominal[None, None].repeat(self.zeta, 1))
         self.targets = CrawlTargets(n_envs, ee_nom[0], self.surface, cfg.crawl, self.rng)
         self.curriculum = BodyRangeCurriculum(cfg.curriculum, cfg.crawl.max_body_range)
-        self.weights = dict(cfg.reward_weights)
         self.dock_gate = ArrivalDockGate(n_envs, self.zeta)
         self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
         self._mass = self.sim.batch.expand("body_mass")
@@ -77,15 +76,8 @@ class SpaceCrawlEnv:
         self.prev_action = np.zeros((N, self.num_actions))
         self.joint_target = np.zeros((N, self.n_dof))
         self.q_ref = np.zeros((N, self.n_dof))
-        self.prev_joint_vel = np.zeros((N, self.n_dof))
-        self.prev_lin_vel = np.zeros((N, 3))
-        self.prev_ang_vel = np.zeros((N, 3))
-        self.ep_sums: dict[str, np.ndarray] = {}
-        self.ep_body_err = np.zeros(N)
-        self.ep_ee_err = np.zeros(N)
-        self.ep_return = np.zeros(N)
+        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt)
         self.ep_range = np.zeros(N)  # the curriculum's body range each episode started with
-        self.ep_steps = np.zeros(N, dtype=int)  # steps actually simulated (episode_length_buf starts desynchronized)
         self._reset_envs(np.arange(N))
         # Desynchronize the first episodes so resets (and the curriculum's evidence) spread out.
         self.episode_length_buf[:] = torch.from_numpy(self.rng.integers(0, self.max_episode_length, N))
@@ -163,13 +155,7 @@ class SpaceCrawlEnv:
         self.prev_action[ids] = 0.0
         self.joint_target[ids] = sim.joint_pos[ids]
         self.q_ref[ids] = sim.joint_pos[ids]
-        self.prev_joint_vel[ids] = 0.0
-        self.prev_lin_vel[ids] = 0.0
-        self.prev_ang_vel[ids] = 0.0
-        for v in self.ep_sums.values():
-            v[ids] = 0.0
-        self.ep_body_err[ids] = self.ep_ee_err[ids] = self.ep_return[ids] = 0.0
-        self.ep_steps[ids] = 0
+        self.acc.reset(ids)
         self.ep_range[ids] = self.curriculum.body_range
         target, _ = self._targets_ahead(ids)
         self.dock_gate.reset(ids, sim.docked[ids])
@@ -207,10 +193,7 @@ class SpaceCrawlEnv:
         args = (target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, self._thrust_ff)
         actor = build_obs(self._measure(True), *args)
         clean = build_obs(self._measure(False), *args)
-        priv = np.concatenate([self.mass_scale[:, None], self.sim.dock_force_norm() / 100.0], -1).astype(np.float32)
-        critic = np.concatenate([clean, priv], -1)
-        return TensorDict({"policy": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
-                          batch_size=[self.n])
+        return obs_groups(actor, clean, self.mass_scale, self.sim.dock_force_norm())
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -235,51 +218,23 @@ class SpaceCrawlEnv:
         self.episode_length_buf += 1
 
         # Tracking errors against the targets this step aimed for.
-        pos, Rm = sim.base_pos, sim.base_rotation
-        body_err = np.linalg.norm(target.base_pos - pos, axis=-1)
-        rot_err = np.linalg.norm(rotvec(target.base_rot @ Rm.swapaxes(-1, -2)), axis=-1)
-        ee = sim.ee_pos
-        ee_err = np.linalg.norm(target.ee_pos - ee, axis=-1)
-        normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
-        want = -surface_normal(self.surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
-        ee_rot_err = np.arccos(np.clip((normal * want).sum(-1), -1.0, 1.0))
-        qd, v, w = sim.joint_vel, sim.base_lin_vel, sim.base_ang_vel
-        inputs = R.RewardInputs(
-            body_pos_err=body_err, body_rot_err=rot_err, ee_pos_err=ee_err, ee_rot_err=ee_rot_err,
-            joint_vel=qd, joint_torque=self._qfrc_act[:, sim.arm_vadr], joint_acc=(qd - self.prev_joint_vel) / self.dt,
-            base_lin_acc=(v - self.prev_lin_vel) / self.dt, base_ang_acc=(w - self.prev_ang_vel) / self.dt,
-            joint_target=self.joint_target, prev_joint_target=prev_target, thrust=thrust,
-            link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
-            n_arms=self.zeta, epsilon=cfg.epsilon)
-        reward, terms = R.compute(inputs, self.weights, self.dt)
-        self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
+        tr = tracking(sim, target, self.surface)
+        reward, terms = self.acc.reward(sim, tr, ev, self._qfrc_act[:, sim.arm_vadr], self.joint_target, prev_target,
+                                        thrust)
         self.prev_action = a
-
-        # Bookkeeping for episode means.
-        for k, val in terms.items():
-            self.ep_sums.setdefault(k, np.zeros(self.n))[:] += val
-        self.ep_body_err += body_err
-        self.ep_ee_err += ee_err.mean(-1)
-        self.ep_return += reward
-        self.ep_steps += 1
 
         terminated = ev.body_collision.copy()
         time_out = self.episode_length_buf.numpy() >= self.max_episode_length
         done = terminated | time_out
-        log = {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
-        log.update({"/track/body_err": float(body_err.mean()), "/track/ee_err": float(ee_err.mean()),
-                    "/track/rot_err": float(rot_err.mean()), "/events/body_collision": float(terminated.mean()),
-                    "/events/dock_broken": float(ev.dock_broken.any(-1).mean()),
-                    "/events/docked": float(sim.docked.mean()),
-                    "/curriculum/body_range": self.curriculum.body_range})
+        log = StepAccounting.log(sim, tr, terms, ev, terminated)
+        log["/curriculum/body_range"] = self.curriculum.body_range
         extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
         ids = np.nonzero(done)[0]
         if len(ids):
-            steps = np.maximum(self.ep_steps[ids], 1)
-            mean_body = self.ep_body_err[ids] / steps
-            extras["episode"] = {"body_err": mean_body, "ee_err": self.ep_ee_err[ids] / steps,
-                                 "return": self.ep_return[ids].copy(), "length_s": steps * self.dt,
-                                 **{f"reward/{k}": v[ids] / steps for k, v in self.ep_sums.items()}}
+            # steps actually simulated (episode_length_buf starts desynchronized)
+            steps = np.maximum(self.acc.steps[ids], 1)
+            extras["episode"] = self.acc.episode(ids)
+            mean_body = extras["episode"]["body_err"]
             # Only full-length episodes judge the curriculum (crashes and the desynchronized first
             # episodes end early, with errors that have had no time to grow).
             # Only episodes run at the current range count: an episode lasts 15 s, so without this

@@ -127,3 +127,15 @@ def thrust_reference(target: TargetSample, ff: np.ndarray, state: ObsState, kp: 
     """(N, 3) body-frame thrust: feed-forward plus PD on the body position and velocity errors."""
     f = kp * (target.base_pos - state.base_pos) + kd * (target.base_vel - state.lin_vel)
     return ff + np.einsum("nji,nj->ni", state.base_rot, f)
+
+
+def obs_groups(actor: np.ndarray, clean: np.ndarray, mass_scale: np.ndarray, dock_force_norm: np.ndarray):
+    """rsl_rl's observation groups: "policy" (what the robot measures, noisy) and "critic" (the
+    noise-free observation plus privileged state: mass scale and dock hold forces / 100 N)."""
+    import torch
+    from tensordict import TensorDict
+
+    priv = np.concatenate([mass_scale[:, None], dock_force_norm / 100.0], -1).astype(np.float32)
+    critic = np.concatenate([clean, priv], -1)
+    return TensorDict({"policy": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
+                      batch_size=[len(actor)])

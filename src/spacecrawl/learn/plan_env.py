@@ -31,11 +31,10 @@ from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate import randomize as rnd
 from spacecrawl.evaluate.plan_view import TrackPlan
 from spacecrawl.evaluate.runner import initial_pose
-from spacecrawl.frames import quat_to_matrix
-from spacecrawl.learn import rewards as R
 from spacecrawl.learn.config import EnvConfig
-from spacecrawl.learn.observations import obs_size, rotvec, surface_normal
+from spacecrawl.learn.observations import obs_groups, obs_size
 from spacecrawl.learn.residual import ACTION_CLIP, PlanBank, ResidualSpec, compose, obs_state, observation
+from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.sim.engine import BatchSim
 
 
@@ -86,7 +85,6 @@ class PlanTrackingEnv:
         rz = cfg.randomization
         self.rand_spec = rnd.Randomization(base_pos=float(max(rz.init_body_pos)), joint_pos=rz.init_joint,
                                            mass_frac=rz.mass, noise=cfg.noise)
-        self.weights = dict(cfg.reward_weights)
         self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
         self._mass = self.sim.batch.expand("body_mass")
         self._mass0 = self._mass[0].copy()
@@ -105,14 +103,7 @@ class PlanTrackingEnv:
         self.episode_length_buf = torch.zeros(N, dtype=torch.long)
         self.prev_action = np.zeros((N, self.num_actions))
         self.prev_joint_target = np.zeros((N, self.n_dof))
-        self.prev_joint_vel = np.zeros((N, self.n_dof))
-        self.prev_lin_vel = np.zeros((N, 3))
-        self.prev_ang_vel = np.zeros((N, 3))
-        self.ep_sums: dict[str, np.ndarray] = {}
-        self.ep_body_err = np.zeros(N)
-        self.ep_ee_err = np.zeros(N)
-        self.ep_return = np.zeros(N)
-        self.ep_steps = np.zeros(N, dtype=int)
+        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt)
         self.curriculum = None  # the plan library replaces the distance curriculum
         for e in range(N):
             self._reset_env(e)
@@ -150,13 +141,7 @@ class PlanTrackingEnv:
         self.episode_length_buf[e] = 0
         self.prev_action[e] = 0.0
         self.prev_joint_target[e] = sim.joint_pos[e]
-        self.prev_joint_vel[e] = 0.0
-        self.prev_lin_vel[e] = 0.0
-        self.prev_ang_vel[e] = 0.0
-        for v in self.ep_sums.values():
-            v[e] = 0.0
-        self.ep_body_err[e] = self.ep_ee_err[e] = self.ep_return[e] = 0.0
-        self.ep_steps[e] = 0
+        self.acc.reset(e)
 
     # ------------------------------------------------------------------ observation
     def _state(self, noisy: bool) -> RobotState:
@@ -189,10 +174,7 @@ class PlanTrackingEnv:
                 self.surface)
         actor = observation(obs_state(noisy), *args)
         clean = observation(obs_state(self._state(False)), *args)
-        priv = np.concatenate([self.mass_scale[:, None], self.sim.dock_force_norm() / 100.0], -1).astype(np.float32)
-        critic = np.concatenate([clean, priv], -1)
-        return TensorDict({"policy": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
-                          batch_size=[self.n])
+        return obs_groups(actor, clean, self.mass_scale, self.sim.dock_force_norm())
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -211,49 +193,20 @@ class PlanTrackingEnv:
         self.episode_length_buf += 1
         target = self.bank.sample(self.plan_id, self.k0 + self.k)
 
-        pos, Rm = sim.base_pos, sim.base_rotation
-        body_err = np.linalg.norm(target.base_pos - pos, axis=-1)
-        rot_err = np.linalg.norm(rotvec(target.base_rot @ Rm.swapaxes(-1, -2)), axis=-1)
-        ee = sim.ee_pos
-        ee_err = np.linalg.norm(target.ee_pos - ee, axis=-1)
-        normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
-        want = -surface_normal(self.surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
-        ee_rot_err = np.arccos(np.clip((normal * want).sum(-1), -1.0, 1.0))
-        qd, v, w = sim.joint_vel, sim.base_lin_vel, sim.base_ang_vel
-        inputs = R.RewardInputs(
-            body_pos_err=body_err, body_rot_err=rot_err, ee_pos_err=ee_err, ee_rot_err=ee_rot_err,
-            joint_vel=qd, joint_torque=self._qfrc_act[:, sim.arm_vadr], joint_acc=(qd - self.prev_joint_vel) / self.dt,
-            base_lin_acc=(v - self.prev_lin_vel) / self.dt, base_ang_acc=(w - self.prev_ang_vel) / self.dt,
-            joint_target=cmd.joint_targets, prev_joint_target=self.prev_joint_target, thrust=cmd.thrust,
-            link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
-            n_arms=self.zeta, epsilon=cfg.epsilon)
-        reward, terms = R.compute(inputs, self.weights, self.dt)
-        self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
+        tr = tracking(sim, target, self.surface)
+        reward, terms = self.acc.reward(sim, tr, ev, self._qfrc_act[:, sim.arm_vadr], cmd.joint_targets,
+                                        self.prev_joint_target, cmd.thrust)
         self.prev_joint_target = cmd.joint_targets
         self.prev_action = np.clip(a, -ACTION_CLIP, ACTION_CLIP)
-
-        for k, val in terms.items():
-            self.ep_sums.setdefault(k, np.zeros(self.n))[:] += val
-        self.ep_body_err += body_err
-        self.ep_ee_err += ee_err.mean(-1)
-        self.ep_return += reward
-        self.ep_steps += 1
 
         terminated = ev.body_collision.copy()
         time_out = self.k >= self.k_end
         done = terminated | time_out
-        log = {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
-        log.update({"/track/body_err": float(body_err.mean()), "/track/ee_err": float(ee_err.mean()),
-                    "/track/rot_err": float(rot_err.mean()), "/events/body_collision": float(terminated.mean()),
-                    "/events/dock_broken": float(ev.dock_broken.any(-1).mean()),
-                    "/events/docked": float(sim.docked.mean())})
+        log = StepAccounting.log(sim, tr, terms, ev, terminated)
         extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
         ids = np.nonzero(done)[0]
         if len(ids):
-            steps = np.maximum(self.ep_steps[ids], 1)
-            extras["episode"] = {"body_err": self.ep_body_err[ids] / steps, "ee_err": self.ep_ee_err[ids] / steps,
-                                 "return": self.ep_return[ids].copy(), "length_s": steps * self.dt,
-                                 **{f"reward/{k}": v[ids] / steps for k, v in self.ep_sums.items()}}
+            extras["episode"] = self.acc.episode(ids)
             for e in ids:
                 self._reset_env(int(e))
         self._obs = self._observe()
