@@ -43,3 +43,14 @@ def test_small_problem_solves():
     r = solved(True)
     assert r.status == "solved", r.worst
     assert np.allclose(r.plan.base_pos[-1], [0.15, 0.0, 0.65], atol=1e-6)
+
+
+def test_mumps_scaling_reaches_ipopt():
+    from spacecrawl.planner.scenario import parse_scenario
+    from spacecrawl.planner.solve import ipopt_options
+
+    sc = small_scenario()
+    assert ipopt_options(sc, False)["ipopt.mumps_scaling"] == 0  # default: off (measured faster)
+    data = {"duration": 10.0, "start": {"base_pos": [0, 0, 0.65]}, "goal": {"base_pos": [0.1, 0, 0.65]},
+            "solver": {"mumps_scaling": 77}}
+    assert ipopt_options(parse_scenario(data), False)["ipopt.mumps_scaling"] == 77

@@ -66,6 +66,12 @@ class SolverOptions:
     hessian: str = "exact"  # or "limited-memory"
     print_level: int = 5
     mumps_pivot_order: int = 5  # METIS: 2-8x faster than the default here (measured)
+    # MUMPS row/column scaling off (IPOPT's default 77 = automatic). Measured (both stages, IPOPT
+    # wall time, checker passing either way): case1-x 101 iterations / 13.6 s with 77 -> 55 / 4.3 s
+    # with 0 (same cost 1.13031); case1-xy 62 / 13.0 s -> 47 / 4.3 s; case2-approach 132 / 23.2 s
+    # -> 75 / 6.5 s. With 77, ~20 of case1-x's 59 stage-1 iterations took a large Hessian
+    # regularization (lg(rg) ~ 3) and tiny steps; with 0 stage 1 takes 20 iterations, none.
+    mumps_scaling: int = 0
 
 
 @dataclass(frozen=True)
@@ -184,7 +190,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
                            tol=so.number("tol", dso.tol, positive=True),
                            hessian=so.string("hessian", dso.hessian, choices=("exact", "limited-memory")),
                            print_level=so.integer("print_level", dso.print_level, minimum=0),
-                           mumps_pivot_order=so.integer("mumps_pivot_order", dso.mumps_pivot_order, minimum=0))
+                           mumps_pivot_order=so.integer("mumps_pivot_order", dso.mumps_pivot_order, minimum=0),
+                           mumps_scaling=so.integer("mumps_scaling", dso.mumps_scaling, minimum=-2))
     so.done()
     top.done()
     return Scenario(name=name, source=source, robot=robot, surface=surface, surface_table=dict(data.get("surface", {})),

@@ -70,6 +70,7 @@ def ipopt_options(sc: Scenario, warm: bool) -> dict:
     opts = {"ipopt.max_iter": so.max_iter, "ipopt.tol": so.tol, "ipopt.constr_viol_tol": 1e-6,
             "ipopt.print_level": so.print_level, "ipopt.sb": "yes", "print_time": False,
             "ipopt.hessian_approximation": so.hessian, "ipopt.mumps_pivot_order": so.mumps_pivot_order,
+            "ipopt.mumps_scaling": so.mumps_scaling,
             "ipopt.linear_solver": "mumps", "ipopt.fixed_variable_treatment": "make_parameter",
             "ipopt.print_frequency_iter": 1}
     if warm:
