@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="tracking controllers (default: diffik impedance, plus rl when a policy is shipped)")
     rep.add_argument("--no-studies", action="store_true", help="skip the polynomial and contact studies")
     rep.add_argument("--video", action="store_true", help="also render a GIF of each tracking run")
+    rep.add_argument("--reuse", action="store_true",
+                     help="keep what an earlier run in --out already wrote (plans, studies, tracking runs) and "
+                          "only do what is missing, e.g. after adding a controller or a trained policy")
     rep.add_argument("--seeds", type=int, default=0,
                      help="also track each case with --randomize (Appendix A.3) for seeds 1..N and tabulate "
                           "mean and worst errors (default 0: skip)")
@@ -86,21 +89,32 @@ def _reproduce(args: argparse.Namespace) -> int:
         raise SpacecrawlError(f"--seeds must be >= 0 (got {args.seeds})")
     controllers = args.controllers or _default_controllers()
     plans = out / "plans"
+
+    def run(argv: list[str], result: Path) -> None:
+        if args.reuse and result.is_file():
+            print(f"\n(reusing {result})")
+            return
+        _run(argv)
+
     for case in args.cases:
-        _run(["plan", case, "--out", str(plans / case)])
+        run(["plan", case, "--out", str(plans / case)], plans / case / "plan.npz")
         _run(["check", str(plans / case)])
     if "case1-x" in args.cases:
-        _run(["plan", "case1-x", "--no-thrusters", "--out", str(plans / "case1-x-no-thrusters")])
+        d = plans / "case1-x-no-thrusters"
+        run(["plan", "case1-x", "--no-thrusters", "--out", str(d)], d / "plan.npz")
     if not args.no_studies:
-        _run(["study", "polys", "--out", str(out / "studies" / "polys")])
-        _run(["study", "contacts", "--out", str(out / "studies" / "contacts")])
+        for kind in ("polys", "contacts"):
+            d = out / "studies" / kind
+            run(["study", kind, "--out", str(d)], d / f"study_{kind}.json")
     for case in args.cases:
         for ctrl in controllers:
-            argv = ["track", str(plans / case), "--controller", ctrl, "--out", str(out / "tracking" / case / ctrl)]
-            _run(argv + (["--video"] if args.video else []))
+            d = out / "tracking" / case / ctrl
+            run(["track", str(plans / case), "--controller", ctrl, "--out", str(d)] + (["--video"] if args.video else []),
+                d / "tracking.json")
             for seed in range(1, args.seeds + 1):
-                _run(["track", str(plans / case), "--controller", ctrl, "--randomize", "--seed", str(seed),
-                      "--no-plots", "--out", str(out / "randomized" / case / ctrl / f"seed{seed}")])
+                d = out / "randomized" / case / ctrl / f"seed{seed}"
+                run(["track", str(plans / case), "--controller", ctrl, "--randomize", "--seed", str(seed),
+                     "--no-plots", "--out", str(d)], d / "tracking.json")
     summary = summarize(out, args.cases, controllers)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "summary.md").write_text(summary_markdown(summary))
