@@ -107,6 +107,11 @@ class PlanTrackingEnv:
         self.curriculum = None  # the plan library replaces the distance curriculum
         for e in range(N):
             self._reset_env(e)
+        # Desynchronize the first episodes (cut them at random lengths; a time-out is bootstrapped):
+        # otherwise all envs stay in phase, and every rollout shows PPO one phase of an episode
+        # (e.g. only the recovery from randomized starts), a bias that the synchronized runs' curves
+        # show as a 15 s oscillation of the errors.
+        self.k_end = np.minimum(self.k_end, self.rng.integers(1, self.max_episode_length + 1, N))
         self._obs = self._observe()
 
     # ------------------------------------------------------------------ reset

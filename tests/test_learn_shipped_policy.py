@@ -1,0 +1,32 @@
+"""The shipped policy (src/spacecrawl/learn/policy/) on case1-x: it tracks to the end with no body
+collision and no dock break-away, and its mean errors stay under a regression threshold.
+
+The plan is the case1-x plan of the planner (tests/data/case1-x, as `spacecrawl plan case1-x`
+wrote it), so that the test does not need the planner's 40 s set-up. The thresholds are the
+errors measured when the policy was shipped (learn/policy/README.md) plus 15 %: a change to the
+simulator, the baseline or the observation that makes the policy track worse fails here."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+
+from spacecrawl.control.policy import SHIPPED_POLICY  # noqa: E402
+from spacecrawl.evaluate.plan_view import load_track_plan  # noqa: E402
+from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
+
+PLAN = Path(__file__).parent / "data" / "case1-x"
+# m, `spacecrawl track tests/data/case1-x --controller rl` with the shipped policy (learn/policy/README.md)
+MEASURED = {"base": 5.42e-3, "LF": 5.31e-3, "LH": 5.54e-3, "RF": 4.07e-3, "RH": 5.07e-3}
+
+
+def test_shipped_policy_tracks_case1x_under_its_regression_threshold():
+    assert (SHIPPED_POLICY / "policy.pt").is_file(), "no policy shipped in src/spacecrawl/learn/policy/"
+    res = run_tracking(load_track_plan(PLAN), "rl")
+    s = res.summary
+    assert res.completed and not s["body_collision"] and s["dock_breakaways"] == 0
+    for body, err in MEASURED.items():
+        assert s["mean_error_m"][body] < 1.15 * err, (body, s["mean_error_m"][body], err)
