@@ -23,9 +23,8 @@ from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.dock_gate import ArrivalDockGate
 from spacecrawl.learn.kinematics import ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, thrust_reference
-from spacecrawl.frames import euler_to_matrix
+from spacecrawl.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.learn.targets import PlanTargets, TargetSample, thrust_feedforward
-from spacecrawl.frames import quat_to_matrix
 
 
 # Where the shipped policy lives (a training run's export/ copied into the package).
@@ -156,7 +155,7 @@ class ResidualPolicyController:
         self.base = ImpedanceController()
 
     def reset(self, sim, plan) -> None:
-        from spacecrawl.learn.residual import PlanBank, ResidualSpec
+        from spacecrawl.learn.residual import PlanBank, ResidualSpec, joint_vectors
 
         desc, m = sim.desc, self.meta
         self.zeta, self.n_dof, self.n = desc.n_arms, desc.n_arms * desc.n_joints, sim.n
@@ -168,9 +167,7 @@ class ResidualPolicyController:
         self.bank = PlanBank([plan])
         self.spec = ResidualSpec(m["joint_action_scale"], m["thrust_action_scale"],
                                  tuple(int(round(p * m["policy_hz"])) for p in m["preview_s"]))
-        self.q_nominal = np.tile(np.asarray(desc.nominal_joints, float), self.zeta)
-        self.lower = np.tile([j.range[0] for j in desc.joints], self.zeta)
-        self.upper = np.tile([j.range[1] for j in desc.joints], self.zeta)
+        self.q_nominal, self.lower, self.upper = joint_vectors(desc)
         self.prev_action = np.zeros((self.n, desc.action_size))
         self.base.reset(sim, plan)
 

@@ -19,6 +19,10 @@ from spacecrawl.robot.description import RobotDescription
 from spacecrawl.surface import FlatSurface, Surface
 
 
+# the sampled arrays of a plan, all indexed by sample along their first axis
+SERIES = ("t", "base_pos", "base_euler", "base_vel", "base_omega", "thrust_body", "ee_pos", "ee_force", "contact")
+
+
 @dataclass(frozen=True)
 class TrackPlan:
     t: np.ndarray  # (K,) s, uniform
@@ -73,10 +77,17 @@ class TrackPlan:
         s = int(round(stride))
         if s == 1:
             return self
-        cut = {k: getattr(self, k)[::s] for k in ("t", "base_pos", "base_euler", "base_vel", "base_omega",
-                                                    "thrust_body", "ee_pos", "ee_force", "contact")}
+        return self._sliced(slice(None, None, s))
+
+    def window(self, k0: int) -> "TrackPlan":
+        """The plan from sample k0 on, its clock restarted at 0 (controllers index plans by time)."""
+        w = self._sliced(slice(k0, None))
+        return replace(w, t=w.t - w.t[0])
+
+    def _sliced(self, sl: slice) -> "TrackPlan":
+        cut = {k: getattr(self, k)[sl] for k in SERIES}
         if self.base_acc is not None:
-            cut["base_acc"] = self.base_acc[::s]
+            cut["base_acc"] = self.base_acc[sl]
         return replace(self, **cut)
 
     def targets(self, k: int, n_envs: int = 1) -> Targets:

@@ -19,21 +19,20 @@ terminates the episode.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import torch
 from tensordict import TensorDict
 
 from spacecrawl.control.impedance import ImpedanceController
-from spacecrawl.control.interface import RobotState
+from spacecrawl.control.interface import Command, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate import randomize as rnd
 from spacecrawl.evaluate.plan_view import TrackPlan
 from spacecrawl.evaluate.runner import initial_pose
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.observations import obs_groups, obs_size
-from spacecrawl.learn.residual import ACTION_CLIP, PlanBank, ResidualSpec, compose, obs_state, observation
+from spacecrawl.learn.residual import (ACTION_CLIP, PlanBank, ResidualSpec, compose, joint_vectors, obs_state,
+                                       observation)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.sim.engine import BatchSim
 
@@ -47,16 +46,6 @@ class _EnvView:
         self.arm_qadr, self.arm_vadr, self.q_nominal = sim.arm_qadr, sim.arm_vadr, sim.q_nominal
         self.joint_pos = sim.joint_pos[e:e + 1].copy()
         self.docked = sim.docked[e:e + 1].copy()
-
-
-def _window(plan: TrackPlan, k0: int) -> TrackPlan:
-    """The plan from sample k0 on, its clock restarted at 0 (controllers index plans by time)."""
-    cut = {k: getattr(plan, k)[k0:] for k in ("t", "base_pos", "base_euler", "base_vel", "base_omega",
-                                               "thrust_body", "ee_pos", "ee_force", "contact")}
-    cut["t"] = cut["t"] - cut["t"][0]
-    if plan.base_acc is not None:
-        cut["base_acc"] = plan.base_acc[k0:]
-    return replace(plan, **cut)
 
 
 class PlanTrackingEnv:
@@ -79,9 +68,7 @@ class PlanTrackingEnv:
         self.bank = PlanBank(plans)
         self.spec = ResidualSpec(cfg.joint_action_scale, cfg.thrust_action_scale,
                                  tuple(int(round(p / self.dt)) for p in cfg.preview_s))
-        self.q_nominal = np.tile(np.asarray(self.desc.nominal_joints, float), self.zeta)
-        self.lower = np.tile([j.range[0] for j in self.desc.joints], self.zeta)
-        self.upper = np.tile([j.range[1] for j in self.desc.joints], self.zeta)
+        self.q_nominal, self.lower, self.upper = joint_vectors(self.desc)
         rz = cfg.randomization
         self.rand_spec = rnd.Randomization(base_pos=float(max(rz.init_body_pos)), joint_pos=rz.init_joint,
                                            mass_frac=rz.mass, noise=cfg.noise)
@@ -121,7 +108,7 @@ class PlanTrackingEnv:
             p = int(self.rng.integers(len(self.plans)))
             plan = self.plans[p]
             k0 = int(self.rng.integers(0, max(1, plan.n_samples - 2)))
-            win = _window(plan, k0)
+            win = plan.window(k0)
             randomized = self.rng.uniform() < self.cfg.randomize_share
             pert = rnd.draw(self.rng, self.n_dof, self.rand_spec if randomized else None)
             try:
@@ -218,9 +205,7 @@ class PlanTrackingEnv:
         return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
 
 
-def _stack_commands(cmds: list) -> "Command":
-    from spacecrawl.control.interface import Command
-
+def _stack_commands(cmds: list[Command]) -> Command:
     return Command(joint_targets=np.concatenate([c.joint_targets for c in cmds]),
                    thrust=np.concatenate([c.thrust for c in cmds]),
                    dock=np.concatenate([c.dock for c in cmds]),

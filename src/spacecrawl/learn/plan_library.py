@@ -84,9 +84,10 @@ def build_library(out_dir: str | Path, spec: LibraryConfig, log=print) -> list[P
     return dirs
 
 
-def load_library(dirs: list[Path], hz: float) -> list[TrackPlan]:
-    """The library's plans, subsampled to the control rate."""
-    return [load_track_plan(d).subsampled(hz) for d in dirs]
+def load_library(dirs: list[Path]) -> list[TrackPlan]:
+    """The library's plans, each subsampled to its robot's control rate."""
+    plans = [load_track_plan(d) for d in dirs]
+    return [p.subsampled(p.robot.policy_hz) for p in plans]
 
 
 if __name__ == "__main__":  # python -m spacecrawl.learn.plan_library DIR [N]

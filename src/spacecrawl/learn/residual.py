@@ -63,6 +63,14 @@ class ResidualSpec:
     preview_steps: tuple[int, ...]  # preview offsets in control steps after the next sample
 
 
+def joint_vectors(desc) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nominal joints and joint limits of every arm, arm-major (zeta*n,) each."""
+    q_nominal = np.tile(np.asarray(desc.nominal_joints, float), desc.n_arms)
+    lower = np.tile([j.range[0] for j in desc.joints], desc.n_arms)
+    upper = np.tile([j.range[1] for j in desc.joints], desc.n_arms)
+    return q_nominal, lower, upper
+
+
 def obs_state(s: RobotState) -> ObsState:
     return ObsState(s.base_pos, quat_to_matrix(s.base_quat), s.base_lin_vel, s.base_ang_vel, s.joint_pos,
                     s.joint_vel, s.ee_pos, quat_to_matrix(s.ee_quat)[..., :, 2], s.docked)

@@ -149,7 +149,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
         raise SpacecrawlError(f"no checkpoint at {ck_path}")
     torch.set_num_threads(1)
     ck = torch.load(ck_path, weights_only=False)
-    env = make_env(replace_envs(cfg, 1), out, log)
+    env = make_env(dataclasses.replace(cfg, envs=1), out, log)
     alg = build_ppo(env, cfg)
     alg.load(ck["alg"], None, strict=True)
     dest = Path(dest) if dest else out / "export"
@@ -158,25 +158,18 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
     return dest
 
 
-def replace_envs(cfg: TrainConfig, n: int) -> TrainConfig:
-    return dataclasses.replace(cfg, envs=n)
-
-
 def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, plans: list | None = None):
     """The training environment the config asks for: synthetic crawl targets or planner windows."""
-    if cfg.env.targets == "plans" and plans is not None:
-        from spacecrawl.learn.plan_env import PlanTrackingEnv
-
-        return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed)
     if cfg.env.targets == "plans":
         from spacecrawl.learn.plan_env import PlanTrackingEnv
-        from spacecrawl.learn.plan_library import build_library, load_library
-        from spacecrawl.robot import load_robot
 
-        lib = cfg.env.library
-        dirs = build_library(Path(lib.directory) if lib.directory else out / "library", lib, log)
-        plans = load_library(dirs, load_robot("reference").policy_hz)
-        log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s of motion)")
+        if plans is None:
+            from spacecrawl.learn.plan_library import build_library, load_library
+
+            lib = cfg.env.library
+            plans = load_library(build_library(Path(lib.directory) if lib.directory else out / "library", lib, log))
+            log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
+                "of motion)")
         return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed)
     return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
 
