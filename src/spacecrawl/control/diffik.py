@@ -49,6 +49,10 @@ class DiffIKGains:
     # without, 118 N with 0.5 s; the final case1-xy plan broke a dock with 0.5 s, none with 1 s)
     dock_blend: float = 1.0
     hover: float = 0.003  # m, least height of a free EE's goal above the surface (see ee_goals)
+    # lower the hover towards the surface as the EE closes in on its target across the surface:
+    # hover height = min(hover, hover_taper * lateral distance). 0: a constant hover. With a taper the
+    # pad meets the surface at its touchdown point instead of docking 3 mm above it.
+    hover_taper: float = 0.0
     # engage docks once the EE reached its planned touchdown point (control/docking.py); None: dock
     # on the plan's contact flags alone (capture wherever the EE is within the capture distance)
     dock_gate: DockGateOptions | None = field(default_factory=DockGateOptions)
@@ -115,7 +119,11 @@ class DiffIKController:
                     # hover just above the surface until docked: a pad pressed onto the surface before
                     # it reached its touchdown point would be held back there by friction
                     h = float(self.surface.height(pos[e, i, 0], pos[e, i, 1]))
-                    pos[e, i, 2] = max(pos[e, i, 2], h + self.gains.hover)
+                    hover = self.gains.hover
+                    if self.gains.hover_taper > 0.0:
+                        lateral = float(np.linalg.norm(state.ee_pos[e, i, :2] - pos[e, i, :2]))
+                        hover = min(hover, self.gains.hover_taper * lateral)
+                    pos[e, i, 2] = max(pos[e, i, 2], h + hover)
                     if not flat:
                         # tilt the face onto the surface normal under the target, so it lands flat
                         n = self.surface.normal(pos[e, i, 0], pos[e, i, 1])

@@ -23,6 +23,10 @@ class DockGateOptions:
     # free EEs 3 mm above the surface, so this is 3 mm of height plus up to ~5 mm across)
     tolerance: float = 0.006
     timeout: float = 0.5  # s after the planned contact start when the gate opens regardless
+    # m per control step: with settle > 0, an EE within `tolerance` docks only once it stops closing in
+    # on its touchdown point by more than this per step, i.e. at its closest approach rather than at the
+    # first step inside the tolerance. 0: dock at the first step inside.
+    settle: float = 0.0
 
 
 class DockGate:
@@ -30,6 +34,7 @@ class DockGate:
         self.options = options or DockGateOptions()
         self.contact_start = np.full((n_envs, n_arms), -np.inf)  # time the current planned contact began
         self.prev_contact: np.ndarray | None = None
+        self.prev_distance = np.full((n_envs, n_arms), np.inf)
 
     def __call__(self, state: RobotState, targets: Targets) -> np.ndarray:
         """(N, zeta) dock commands for this step."""
@@ -40,6 +45,10 @@ class DockGate:
         self.contact_start[started] = targets.t
         self.prev_contact = contact.copy()
         o = self.options
-        arrived = np.linalg.norm(state.ee_pos - targets.ee_pos, axis=-1) <= o.tolerance
+        distance = np.linalg.norm(state.ee_pos - targets.ee_pos, axis=-1)
+        arrived = distance <= o.tolerance
+        if o.settle > 0.0:
+            arrived &= self.prev_distance - distance < o.settle
+        self.prev_distance = distance
         late = targets.t - self.contact_start >= o.timeout
         return contact & (state.docked | arrived | late)

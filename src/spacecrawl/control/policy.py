@@ -149,10 +149,11 @@ class ResidualPolicyController:
     name = "rl"
 
     def __init__(self, policy_path: str | Path, n_threads: int = 1):
-        from spacecrawl.control.impedance import ImpedanceController
+        from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
 
         self.meta, self.net = load_policy(policy_path, n_threads)
-        self.base = ImpedanceController()
+        # policies shipped before the preview base have no "base": plain impedance
+        self.base = LeadImpedanceController(LeadOptions(**self.meta.get("base", {})))
 
     def reset(self, sim, plan) -> None:
         from spacecrawl.learn.residual import PlanBank, ResidualSpec, joint_vectors

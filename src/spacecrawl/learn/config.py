@@ -13,6 +13,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from spacecrawl.config import Section, load_toml, resolve_config
+from spacecrawl.control.lead import LeadOptions
 from spacecrawl.learn.targets import CrawlParams
 
 # Paper Appendix A.2 (w_body, w_ee split into position and orientation halves of the same weight).
@@ -88,6 +89,8 @@ class EnvConfig:
     noise: NoiseConfig = NoiseConfig()
     curriculum: CurriculumConfig = CurriculumConfig()
     library: LibraryConfig = LibraryConfig()
+    # "plans": the residual's base controller (control/lead.py); the defaults are the impedance baseline
+    base: LeadOptions = LeadOptions()
 
 
 @dataclass(frozen=True)
@@ -178,7 +181,8 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
                 randomization=_read(RandomizationConfig, env_sec.section("randomization", {})),
                 noise=_read(NoiseConfig, env_sec.section("noise", {})),
                 curriculum=_read(CurriculumConfig, env_sec.section("curriculum", {})),
-                library=_read(LibraryConfig, env_sec.section("library", {})))
+                library=_read(LibraryConfig, env_sec.section("library", {})),
+                base=_read(LeadOptions, env_sec.section("base", {})))
     if env.targets not in ("crawl", "plans"):
         env_sec.fail("env.targets", f"must be \"crawl\" or \"plans\" (got {env.targets!r})")
     env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from spacecrawl.control.impedance import ImpedanceController
+from spacecrawl.control.lead import LeadImpedanceController
 from spacecrawl.control.interface import Command, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate import randomize as rnd
@@ -79,7 +79,7 @@ class PlanTrackingEnv:
         self._inertia0 = self._inertia[0].copy()
 
         N = n_envs
-        self.ctrl = [ImpedanceController() for _ in range(N)]
+        self.ctrl = [LeadImpedanceController(cfg.base) for _ in range(N)]
         self.window: list[TrackPlan | None] = [None] * N
         self.pert: list[rnd.RunPerturbation | None] = [None] * N
         self.plan_id = np.zeros(N, int)

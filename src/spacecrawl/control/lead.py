@@ -1,0 +1,67 @@
+"""The impedance baseline fed a short preview of the plan: the base of the learned controller.
+
+The joint servos (kp = 100, kd = 10) and the body's response to the docked arms lag the reference
+by a few control steps, so a controller fed the plan at t_k is measured behind it at t_(k+1)
+(the lag the paper reports for its policy). Feeding the body targets `lead_base_s` and the free EE
+targets `lead_ee_s` ahead compensates most of it; the dock schedule stays on the plan's own clock
+(contact flags at t_k), so the gait is the plan's.
+
+Two landing refinements, both options of the baselines' own code (off in the baselines):
+`DiffIKGains.hover_taper` lowers a free EE's hover as it closes in on its touchdown point, and
+`DockGateOptions.settle` docks it at its closest approach instead of the first step inside the
+gate's `tolerance`. The stance error of an arm is fixed where its dock engages, so these decide
+most of an arm's mean error.
+
+Chosen by validation on library plans (learn/plan_library.py), not on the evaluation cases:
+see configs/training/cpu.toml.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from spacecrawl.control.diffik import DiffIKGains
+from spacecrawl.control.docking import DockGateOptions
+from spacecrawl.control.impedance import ImpedanceController
+from spacecrawl.control.interface import Command, RobotState, Targets
+
+
+@dataclass(frozen=True)
+class LeadOptions:
+    lead_base_s: float = 0.0  # s, body pose / velocity targets this far ahead of t_k
+    lead_ee_s: float = 0.0  # s, EE position targets this far ahead (their feed-forward rates stay at t_k)
+    dock_tolerance: float = DockGateOptions.tolerance  # m, see control/docking.py
+    dock_settle: float = DockGateOptions.settle  # m per step, see control/docking.py
+    hover_taper: float = DiffIKGains.hover_taper  # see control/diffik.py
+
+
+class LeadImpedanceController(ImpedanceController):
+    """Impedance control on previewed targets (LeadOptions() is exactly the impedance baseline)."""
+
+    name = "impedance-lead"
+
+    def __init__(self, options: LeadOptions | None = None):
+        self.lead = options or LeadOptions()
+        o = self.lead
+        gate = DockGateOptions(tolerance=o.dock_tolerance, settle=o.dock_settle)
+        super().__init__(DiffIKGains(hover_taper=o.hover_taper, dock_gate=gate))
+
+    def reset(self, sim, plan) -> None:
+        super().reset(sim, plan)
+        self.plan = plan
+        self.base_steps = int(round(self.lead.lead_base_s / self.plan_dt))
+        self.ee_steps = int(round(self.lead.lead_ee_s / self.plan_dt))
+
+    def act(self, state: RobotState, targets: Targets) -> Command:
+        if self.base_steps == 0 and self.ee_steps == 0:
+            return super().act(state, targets)
+        return super().act(state, self.previewed(targets))
+
+    def previewed(self, targets: Targets) -> Targets:
+        """Body targets base_steps and EE targets ee_steps ahead; gait and forces at t_k."""
+        k = int(round((targets.t - self.plan_t0) / self.plan_dt))
+        last, n = self.plan_k - 1, len(targets.base_pos)
+        tb = self.plan.targets(min(k + self.base_steps, last), n)
+        te = self.plan.targets(min(k + self.ee_steps, last), n)
+        return replace(targets, base_pos=tb.base_pos, base_euler=tb.base_euler, base_vel=tb.base_vel,
+                       base_omega=tb.base_omega, ee_pos=te.ee_pos)
