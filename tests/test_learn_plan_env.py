@@ -17,7 +17,8 @@ from synthetic_plans import crawl_plan  # noqa: E402
 
 from spacecrawl.control.impedance import ImpedanceController  # noqa: E402
 from spacecrawl.control.policy import ResidualPolicyController, make_policy_controller  # noqa: E402
-from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
+from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa: E402
+from spacecrawl.evaluate.runner import make_controller, run_tracking  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
 from spacecrawl.learn.plan_env import PlanTrackingEnv  # noqa: E402
@@ -116,20 +117,30 @@ class _Zero(torch.nn.Module):
         return torch.zeros(x.shape[0], self.n)
 
 
-def test_deployed_zero_policy_tracks_exactly_like_impedance(tmp_path, plans):
-    """Deployment composes the same way: a policy that outputs zeros reproduces the baseline run."""
+BASE = {"lead_base_s": 0.06, "lead_ee_s": 0.02, "dock_tolerance": 0.004, "dock_settle": 2e-4, "hover_taper": 1.0}
+
+
+@pytest.mark.parametrize("base", [None, BASE])
+def test_deployed_zero_policy_tracks_exactly_like_its_base(tmp_path, plans, base):
+    """Deployment composes the same way: a policy that outputs zeros reproduces its base's run, the
+    plain impedance baseline for a policy.json without "base" (policies shipped before it existed)."""
     desc = load_robot("reference")
     torch.jit.script(_Zero(desc.action_size)).save(str(tmp_path / "policy.pt"))
     meta = {"obs_size": obs_size(desc.n_arms, desc.n_arms * desc.n_joints, 2), "action_size": desc.action_size,
             "robot": desc.name, "joint_action_scale": 0.03, "thrust_action_scale": 4.0, "preview_s": [0.2, 0.5],
             "action_clip": 5.0, "policy_hz": desc.policy_hz, "base_controller": "impedance"}
+    if base is not None:
+        meta["base"] = base
     (tmp_path / "policy.json").write_text(json.dumps(meta))
     ctl = make_policy_controller(tmp_path)
     assert isinstance(ctl, ResidualPolicyController)
     plan = crawl_plan(desc, T=3.0, dx=0.05)
     a = run_tracking(plan, ctl).summary["mean_error_m"]
-    b = run_tracking(plan, ImpedanceController()).summary["mean_error_m"]
-    assert a == b
+    expected = ImpedanceController() if base is None else LeadImpedanceController(LeadOptions(**base))
+    assert a == run_tracking(plan, expected).summary["mean_error_m"]
+    assert a == run_tracking(plan, make_controller("rl-base", policy=tmp_path)).summary["mean_error_m"]
+    if base is not None:  # the base is not the impedance baseline in disguise
+        assert a != run_tracking(plan, ImpedanceController()).summary["mean_error_m"]
 
 
 def test_library_scenarios_are_drawn_reproducibly_and_not_the_cases():

@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder (default out/reproduce)")
     rep.add_argument("--cases", nargs="+", default=list(CASES), help=f"subset of {', '.join(CASES)}")
     rep.add_argument("--controllers", nargs="+", default=None,
-                     help="tracking controllers (default: diffik impedance, plus rl when a policy is shipped)")
+                     help="tracking controllers (default: diffik impedance, plus rl-base and rl when a policy is shipped)")
     rep.add_argument("--no-studies", action="store_true", help="skip the polynomial and contact studies")
     rep.add_argument("--video", action="store_true", help="also render a GIF of each tracking run")
     rep.add_argument("--reuse", action="store_true",
@@ -62,7 +62,7 @@ def _default_controllers() -> list[str]:
         from spacecrawl.control.policy import SHIPPED_POLICY
 
         if (SHIPPED_POLICY / "policy.pt").is_file():
-            ctrls.append("rl")
+            ctrls += ["rl-base", "rl"]
     except ImportError:  # torch (the 'learn' extra) is not installed
         pass
     return ctrls

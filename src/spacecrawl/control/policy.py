@@ -49,6 +49,18 @@ def make_policy_controller(policy: str | Path | None = None, **_ignored):
     return PolicyController(path)
 
 
+def make_base_controller(policy: str | Path | None = None, **_ignored):
+    """The residual policy's base alone (a zero residual): the ablation that shows what the network
+    adds to its base. `track --controller rl-base [--policy FILE]`."""
+    from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
+
+    _, meta = resolve_policy(policy if policy is not None else default_policy_path())
+    m = json.loads(meta.read_text())
+    if m.get("base_controller") != "impedance":
+        raise SpacecrawlError(f"{meta.parent} is not a residual policy; it has no base controller")
+    return LeadImpedanceController(LeadOptions(**m.get("base", {})))
+
+
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:
     """policy.pt and policy.json from a file or a directory (a training run's OUT or OUT/export)."""
     p = Path(path)

@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     # unknown name must give the project's one-line error
     p.add_argument("--controller", default="diffik", help=f"controller name ({', '.join(sorted(CONTROLLERS))})")
     p.add_argument("--policy", default=None,
-                   help="exported policy (file or directory) for --controller rl (default: the shipped one)")
+                   help="exported policy (file or directory) for --controller rl or rl-base (default: the shipped one)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random draws (default 0)")
     p.add_argument("--randomize", action="store_true",
                    help="apply the paper's Appendix A.3 randomization and observation noise (off by default)")
@@ -37,8 +37,8 @@ def run(args: argparse.Namespace) -> int:
 
     options = {}
     if args.policy is not None:
-        if args.controller != "rl":
-            raise SpacecrawlError(f"--policy applies to --controller rl, not '{args.controller}'")
+        if args.controller not in ("rl", "rl-base"):
+            raise SpacecrawlError(f"--policy applies to --controller rl or rl-base, not '{args.controller}'")
         options["policy"] = args.policy
     ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail first
     plan = load_track_plan(args.plan_dir)

@@ -36,11 +36,18 @@ def _learned_policy(**options) -> Controller:
     return make_policy_controller(**options)
 
 
+def _learned_policy_base(**options) -> Controller:
+    from spacecrawl.control.policy import make_base_controller
+
+    return make_base_controller(**options)
+
+
 # name -> factory(**options) returning a fresh Controller. The one place controllers are registered.
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "diffik": DiffIKController,
     "impedance": ImpedanceController,
     "rl": _learned_policy,  # options: policy=PATH (default: the shipped policy)
+    "rl-base": _learned_policy_base,  # the rl controller's base with a zero residual (ablation)
 }
 
 

@@ -1,8 +1,8 @@
 """The RL environment on planner trajectories (rsl_rl VecEnv contract, as learn/env.py).
 
 Each environment tracks a window of one plan from the plan library (learn/plan_library.py),
-driven by the residual controller of learn/residual.py: its own impedance baseline
-(control/impedance.py, the deployment baseline, n=1) plus the policy's action. So what the policy
+driven by the residual controller of learn/residual.py: its own base controller (impedance on
+previewed targets, control/lead.py, n=1) plus the policy's action. So what the policy
 learns on is exactly what `spacecrawl track --controller rl` runs.
 
 Episodes: a window of `episode_s` (15 s) starting at a random plan sample (clipped at the plan's

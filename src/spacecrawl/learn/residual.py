@@ -1,5 +1,7 @@
-"""The learned controller as a residual on the impedance baseline: one definition for training
-(learn/plan_env.py) and deployment (control/policy.py).
+"""The learned controller as a residual on a base controller: one definition for training
+(learn/plan_env.py) and deployment (control/policy.py). The base is the impedance baseline fed
+previewed targets (control/lead.py, `[env.base]` of the training config, "base" in policy.json);
+`track --controller rl-base` runs it alone, to show what the network adds.
 
     joint targets = baseline joint targets + joint_action_scale * a[:n_dof]   (clipped to the limits)
     thrust        = baseline thrust        + thrust_action_scale * a[n_dof:]   (N, body axes)

@@ -1,0 +1,93 @@
+"""The residual policy's base (control/lead.py): impedance on previewed targets, the hover taper
+and the closest-approach dock gate."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spacecrawl.control.docking import DockGate, DockGateOptions
+from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
+from spacecrawl.evaluate.plan_view import load_track_plan
+from spacecrawl.evaluate.runner import run_tracking
+
+PLAN = Path(__file__).parent / "data" / "case1-x"
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return load_track_plan(PLAN)
+
+
+@pytest.fixture(scope="module")
+def impedance(plan):
+    return run_tracking(plan, "impedance")
+
+
+def test_no_lead_is_the_impedance_baseline(plan, impedance):
+    res = run_tracking(plan, LeadImpedanceController(LeadOptions()))
+    np.testing.assert_array_equal(res.series["achieved_base_pos"], impedance.series["achieved_base_pos"])
+    np.testing.assert_array_equal(res.series["achieved_ee_pos"], impedance.series["achieved_ee_pos"])
+
+
+def test_previewed_body_targets_remove_the_body_lag(plan, impedance):
+    # the servo-driven body trails a reference fed at t_k; 60 ms of preview takes most of that
+    # trailing error away (measured 5.3 mm -> 2.2 mm mean on this plan)
+    res = run_tracking(plan, LeadImpedanceController(LeadOptions(lead_base_s=0.06)))
+    assert res.completed and not res.summary["body_collision"]
+    lead, ref = res.summary["mean_error_m"]["base"], impedance.summary["mean_error_m"]["base"]
+    assert lead < 0.6 * ref, (lead, ref)
+    # the body preview moves the body, not the gait: the docks engage and release at the same steps
+    # or within the gate's few steps
+    for key in ("dock_engaged", "dock_released"):
+        assert res.series[key].sum() == impedance.series[key].sum()
+
+
+class _S:
+    def __init__(self, ee, docked):
+        self.ee_pos, self.docked = np.array([ee], float), np.array([docked])
+
+
+class _T:
+    def __init__(self, t, contact):
+        self.t, self.contact, self.ee_pos = t, np.array([contact]), np.zeros((1, 1, 3))
+
+
+def test_settling_gate_docks_at_the_closest_approach():
+    gate = DockGate(1, 1, DockGateOptions(tolerance=0.006, timeout=0.5, settle=2e-4))
+    assert gate(_S([[0, 0, 0.03]], [False]), _T(0.0, [False]))[0].tolist() == [False]
+    # inside the tolerance but still closing in by 1 mm per step: wait
+    assert gate(_S([[0, 0, 0.005]], [False]), _T(0.02, [True]))[0].tolist() == [False]
+    assert gate(_S([[0, 0, 0.004]], [False]), _T(0.04, [True]))[0].tolist() == [False]
+    # stopped closing in (less than 0.2 mm in a step): dock here
+    assert gate(_S([[0, 0, 0.0039]], [False]), _T(0.06, [True]))[0].tolist() == [True]
+
+
+def test_settling_gate_still_times_out():
+    gate = DockGate(1, 1, DockGateOptions(tolerance=0.006, timeout=0.1, settle=2e-4))
+    gate(_S([[0, 0, 0.03]], [False]), _T(0.0, [False]))
+    z = 0.0058
+    for k, t in enumerate((0.02, 0.04, 0.06, 0.08)):  # approaching steadily: never settled
+        assert not gate(_S([[0, 0, z - 0.001 * k]], [False]), _T(t, [True]))[0, 0]
+    assert gate(_S([[0, 0, 0.0015]], [False]), _T(0.14, [True]))[0, 0]  # over 0.1 s late: dock anyway
+
+
+def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
+    from spacecrawl.control.diffik import DiffIKController, DiffIKGains
+    from spacecrawl.control.interface import RobotState
+    from spacecrawl.sim.engine import BatchSim
+
+    sub = plan.subsampled(plan.robot.policy_hz)
+    sim = BatchSim(plan.robot, plan.surface)
+    ctrl = DiffIKController(DiffIKGains(hover=0.003, hover_taper=1.0))
+    ctrl.reset(sim, sub)
+    tg = sub.targets(0)
+    tg.ee_pos[0, 0] = [0.3, 0.2, float(plan.surface.height(0.3, 0.2))]  # a touchdown point on the surface
+    state = RobotState.from_sim(sim, 0.0)
+    state.docked = np.zeros_like(state.docked)
+    h = float(plan.surface.height(0.3, 0.2))
+    for lateral, hover in ((0.0, 0.0), (0.001, 0.001), (0.02, 0.003)):
+        state.ee_pos = state.ee_pos.copy()
+        state.ee_pos[0, 0] = [0.3 + lateral, 0.2, h + 0.01]
+        pos, _ = ctrl.ee_goals(state, tg)
+        assert pos[0, 0, 2] == pytest.approx(h + hover, abs=1e-12)
