@@ -21,7 +21,7 @@ def inputs(**kw) -> R.RewardInputs:
                 joint_acc=np.zeros((n, d)), base_lin_acc=np.zeros((n, 3)), base_ang_acc=np.zeros((n, 3)),
                 joint_target=np.zeros((n, d)), prev_joint_target=np.zeros((n, d)), thrust=np.zeros((n, 3)),
                 link_contacts=np.zeros(n, int), body_collision=np.zeros(n, bool), dock_broken=np.zeros((n, z), bool),
-                n_arms=z, epsilon=EPS)
+                dock_engaged=np.zeros((n, z), bool), n_arms=z, epsilon=EPS, dt=DT)
     base.update(kw)
     return R.RewardInputs(**base)
 
@@ -68,6 +68,13 @@ def test_penalties():
     np.testing.assert_allclose(t["link_contact"], [-1.0 * DT * 3, 0.0])
     np.testing.assert_allclose(t["body_collision"], [-200.0 * DT, 0.0])
     np.testing.assert_allclose(t["dock_break"], [-20.0 * DT * 2, 0.0])
+
+
+def test_landing_is_paid_once_per_engagement_per_metre():
+    err = np.array([[0.004, 0.01, 0.0, 0.0], [0.003, 0.0, 0.0, 0.0]])
+    engaged = np.array([[True, False, False, False], [False] * 4])  # env 0, arm 0 docks 4 mm off
+    _, t = R.compute(inputs(ee_pos_err=err, dock_engaged=engaged), dict(PAPER_REWARD_WEIGHTS, landing=-1e4), DT)
+    np.testing.assert_allclose(t["landing"], [-1e4 * 0.004, 0.0])  # independent of dt; env 1 did not dock
 
 
 def test_zero_weight_terms_are_skipped_and_every_term_is_named():

@@ -31,8 +31,10 @@ class RewardInputs:
     link_contacts: np.ndarray  # (N,) arm links touching anything
     body_collision: np.ndarray  # (N,) bool
     dock_broken: np.ndarray  # (N, zeta) bool
+    dock_engaged: np.ndarray  # (N, zeta) bool: docks that engaged in this step
     n_arms: int
     epsilon: float
+    dt: float  # s, the policy step
 
 
 def _log_err(e: np.ndarray, eps: float) -> np.ndarray:
@@ -90,9 +92,18 @@ def dock_break(r: RewardInputs) -> np.ndarray:
     return r.dock_broken.sum(-1).astype(float)
 
 
+def landing(r: RewardInputs) -> np.ndarray:
+    """Not in the paper: the EE's distance to its target at the step its dock engages, paid once
+    (divided by dt, so the weight is per metre of landing error, not per second). A docked EE holds
+    that error for its whole stance phase, seconds beyond the horizon over which the per-step ee_pos
+    term credits the actions of the approach; this puts the price where the landing is decided.
+    Weight 0 = paper."""
+    return (r.ee_pos_err * r.dock_engaged).sum(-1) / r.dt
+
+
 TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
     f.__name__: f for f in (body_pos, body_rot, ee_pos, ee_rot, joint_power, joint_acc, body_acc,
-                            action_rate, thrust, link_contact, body_collision, dock_break)
+                            action_rate, thrust, link_contact, body_collision, dock_break, landing)
 }
 
 

@@ -63,7 +63,7 @@ class StepAccounting:
             base_lin_acc=(v - self.prev_lin_vel) / self.dt, base_ang_acc=(w - self.prev_ang_vel) / self.dt,
             joint_target=joint_target, prev_joint_target=prev_joint_target, thrust=thrust,
             link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
-            n_arms=sim.zeta, epsilon=self.epsilon)
+            dock_engaged=ev.dock_engaged, n_arms=sim.zeta, epsilon=self.epsilon, dt=self.dt)
         reward, terms = R.compute(inputs, self.weights, self.dt)
         self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
         for k, val in terms.items():

@@ -1,5 +1,6 @@
-"""Score a policy against the impedance baseline on library plans (the training distribution,
-not the evaluation cases): the ratio of mean tracking errors per body, < 1 is better.
+"""Score a policy against the impedance baseline and against its own base (a zero residual,
+`rl-base`) on library plans (the training distribution, not the evaluation cases): ratios of mean
+tracking errors per body, < 1 is better; mean and worst over the plans.
 
     python -m spacecrawl.learn.validate POLICY [--library DIR] [--plans N]
 
@@ -19,21 +20,28 @@ from spacecrawl.errors import SpacecrawlError
 
 
 def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
-    from spacecrawl.control.policy import make_policy_controller
+    from spacecrawl.control.policy import make_base_controller, make_policy_controller
     from spacecrawl.evaluate.plan_view import load_track_plan
     from spacecrawl.evaluate.runner import run_tracking
 
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]
     if not dirs:
         raise SpacecrawlError(f"no library plans in {library}")
-    ratios = []
+    over_imp, over_base = [], []
     for d in dirs:
         plan = load_track_plan(d)
-        base = run_tracking(plan, "impedance").summary["mean_error_m"]
+        imp = run_tracking(plan, "impedance").summary["mean_error_m"]
+        base = run_tracking(plan, make_base_controller(policy)).summary["mean_error_m"]
         rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
-        ratios.append({k: rl[k] / base[k] for k in rl})
+        over_imp.append({k: rl[k] / imp[k] for k in rl})
+        over_base.append({k: rl[k] / base[k] for k in rl})
+
+    def stats(ratios: list[dict], how) -> dict:
+        return {k: round(float(how([r[k] for r in ratios])), 3) for k in ratios[0]}
+
     return {"policy": str(policy), "plans": len(dirs),
-            "rl_over_impedance": {k: round(float(np.mean([r[k] for r in ratios])), 3) for k in ratios[0]}}
+            "rl_over_impedance": stats(over_imp, np.mean), "rl_over_impedance_worst": stats(over_imp, np.max),
+            "rl_over_base": stats(over_base, np.mean), "rl_over_base_worst": stats(over_base, np.max)}
 
 
 if __name__ == "__main__":
