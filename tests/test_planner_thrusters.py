@@ -20,6 +20,7 @@ def test_thrusters_off_needs_larger_forces_and_accelerations():
     assert s_off["rms_base_acc_xyz"][2] > 3 * s_on["rms_base_acc_xyz"][2]  # vertical oscillation
     assert s_off["rms_base_angular_acc"] > 1.5 * s_on["rms_base_angular_acc"]
     assert max(s_off["max_abs_base_euler_deg"]) > 2 * max(s_on["max_abs_base_euler_deg"])
+    assert s_off["rms_base_jerk_xyz"][2] > 2 * s_on["rms_base_jerk_xyz"][2]  # a less smooth motion
     # thrusters really off, and the off plan is physically consistent too
     assert np.all(off.plan.thrusters == 0.0)
     assert check_plan(off.plan, robot_model("reference")).passed

@@ -191,6 +191,8 @@ def _solve_once(sc: Scenario, warm: Result | None = None) -> Result:
                     "rms_base_acc": float(np.sqrt(np.mean(acc ** 2))),
                     "peak_base_acc": float(acc.max()),
                     "rms_base_acc_xyz": np.sqrt(np.mean(plan.base_acc ** 2, 0)).tolist(),
+                    # smoothness (paper Fig. 6b: thrusters make the body's motion smoother)
+                    "rms_base_jerk_xyz": np.sqrt(np.mean(np.gradient(plan.base_acc, plan.t, axis=0) ** 2, 0)).tolist(),
                     "rms_base_angular_acc": float(np.sqrt(np.mean(np.sum(
                         np.gradient(plan.base_omega, plan.t, axis=0) ** 2, 1)))),
                     "max_abs_base_euler_deg": np.degrees(np.abs(plan.base_euler).max(0)).tolist(),
