@@ -21,7 +21,7 @@ def inputs(**kw) -> R.RewardInputs:
                 joint_acc=np.zeros((n, d)), base_lin_acc=np.zeros((n, 3)), base_ang_acc=np.zeros((n, 3)),
                 joint_target=np.zeros((n, d)), prev_joint_target=np.zeros((n, d)), thrust=np.zeros((n, 3)),
                 link_contacts=np.zeros(n, int), body_collision=np.zeros(n, bool), dock_broken=np.zeros((n, z), bool),
-                dock_engaged=np.zeros((n, z), bool), n_arms=z, epsilon=EPS, dt=DT)
+                dock_engaged=np.zeros((n, z), bool), action=np.zeros((n, d + 3)), n_arms=z, epsilon=EPS, dt=DT)
     base.update(kw)
     return R.RewardInputs(**base)
 
@@ -75,6 +75,13 @@ def test_landing_is_paid_once_per_engagement_per_metre():
     engaged = np.array([[True, False, False, False], [False] * 4])  # env 0, arm 0 docks 4 mm off
     _, t = R.compute(inputs(ee_pos_err=err, dock_engaged=engaged), dict(PAPER_REWARD_WEIGHTS, landing=-1e4), DT)
     np.testing.assert_allclose(t["landing"], [-1e4 * 0.004, 0.0])  # independent of dt; env 1 did not dock
+
+
+def test_action_norm_prices_the_residual():
+    a = np.zeros((2, 27))
+    a[0, :2] = [1.0, -2.0]
+    _, t = R.compute(inputs(action=a), dict(PAPER_REWARD_WEIGHTS, action_norm=-0.1), DT)
+    np.testing.assert_allclose(t["action_norm"], [-0.1 * DT * 5.0, 0.0])
 
 
 def test_zero_weight_terms_are_skipped_and_every_term_is_named():

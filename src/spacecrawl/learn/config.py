@@ -21,6 +21,7 @@ PAPER_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType({
     "body_pos": 20.0, "body_rot": 20.0, "ee_pos": 15.0, "ee_rot": 15.0,
     "joint_power": -2.5e-2, "joint_acc": -1e-6, "body_acc": -1e-2, "action_rate": -1e-2, "thrust": -1e-2,
     "link_contact": -1.0, "body_collision": -200.0, "dock_break": 0.0, "landing": 0.0,
+    "action_norm": 0.0,
 })
 
 

@@ -220,7 +220,7 @@ class SpaceCrawlEnv:
         # Tracking errors against the targets this step aimed for.
         tr = tracking(sim, target, self.surface)
         reward, terms = self.acc.reward(sim, tr, ev, self._qfrc_act[:, sim.arm_vadr], self.joint_target, prev_target,
-                                        thrust)
+                                        thrust, a)
         self.prev_action = a
 
         terminated = ev.body_collision.copy()

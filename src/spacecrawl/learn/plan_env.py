@@ -186,10 +186,11 @@ class PlanTrackingEnv:
         target = self.bank.sample(self.plan_id, self.k0 + self.k)
 
         tr = tracking(sim, target, self.surface)
+        a = np.clip(a, -ACTION_CLIP, ACTION_CLIP)
         reward, terms = self.acc.reward(sim, tr, ev, self._qfrc_act[:, sim.arm_vadr], cmd.joint_targets,
-                                        self.prev_joint_target, cmd.thrust)
+                                        self.prev_joint_target, cmd.thrust, a)
         self.prev_joint_target = cmd.joint_targets
-        self.prev_action = np.clip(a, -ACTION_CLIP, ACTION_CLIP)
+        self.prev_action = a
 
         terminated = ev.body_collision.copy()
         time_out = self.k >= self.k_end

@@ -32,6 +32,7 @@ class RewardInputs:
     body_collision: np.ndarray  # (N,) bool
     dock_broken: np.ndarray  # (N, zeta) bool
     dock_engaged: np.ndarray  # (N, zeta) bool: docks that engaged in this step
+    action: np.ndarray  # (N, A) the policy's action (clipped, unscaled)
     n_arms: int
     epsilon: float
     dt: float  # s, the policy step
@@ -101,9 +102,16 @@ def landing(r: RewardInputs) -> np.ndarray:
     return (r.ee_pos_err * r.dock_engaged).sum(-1) / r.dt
 
 
+def action_norm(r: RewardInputs) -> np.ndarray:
+    """Not in the paper: |a|^2. For a residual policy it prices moving away from the base
+    controller, so that the residual stays where it pays for itself. Weight 0 = paper."""
+    return (r.action ** 2).sum(-1)
+
+
 TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
     f.__name__: f for f in (body_pos, body_rot, ee_pos, ee_rot, joint_power, joint_acc, body_acc,
-                            action_rate, thrust, link_contact, body_collision, dock_break, landing)
+                            action_rate, thrust, link_contact, body_collision, dock_break, landing,
+                            action_norm)
 }
 
 

@@ -54,7 +54,8 @@ class StepAccounting:
         self.steps[ids] = 0
 
     def reward(self, sim, tr: Tracking, ev, joint_torque: np.ndarray, joint_target: np.ndarray,
-               prev_joint_target: np.ndarray, thrust: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+               prev_joint_target: np.ndarray, thrust: np.ndarray,
+               action: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The reward table (learn/rewards.py) at the state after the step; accumulates the episode."""
         qd, v, w = sim.joint_vel, sim.base_lin_vel, sim.base_ang_vel
         inputs = R.RewardInputs(
@@ -63,7 +64,7 @@ class StepAccounting:
             base_lin_acc=(v - self.prev_lin_vel) / self.dt, base_ang_acc=(w - self.prev_ang_vel) / self.dt,
             joint_target=joint_target, prev_joint_target=prev_joint_target, thrust=thrust,
             link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
-            dock_engaged=ev.dock_engaged, n_arms=sim.zeta, epsilon=self.epsilon, dt=self.dt)
+            dock_engaged=ev.dock_engaged, action=action, n_arms=sim.zeta, epsilon=self.epsilon, dt=self.dt)
         reward, terms = R.compute(inputs, self.weights, self.dt)
         self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
         for k, val in terms.items():
