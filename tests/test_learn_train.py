@@ -66,6 +66,18 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     res = run_tracking(crawl_plan(load_robot("reference"), T=2.0, dx=0.05), controller=ctl)
     assert res.completed and np.isfinite(res.series["achieved_base_pos"]).all()
 
+    # An earlier checkpoint exported and shipped: its record stops at its own iteration.
+    from spacecrawl.learn.ship import ship
+    from spacecrawl.learn.train import export_latest
+
+    torch.save(ck, tmp_path / "ck2.pt")
+    export_latest(tiny(3), out, log=lambda s: None, checkpoint=tmp_path / "ck2.pt", dest=tmp_path / "exp2")
+    assert json.loads((tmp_path / "exp2" / "policy.json").read_text())["samples"] == 2 * 4 * 8
+    info = ship(out, tmp_path / "shipped", export=tmp_path / "exp2")
+    assert info["iterations"] == 2 and info["samples"] == 2 * 4 * 8
+    assert len((tmp_path / "shipped" / "metrics.csv").read_text().splitlines()) == 1 + 2
+    assert (tmp_path / "shipped" / "curve.png").is_file() and (tmp_path / "shipped" / "policy.pt").is_file()
+
 
 def test_configs_load_and_reject_unknown_keys(tmp_path):
     cpu, paper = load_train_config("cpu"), load_train_config("paper")

@@ -134,7 +134,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
         if last:
             break
     writer.close()
-    export(alg, cfg, out / "export", env)
+    export(alg, cfg, out / "export", env, iteration=it + 1, samples=samples)
     plot_metrics(out / "metrics.jsonl", out / "curve.png")
     return metrics
 
@@ -153,7 +153,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
     alg = build_ppo(env, cfg)
     alg.load(ck["alg"], None, strict=True)
     dest = Path(dest) if dest else out / "export"
-    export(alg, cfg, dest, env)
+    export(alg, cfg, dest, env, iteration=ck["iteration"] + 1, samples=ck["samples"])
     log(f"exported iteration {ck['iteration'] + 1} ({ck['samples']} samples) to {dest}")
     return dest
 
@@ -215,7 +215,7 @@ def _truncate_metrics(path: Path, last_it: int) -> None:
     path.write_text("".join(ln + "\n" for ln in keep))
 
 
-def export(alg, cfg: TrainConfig, dest: Path, env) -> None:
+def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None, samples: int | None = None) -> None:
     """TorchScript and ONNX of the deterministic actor (observation normalizer included), plus the
     metadata control/policy.py needs to rebuild observations and map actions."""
     dest.mkdir(parents=True, exist_ok=True)
@@ -240,7 +240,7 @@ def export(alg, cfg: TrainConfig, dest: Path, env) -> None:
             "thrust_kd": cfg.env.thrust_kd, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
             "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name,
             "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.targets == "plans" else "ik",
-            "base": dataclasses.asdict(cfg.env.base)}
+            "base": dataclasses.asdict(cfg.env.base), "iteration": iteration, "samples": samples}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
 
 
