@@ -22,7 +22,7 @@ from spacecrawl.robot import load_robot  # noqa: E402
 def tiny(iterations: int, targets: str = "plans"):
     cfg = load_train_config("cpu")
     return replace(cfg, envs=4, steps_per_env=8, iterations=iterations, save_interval=1, n_threads=1,
-                   ppo=replace(cfg.ppo, epochs=1, mini_batches=2), env=replace(cfg.env, targets=targets))
+                   ppo=replace(cfg.ppo, epochs=1, mini_batches=2, critic_warmup=0), env=replace(cfg.env, targets=targets))
 
 
 def synthetic_plans():
@@ -77,6 +77,26 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     assert info["iterations"] == 2 and info["samples"] == 2 * 4 * 8
     assert len((tmp_path / "shipped" / "metrics.csv").read_text().splitlines()) == 1 + 2
     assert (tmp_path / "shipped" / "curve.png").is_file() and (tmp_path / "shipped" / "policy.pt").is_file()
+
+
+def test_critic_warmup_trains_the_critic_alone(tmp_path):
+    cfg = tiny(2)
+    cfg = replace(cfg, ppo=replace(cfg.ppo, critic_warmup=2))
+    out = tmp_path / "run"
+    train(cfg, out, log=lambda s: None, plans=synthetic_plans())
+    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["alg"]
+    from spacecrawl.learn.rsl_adapter import build_ppo
+    from spacecrawl.learn.train import make_env
+
+    torch.manual_seed(cfg.seed)
+    fresh = build_ppo(make_env(replace(cfg, envs=1), out, lambda s: None, plans=synthetic_plans()), cfg)
+    # the actor is where it started (its observation normalizer still tracks the data); the critic moved
+    actor0 = fresh.actor.state_dict()
+    for k, v in ck["actor_state_dict"].items():
+        if "normalizer" not in k:
+            assert torch.equal(v, actor0[k]), k
+    critic0 = fresh.critic.state_dict()
+    assert any(not torch.equal(v, critic0[k]) for k, v in ck["critic_state_dict"].items() if "normalizer" not in k)
 
 
 def test_configs_load_and_reject_unknown_keys(tmp_path):

@@ -118,6 +118,11 @@ class PPOConfig:  # Appendix A.4
     value_loss_coef: float = 1.0
     max_grad_norm: float = 1.0
     clipped_value_loss: bool = True  # rsl_rl's default; it limits value changes to +-clip per update
+    # iterations at the start in which only the critic learns (the actor's parameters are frozen):
+    # for a residual policy, advantages from an untrained critic are noise that moves the actor away
+    # from its base before there is anything to learn from (cf. Silver et al. 2018, residual policy
+    # learning, which trains the critic on the initial policy first). 0 = off (the paper).
+    critic_warmup: int = 0
 
 
 @dataclass(frozen=True)

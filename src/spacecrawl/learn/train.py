@@ -98,6 +98,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
                 _init_value_offset(alg, float(np.mean(rewards)), cfg.ppo.gamma)
             alg.compute_returns(obs)
         t1 = time.time()
+        for p in alg.actor.parameters():
+            p.requires_grad_(it >= cfg.ppo.critic_warmup)
         losses = alg.update()
         t2 = time.time()
 
