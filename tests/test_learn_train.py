@@ -71,7 +71,8 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     from spacecrawl.learn.train import export_latest
 
     torch.save(ck, tmp_path / "ck2.pt")
-    export_latest(tiny(3), out, log=lambda s: None, checkpoint=tmp_path / "ck2.pt", dest=tmp_path / "exp2")
+    export_latest(tiny(3), out, log=lambda s: None, checkpoint=tmp_path / "ck2.pt", dest=tmp_path / "exp2",
+                  plans=plans)
     assert json.loads((tmp_path / "exp2" / "policy.json").read_text())["samples"] == 2 * 4 * 8
     info = ship(out, tmp_path / "shipped", export=tmp_path / "exp2")
     assert info["iterations"] == 2 and info["samples"] == 2 * 4 * 8

@@ -142,7 +142,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
 
 
 def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, checkpoint: Path | None = None,
-                  dest: Path | None = None) -> Path:
+                  dest: Path | None = None, plans: list | None = None) -> Path:
     """Export a run's checkpoint (default: latest.pt) without training, e.g. while it still trains
     or after it was killed: OUT/export (or dest) gets policy.pt, policy.onnx and policy.json."""
     out = Path(out)
@@ -151,7 +151,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
         raise SpacecrawlError(f"no checkpoint at {ck_path}")
     torch.set_num_threads(1)
     ck = torch.load(ck_path, weights_only=False)
-    env = make_env(dataclasses.replace(cfg, envs=1), out, log)
+    env = make_env(dataclasses.replace(cfg, envs=1), out, log, plans)
     alg = build_ppo(env, cfg)
     alg.load(ck["alg"], None, strict=True)
     dest = Path(dest) if dest else out / "export"
