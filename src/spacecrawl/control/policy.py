@@ -52,13 +52,19 @@ def make_policy_controller(policy: str | Path | None = None, **_ignored):
 def make_base_controller(policy: str | Path | None = None, **_ignored):
     """The residual policy's base alone (a zero residual): the ablation that shows what the network
     adds to its base. `track --controller rl-base [--policy FILE]`."""
-    from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
-
     _, meta = resolve_policy(policy if policy is not None else default_policy_path())
     m = json.loads(meta.read_text())
     if m.get("base_controller") != "impedance":
         raise SpacecrawlError(f"{meta.parent} is not a residual policy; it has no base controller")
-    return LeadImpedanceController(LeadOptions(**m.get("base", {})))
+    return base_controller(m)
+
+
+def base_controller(meta: dict):
+    """A residual policy's base from its policy.json; policies shipped before the preview base have
+    no "base" and get plain impedance."""
+    from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
+
+    return LeadImpedanceController(LeadOptions(**meta.get("base", {})))
 
 
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:
@@ -161,11 +167,8 @@ class ResidualPolicyController:
     name = "rl"
 
     def __init__(self, policy_path: str | Path, n_threads: int = 1):
-        from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
-
         self.meta, self.net = load_policy(policy_path, n_threads)
-        # policies shipped before the preview base have no "base": plain impedance
-        self.base = LeadImpedanceController(LeadOptions(**self.meta.get("base", {})))
+        self.base = base_controller(self.meta)
 
     def reset(self, sim, plan) -> None:
         from spacecrawl.learn.residual import PlanBank, ResidualSpec, joint_vectors

@@ -41,12 +41,9 @@ def ship(run: str | Path, dest: str | Path = DEFAULT_DEST, export: str | Path | 
         rows = [r for r in rows if r["samples"] <= upto]
     if not rows:
         raise SpacecrawlError(f"{run / 'metrics.jsonl'} has no iteration up to the export's {upto} samples")
-    from spacecrawl.learn.train import plot_metrics
+    from spacecrawl.learn.train import plot_rows
 
-    kept = dest / "metrics.jsonl.tmp"
-    kept.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    plot_metrics(kept, dest / "curve.png")
-    kept.unlink()
+    plot_rows(rows, dest / "curve.png")
     cols = ["iteration", "samples", "wall_s", "step_reward", "episode_return", "episode_body_err", "episode_ee_err",
             "track/body_err", "track/ee_err", "action_std", "loss/value", "loss/surrogate", "total_sps"]
     lines = [",".join(cols)] + [",".join("" if r.get(c) is None else f"{r[c]:.6g}" for c in cols) for r in rows]

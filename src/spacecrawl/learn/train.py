@@ -247,11 +247,15 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
 
 
 def plot_metrics(path: Path, png: Path) -> None:
+    plot_rows([json.loads(ln) for ln in Path(path).read_text().splitlines() if ln], png)
+
+
+def plot_rows(rows: list[dict], png: Path) -> None:
+    """The training curve of metrics.jsonl rows: reward and tracking errors against samples."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [json.loads(ln) for ln in Path(path).read_text().splitlines() if ln]
     if not rows:
         return
     s = np.array([r["samples"] for r in rows]) / 1e6
