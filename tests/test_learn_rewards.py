@@ -84,6 +84,23 @@ def test_action_norm_prices_the_residual():
     np.testing.assert_allclose(t["action_norm"], [-0.1 * DT * 5.0, 0.0])
 
 
+def test_reward_clip_bounds_only_the_named_terms():
+    qd, tau = np.zeros((2, 24)), np.zeros((2, 24))
+    qd[0, 0], tau[0, 0] = 100.0, 50.0  # a spike: power 5000, squared 2.5e7
+    qd[1, 0], tau[1, 0] = 0.1, 1.0  # ordinary: squared power 0.01
+    err = np.full((2, 4), 0.01)
+    engaged = np.array([[True, False, False, False], [False] * 4])
+    r = inputs(joint_vel=qd, joint_torque=tau, ee_pos_err=err, dock_engaged=engaged)
+    w = dict(PAPER_REWARD_WEIGHTS, landing=-5000.0)
+    total, raw = R.compute(r, w, DT)
+    clipped_total, t = R.compute(r, w, DT, {"joint_power": 0.5, "landing": 25.0})
+    assert raw["joint_power"][0] == pytest.approx(-2.5e-2 * DT * 2.5e7) and t["joint_power"][0] == pytest.approx(-0.5)
+    assert t["joint_power"][1] == pytest.approx(raw["joint_power"][1])  # under the bound: unchanged
+    assert raw["landing"][0] == pytest.approx(-50.0) and t["landing"][0] == pytest.approx(-25.0)
+    np.testing.assert_allclose(t["ee_pos"], raw["ee_pos"])  # not named: unbounded
+    assert clipped_total[0] == pytest.approx(sum(v[0] for v in t.values()))
+
+
 def test_zero_weight_terms_are_skipped_and_every_term_is_named():
     _, t = R.compute(inputs(), dict(PAPER_REWARD_WEIGHTS), DT)
     assert "dock_break" not in t  # weight 0 in the paper's table

@@ -108,6 +108,13 @@ def test_configs_load_and_reject_unknown_keys(tmp_path):
     bad.write_text("envs = 4\n[env.rewards]\nbody_poss = 1.0\n")
     with pytest.raises(ConfigError, match="body_poss"):
         load_train_config(bad)
+    assert cpu.env.reward_clip["joint_power"] > 0 and paper.env.reward_clip == {}
+    bad.write_text("[env.reward_clip]\njoint_powr = 1.0\n")
+    with pytest.raises(ConfigError, match="joint_powr"):
+        load_train_config(bad)
+    bad.write_text("[env.reward_clip]\njoint_power = -1.0\n")
+    with pytest.raises(ConfigError, match="must be > 0"):
+        load_train_config(bad)
     bad.write_text("envz = 4\n")
     with pytest.raises(ConfigError, match="envz"):
         load_train_config(bad)

@@ -85,6 +85,8 @@ class EnvConfig:
     randomize_share: float = 0.5  # "plans": share of episodes with the A.3 perturbation and noise
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)
     reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_REWARD_WEIGHTS))
+    # term -> bound on its weighted per-step value (learn/rewards.py `compute`); absent = unbounded (paper)
+    reward_clip: Mapping[str, float] = field(default_factory=dict)
     crawl: CrawlParams = CrawlParams()
     randomization: RandomizationConfig = RandomizationConfig()
     noise: NoiseConfig = NoiseConfig()
@@ -182,7 +184,17 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
                 rs.fail(f"env.rewards.{k}", f"is not a reward term (terms: {', '.join(weights)})")
             weights[k] = rs.number(k)
         rs.done()
-    env = _read(EnvConfig, env_sec, reward_weights=weights,
+    clip: dict[str, float] = {}
+    if env_sec.has("reward_clip"):
+        cs = env_sec.section("reward_clip", {})
+        for k in cs.data:
+            if k not in weights:
+                cs.fail(f"env.reward_clip.{k}", f"is not a reward term (terms: {', '.join(weights)})")
+            clip[k] = cs.number(k)
+            if not clip[k] > 0.0:
+                cs.fail(f"env.reward_clip.{k}", "must be > 0")
+        cs.done()
+    env = _read(EnvConfig, env_sec, reward_weights=weights, reward_clip=clip,
                 crawl=_read(CrawlParams, env_sec.section("crawl", {})),
                 randomization=_read(RandomizationConfig, env_sec.section("randomization", {})),
                 noise=_read(NoiseConfig, env_sec.section("noise", {})),

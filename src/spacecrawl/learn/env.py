@@ -76,7 +76,7 @@ class SpaceCrawlEnv:
         self.prev_action = np.zeros((N, self.num_actions))
         self.joint_target = np.zeros((N, self.n_dof))
         self.q_ref = np.zeros((N, self.n_dof))
-        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt)
+        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip)
         self.ep_range = np.zeros(N)  # the curriculum's body range each episode started with
         self._reset_envs(np.arange(N))
         # Desynchronize the first episodes so resets (and the curriculum's evidence) spread out.

@@ -90,7 +90,7 @@ class PlanTrackingEnv:
         self.episode_length_buf = torch.zeros(N, dtype=torch.long)
         self.prev_action = np.zeros((N, self.num_actions))
         self.prev_joint_target = np.zeros((N, self.n_dof))
-        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt)
+        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip)
         self.curriculum = None  # the plan library replaces the distance curriculum
         for e in range(N):
             self._reset_env(e)

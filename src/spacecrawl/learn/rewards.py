@@ -115,8 +115,17 @@ TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
 }
 
 
-def compute(r: RewardInputs, weights: dict[str, float], dt: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Total reward (N,) and each weighted term (N,) (terms with weight 0 are skipped)."""
+def compute(r: RewardInputs, weights: dict[str, float], dt: float,
+            clip: dict[str, float] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Total reward (N,) and each weighted term (N,) (terms with weight 0 are skipped).
+
+    `clip` bounds a term's weighted per-step value to +-clip[name]. Why: squared penalties such as
+    joint_power are heavy-tailed (a dock engaging or a randomized start gives single steps of -350
+    against a per-step tracking reward of ~14 with a spread of ~1); those steps dominate the
+    normalized advantages and the value loss and drown the tracking signal PPO should follow."""
     terms = {name: weights[name] * dt * TERMS[name](r) for name in TERMS if weights.get(name, 0.0) != 0.0}
+    for name, c in (clip or {}).items():
+        if name in terms:
+            terms[name] = np.clip(terms[name], -c, c)
     total = np.sum(list(terms.values()), axis=0) if terms else np.zeros(len(r.body_pos_err))
     return total, terms

@@ -35,8 +35,10 @@ def tracking(sim, target: TargetSample, surface) -> Tracking:
 class StepAccounting:
     """Rewards, logs and episode means of N environments; `prev_*` hold last step's rates."""
 
-    def __init__(self, n_envs: int, n_dof: int, weights: dict[str, float], epsilon: float, dt: float):
+    def __init__(self, n_envs: int, n_dof: int, weights: dict[str, float], epsilon: float, dt: float,
+                 clip: dict[str, float] | None = None):
         self.n, self.weights, self.epsilon, self.dt = n_envs, dict(weights), epsilon, dt
+        self.clip = dict(clip or {})
         self.prev_joint_vel = np.zeros((n_envs, n_dof))
         self.prev_lin_vel = np.zeros((n_envs, 3))
         self.prev_ang_vel = np.zeros((n_envs, 3))
@@ -65,7 +67,7 @@ class StepAccounting:
             joint_target=joint_target, prev_joint_target=prev_joint_target, thrust=thrust,
             link_contacts=ev.link_contacts, body_collision=ev.body_collision, dock_broken=ev.dock_broken,
             dock_engaged=ev.dock_engaged, action=action, n_arms=sim.zeta, epsilon=self.epsilon, dt=self.dt)
-        reward, terms = R.compute(inputs, self.weights, self.dt)
+        reward, terms = R.compute(inputs, self.weights, self.dt, self.clip)
         self.prev_joint_vel, self.prev_lin_vel, self.prev_ang_vel = qd, v, w
         for k, val in terms.items():
             self.sums.setdefault(k, np.zeros(self.n))[:] += val
