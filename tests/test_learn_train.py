@@ -133,3 +133,29 @@ def test_policy_runs_in_the_tracking_harness(tmp_path):
     res = run_tracking(plan, controller=PolicyController(out / "export"))
     assert res.completed
     assert np.isfinite(res.series["achieved_base_pos"]).all()
+
+
+def test_symmetry_augmentation_trains(tmp_path, monkeypatch):
+    """With ppo.symmetry every mini-batch carries its mirror image (learn/symmetry.py)."""
+    import spacecrawl.learn.symmetry as sym
+
+    sizes = []
+    make = sym.augmentation
+
+    def counting(desc, n_preview):
+        f = make(desc, n_preview)
+
+        def g(env=None, obs=None, actions=None):
+            o, a = f(env=env, obs=obs, actions=actions)
+            if o is not None:
+                sizes.append((obs.batch_size[0], o.batch_size[0]))
+            return o, a
+        return g
+
+    monkeypatch.setattr(sym, "augmentation", counting)
+    cfg = tiny(1)
+    cfg = replace(cfg, ppo=replace(cfg.ppo, symmetry=True))
+    m = train(cfg, tmp_path / "run", log=lambda s: None, plans=synthetic_plans())
+    assert m["iteration"] == 0 and np.isfinite(m["loss/value"])
+    # one epoch, two mini-batches of 4 envs x 8 steps / 2, each doubled
+    assert sizes == [(16, 32), (16, 32)]

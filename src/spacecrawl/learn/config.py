@@ -125,6 +125,9 @@ class PPOConfig:  # Appendix A.4
     # from its base before there is anything to learn from (cf. Silver et al. 2018, residual policy
     # learning, which trains the critic on the initial policy first). 0 = off (the paper).
     critic_warmup: int = 0
+    # append every mini-batch's left-right mirror image (learn/symmetry.py; rsl_rl's symmetry data
+    # augmentation, Mittal et al. 2024): twice the data for the price of the update only
+    symmetry: bool = False
 
 
 @dataclass(frozen=True)

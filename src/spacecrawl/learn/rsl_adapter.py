@@ -50,7 +50,14 @@ def rsl_config(cfg: TrainConfig) -> dict:
 
 def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
     check_version()
-    alg = PPO.construct_algorithm(env.get_observations(), env, rsl_config(cfg), device)
+    rcfg = rsl_config(cfg)
+    if cfg.ppo.symmetry:
+        from spacecrawl.learn.symmetry import augmentation
+
+        rcfg["algorithm"]["symmetry_cfg"] = {
+            "data_augmentation_func": augmentation(env.desc, len(cfg.env.preview_s)),
+            "use_data_augmentation": True, "use_mirror_loss": False, "mirror_loss_coeff": 0.0}
+    alg = PPO.construct_algorithm(env.get_observations(), env, rcfg, device)
     # Small actor outputs at the start: with residual actions the untrained policy then acts as the
     # IK reference plus exploration noise, instead of a random offset PPO must first unlearn.
     head = [m for m in alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
