@@ -175,28 +175,28 @@ def _read(cls, sec: Section, **nested):
     return cls(**kw)
 
 
+def _term_table(env_sec: Section, name: str, positive: bool = False) -> dict[str, float]:
+    """A table `[env.<name>]` of reward-term names to numbers (absent: empty)."""
+    out: dict[str, float] = {}
+    if not env_sec.has(name):
+        return out
+    sec = env_sec.section(name, {})
+    for k in sec.data:
+        if k not in PAPER_REWARD_WEIGHTS:
+            sec.fail(f"env.{name}.{k}", f"is not a reward term (terms: {', '.join(PAPER_REWARD_WEIGHTS)})")
+        out[k] = sec.number(k)
+        if positive and not out[k] > 0.0:
+            sec.fail(f"env.{name}.{k}", "must be > 0")
+    sec.done()
+    return out
+
+
 def load_train_config(name_or_path: str | Path) -> TrainConfig:
     path = resolve_config(name_or_path, "training")
     root = Section(load_toml(path), "", str(path))
     env_sec = root.section("env", {})
-    weights = dict(PAPER_REWARD_WEIGHTS)
-    if env_sec.has("rewards"):
-        rs = env_sec.section("rewards", {})
-        for k in rs.data:
-            if k not in weights:
-                rs.fail(f"env.rewards.{k}", f"is not a reward term (terms: {', '.join(weights)})")
-            weights[k] = rs.number(k)
-        rs.done()
-    clip: dict[str, float] = {}
-    if env_sec.has("reward_clip"):
-        cs = env_sec.section("reward_clip", {})
-        for k in cs.data:
-            if k not in weights:
-                cs.fail(f"env.reward_clip.{k}", f"is not a reward term (terms: {', '.join(weights)})")
-            clip[k] = cs.number(k)
-            if not clip[k] > 0.0:
-                cs.fail(f"env.reward_clip.{k}", "must be > 0")
-        cs.done()
+    weights = dict(PAPER_REWARD_WEIGHTS, **_term_table(env_sec, "rewards"))
+    clip = _term_table(env_sec, "reward_clip", positive=True)
     env = _read(EnvConfig, env_sec, reward_weights=weights, reward_clip=clip,
                 crawl=_read(CrawlParams, env_sec.section("crawl", {})),
                 randomization=_read(RandomizationConfig, env_sec.section("randomization", {})),
