@@ -1,6 +1,8 @@
 """Score a policy against the impedance baseline and against its own base (a zero residual,
 `rl-base`) on library plans (the training distribution, not the evaluation cases): ratios of mean
-tracking errors per body, < 1 is better; mean and worst over the plans.
+tracking errors per body, < 1 is better; mean and worst over the plans; and the number of
+(plan, body) cells in which the policy is worse than impedance, which is how the issue's goal
+("below both baselines for every body") reads on the library.
 
     python -m spacecrawl.learn.validate POLICY [--library DIR] [--plans N]
 
@@ -27,7 +29,7 @@ def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]
     if not dirs:
         raise SpacecrawlError(f"no library plans in {library}")
-    over_imp, over_base = [], []
+    over_imp, over_base, above = [], [], 0
     for d in dirs:
         plan = load_track_plan(d)
         imp = run_tracking(plan, "impedance").summary["mean_error_m"]
@@ -35,11 +37,13 @@ def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
         rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
         over_imp.append({k: rl[k] / imp[k] for k in rl})
         over_base.append({k: rl[k] / base[k] for k in rl})
+        above += sum(rl[k] > imp[k] for k in rl)
 
     def stats(ratios: list[dict], how) -> dict:
         return {k: round(float(how([r[k] for r in ratios])), 3) for k in ratios[0]}
 
-    return {"policy": str(policy), "plans": len(dirs),
+    return {"policy": str(policy), "plans": len(dirs), "cells_above_impedance": int(above),
+            "cells": len(dirs) * len(over_imp[0]),
             "rl_over_impedance": stats(over_imp, np.mean), "rl_over_impedance_worst": stats(over_imp, np.max),
             "rl_over_base": stats(over_base, np.mean), "rl_over_base_worst": stats(over_base, np.max)}
 

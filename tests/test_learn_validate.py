@@ -1,0 +1,33 @@
+"""`python -m spacecrawl.learn.validate`: the ratios it reports are those of the tracking runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+
+from spacecrawl.control.policy import SHIPPED_POLICY, make_base_controller, make_policy_controller  # noqa: E402
+from spacecrawl.errors import SpacecrawlError  # noqa: E402
+from spacecrawl.evaluate.plan_view import load_track_plan  # noqa: E402
+from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
+from spacecrawl.learn.validate import validate  # noqa: E402
+
+PLAN = Path(__file__).parent / "data" / "case1-x"
+
+
+def test_validate_reports_the_runs_ratios_and_cells(tmp_path):
+    (tmp_path / "plan_000").symlink_to(PLAN.resolve())
+    out = validate(SHIPPED_POLICY, tmp_path, n_plans=3)
+    plan = load_track_plan(PLAN)
+    imp = run_tracking(plan, "impedance").summary["mean_error_m"]
+    base = run_tracking(plan, make_base_controller(SHIPPED_POLICY)).summary["mean_error_m"]
+    rl = run_tracking(plan, make_policy_controller(SHIPPED_POLICY)).summary["mean_error_m"]
+    assert out["plans"] == 1 and out["cells"] == 5
+    for k in rl:
+        assert out["rl_over_impedance"][k] == pytest.approx(rl[k] / imp[k], abs=1e-3)
+        assert out["rl_over_base"][k] == pytest.approx(rl[k] / base[k], abs=1e-3)
+    assert out["cells_above_impedance"] == sum(rl[k] > imp[k] for k in rl)
+    with pytest.raises(SpacecrawlError, match="no library plans"):
+        validate(SHIPPED_POLICY, tmp_path / "empty")
