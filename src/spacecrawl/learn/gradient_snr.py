@@ -38,7 +38,7 @@ def gradient_snr(cfg, checkpoint: str | Path, rollouts: int, out: Path, plans: l
     import torch
 
     from spacecrawl.learn.rsl_adapter import build_ppo
-    from spacecrawl.learn.train import make_env
+    from spacecrawl.learn.train import make_env, rollout
 
     if rollouts < 2:
         raise SpacecrawlError("--rollouts must be at least 2")
@@ -52,15 +52,12 @@ def gradient_snr(cfg, checkpoint: str | Path, rollouts: int, out: Path, plans: l
     alg.train_mode()
     params = [p for n, p in alg.actor.named_parameters() if p.requires_grad and "std" not in n]
     obs = env.get_observations()
-    with torch.inference_mode():  # past the desynchronized first steps
-        for _ in range(cfg.steps_per_env):
-            obs, *_ = env.step(alg.act(obs))
+    obs = rollout(alg, env, obs, cfg.steps_per_env)  # past the desynchronized first steps
+    alg.storage.clear()
     grads = []
     for _ in range(rollouts):
+        obs = rollout(alg, env, obs, cfg.steps_per_env)
         with torch.inference_mode():
-            for _ in range(cfg.steps_per_env):
-                obs, rew, dones, extras = env.step(alg.act(obs))
-                alg.process_env_step(obs, rew, dones, extras)
             alg.compute_returns(obs)
         st = alg.storage
         adv = st.advantages.flatten(0, 1).clone().squeeze(-1)

@@ -132,12 +132,13 @@ def action_mirror(desc: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
 
 def augmentation(desc: RobotDescription, n_preview: int) -> Callable:
     """rsl_rl `data_augmentation_func(env, obs, actions)`: the batch followed by its mirror image."""
-    maps = {"policy": observation_mirror(desc, n_preview), "critic": observation_mirror(desc, n_preview, True)}
-    a_idx, a_sign = action_mirror(desc)
-    t = lambda a: torch.as_tensor(a)  # noqa: E731
+    as_t = lambda m: (torch.as_tensor(m[0]), torch.as_tensor(m[1], dtype=torch.float32))  # noqa: E731
+    maps = {"policy": as_t(observation_mirror(desc, n_preview)),
+            "critic": as_t(observation_mirror(desc, n_preview, True))}
+    a_idx, a_sign = as_t(action_mirror(desc))
 
-    def mirror(x: torch.Tensor, idx: np.ndarray, sign: np.ndarray) -> torch.Tensor:
-        return x[..., t(idx)] * t(sign).to(x.dtype)
+    def mirror(x: torch.Tensor, idx: torch.Tensor, sign: torch.Tensor) -> torch.Tensor:
+        return x[..., idx] * sign.to(x.dtype)
 
     def func(env=None, obs=None, actions=None):
         obs_out = act_out = None

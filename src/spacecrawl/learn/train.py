@@ -81,19 +81,18 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
         t0 = time.time()
         step_logs: dict[str, list[float]] = {}
         rewards = []
+        def record(rew: torch.Tensor, extras: dict) -> None:
+            rewards.append(float(rew.mean()))
+            for k, v in extras["log"].items():
+                step_logs.setdefault(k, []).append(v)
+            if "episode" in extras:
+                ep = extras["episode"]
+                ep_returns.extend(ep["return"].tolist())
+                ep_body.extend(ep["body_err"].tolist())
+                ep_ee.extend(ep["ee_err"].tolist())
+
         with torch.inference_mode():
-            for _ in range(cfg.steps_per_env):
-                actions = alg.act(obs)
-                obs, rew, dones, extras = env.step(actions)
-                alg.process_env_step(obs, rew, dones, extras)
-                rewards.append(float(rew.mean()))
-                for k, v in extras["log"].items():
-                    step_logs.setdefault(k, []).append(v)
-                if "episode" in extras:
-                    ep = extras["episode"]
-                    ep_returns.extend(ep["return"].tolist())
-                    ep_body.extend(ep["body_err"].tolist())
-                    ep_ee.extend(ep["ee_err"].tolist())
+            obs = rollout(alg, env, obs, cfg.steps_per_env, record)
             if it == 0:  # a fresh run (a resumed one starts later)
                 _init_value_offset(alg, float(np.mean(rewards)), cfg.ppo.gamma)
             alg.compute_returns(obs)
@@ -139,6 +138,18 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     export(alg, cfg, out / "export", env, iteration=it + 1, samples=samples)
     plot_metrics(out / "metrics.jsonl", out / "curve.png")
     return metrics
+
+
+def rollout(alg, env, obs, steps: int, on_step: Callable[[torch.Tensor, dict], None] | None = None):
+    """Run every env `steps` policy steps into the algorithm's rollout storage (returns not yet
+    computed); `on_step(rewards, extras)` sees each step. Returns the last observation."""
+    with torch.inference_mode():
+        for _ in range(steps):
+            obs, rew, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rew, dones, extras)
+            if on_step is not None:
+                on_step(rew, extras)
+    return obs
 
 
 def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, checkpoint: Path | None = None,
