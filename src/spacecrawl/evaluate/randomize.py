@@ -46,15 +46,16 @@ class RunPerturbation:
             return desc
         return desc.with_changes(total_mass=desc.total_mass * self.mass_scale)
 
-    def observe(self, state: RobotState, rng: np.random.Generator) -> RobotState:
-        """The state a controller sees: the true state plus uniform sensor noise."""
+    def observe(self, state: RobotState, rng: np.random.Generator, repeat: int = 1) -> RobotState:
+        """The state a controller sees: the true state plus uniform sensor noise. `repeat` > 1 gives
+        each run of `repeat` consecutive robots one draw (the twin pairs of learn/antithetic.py)."""
         s = self.spec
         if s is None:
             return state
         N = state.base_pos.shape[0]
 
         def u(width, shape):
-            return rng.uniform(-width, width, shape)
+            return np.repeat(rng.uniform(-width, width, (shape[0] // repeat,) + shape[1:]), repeat, 0)
 
         # orientation noise as a small rotation vector of up to noise.base_rot per axis
         w = u(s.noise.base_rot, (N, 3))

@@ -128,6 +128,11 @@ class PPOConfig:  # Appendix A.4
     # append every mini-batch's left-right mirror image (learn/symmetry.py; rsl_rl's symmetry data
     # augmentation, Mittal et al. 2024): twice the data for the price of the update only
     symmetry: bool = False
+    # antithetic twin pairs (learn/antithetic.py): envs 2i, 2i+1 share start and noise, explore with
+    # mirrored noise, and learn from the difference of their advantages (needs targets = "plans")
+    antithetic: bool = False
+    # steps each exploration draw is held for (learn/antithetic.py; 1 = rsl_rl's per-step noise)
+    noise_hold_steps: int = 1
 
 
 @dataclass(frozen=True)
@@ -211,4 +216,8 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
                 policy=_read(PolicyConfig, root.section("policy", {})), ppo=_read(PPOConfig, root.section("ppo", {})))
     if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:
         root.fail("envs/steps_per_env/ppo.mini_batches", "must be >= 1")
+    if cfg.ppo.noise_hold_steps < 1 or (cfg.ppo.noise_hold_steps > 1 and not cfg.ppo.antithetic):
+        root.fail("ppo.noise_hold_steps", "must be >= 1, and above 1 only with ppo.antithetic = true")
+    if cfg.ppo.antithetic and (cfg.env.targets != "plans" or cfg.envs % 2):
+        root.fail("ppo.antithetic", "needs env.targets = \"plans\" and an even number of envs")
     return cfg

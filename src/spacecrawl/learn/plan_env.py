@@ -52,9 +52,14 @@ class PlanTrackingEnv:
     """N robots, each tracking a plan window with the residual controller."""
 
     def __init__(self, cfg: EnvConfig, n_envs: int, plans: list[TrackPlan], n_threads: int = 1, seed: int = 0,
-                 device: str = "cpu"):
+                 device: str = "cpu", paired: bool = False):
         if not plans:
             raise SpacecrawlError("training on plans needs at least one plan")
+        if paired and n_envs % 2:
+            raise SpacecrawlError(f"antithetic pairs need an even number of environments (got {n_envs})")
+        # Twin pairs (envs 2i, 2i+1) for learn/antithetic.py: the same start, perturbation and sensor
+        # noise, and episodes that end together, so that the twins differ only by their actions.
+        self.paired = paired
         self.cfg, self.device, self.plans = cfg, device, plans
         self.desc, surface = plans[0].robot, plans[0].surface
         self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads)
@@ -92,17 +97,23 @@ class PlanTrackingEnv:
         self.prev_joint_target = np.zeros((N, self.n_dof))
         self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip)
         self.curriculum = None  # the plan library replaces the distance curriculum
-        for e in range(N):
+        for e in range(0, N, self._group):
             self._reset_env(e)
         # Desynchronize the first episodes (cut them at random lengths; a time-out is bootstrapped):
         # otherwise all envs stay in phase, and every rollout shows PPO one phase of an episode
         # (e.g. only the recovery from randomized starts), a bias that the synchronized runs' curves
         # show as a 15 s oscillation of the errors.
-        self.k_end = np.minimum(self.k_end, self.rng.integers(1, self.max_episode_length + 1, N))
+        cut = self.rng.integers(1, self.max_episode_length + 1, N // self._group)
+        self.k_end = np.minimum(self.k_end, np.repeat(cut, self._group))
         self._obs = self._observe()
+
+    @property
+    def _group(self) -> int:
+        return 2 if self.paired else 1
 
     # ------------------------------------------------------------------ reset
     def _reset_env(self, e: int) -> None:
+        """A new episode for env e (and its twin e + 1 when paired: e is then even)."""
         sim = self.sim
         for _ in range(20):  # a randomized start can be out of reach of a docked stance: redraw
             p = int(self.rng.integers(len(self.plans)))
@@ -118,22 +129,23 @@ class PlanTrackingEnv:
                 continue
         else:
             raise SpacecrawlError("could not place a robot at any plan window start")
-        ids = np.array([e])
+        ids = np.arange(e, e + self._group)
         b = sim.body_id
         # the system mass change goes to the body (the fuel), as evaluate/randomize.py does
-        self.mass_scale[e] = 1.0 + (pert.mass_scale - 1.0) * self.desc.total_mass / self._mass0[b]
-        self._mass[e, b] = self._mass0[b] * self.mass_scale[e]
-        self._inertia[e, b] = self._inertia0[b] * self.mass_scale[e]
+        self.mass_scale[ids] = 1.0 + (pert.mass_scale - 1.0) * self.desc.total_mass / self._mass0[b]
+        self._mass[ids, b] = self._mass0[b] * self.mass_scale[ids]
+        self._inertia[ids, b] = self._inertia0[b] * self.mass_scale[ids, None]
         sim.batch.set_const(ids)
-        sim.reset(ids, qpos=qpos[None], docked=docked[None])
-        self.plan_id[e], self.k0[e], self.k[e] = p, k0, 0
-        self.k_end[e] = min(win.n_samples - 1, self.max_episode_length)
-        self.window[e], self.pert[e] = win, pert
-        self.ctrl[e].reset(_EnvView(sim, e), win)
-        self.episode_length_buf[e] = 0
-        self.prev_action[e] = 0.0
-        self.prev_joint_target[e] = sim.joint_pos[e]
-        self.acc.reset(e)
+        sim.reset(ids, qpos=np.repeat(qpos[None], len(ids), 0), docked=np.repeat(docked[None], len(ids), 0))
+        self.plan_id[ids], self.k0[ids], self.k[ids] = p, k0, 0
+        self.k_end[ids] = min(win.n_samples - 1, self.max_episode_length)
+        for i in ids:
+            self.window[i], self.pert[i] = win, pert
+            self.ctrl[i].reset(_EnvView(sim, i), win)
+            self.acc.reset(i)
+        self.episode_length_buf[ids] = 0
+        self.prev_action[ids] = 0.0
+        self.prev_joint_target[ids] = sim.joint_pos[ids]
 
     # ------------------------------------------------------------------ observation
     def _state(self, noisy: bool) -> RobotState:
@@ -143,7 +155,8 @@ class PlanTrackingEnv:
         noisy_ids = np.array([p.spec is not None for p in self.pert])
         if not noisy_ids.any():
             return s
-        ns = rnd.RunPerturbation(np.zeros(3), np.zeros(self.n_dof), 1.0, self.rand_spec).observe(s, self.rng)
+        ns = rnd.RunPerturbation(np.zeros(3), np.zeros(self.n_dof), 1.0, self.rand_spec).observe(s, self.rng,
+                                                                                                 self._group)
         m = noisy_ids[:, None]
         return RobotState(0.0, np.where(m, ns.base_pos, s.base_pos), np.where(m, ns.base_quat, s.base_quat),
                           np.where(m, ns.base_lin_vel, s.base_lin_vel), np.where(m, ns.base_ang_vel, s.base_ang_vel),
@@ -194,13 +207,16 @@ class PlanTrackingEnv:
 
         terminated = ev.body_collision.copy()
         time_out = self.k >= self.k_end
+        if self.paired:  # a pair ends together: the twin that did not end is cut (a bootstrapped time-out)
+            ends = np.repeat((terminated | time_out).reshape(-1, 2).any(1), 2)
+            time_out = ends & ~terminated
         done = terminated | time_out
         log = StepAccounting.log(sim, tr, terms, ev, terminated)
         extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
         ids = np.nonzero(done)[0]
         if len(ids):
             extras["episode"] = self.acc.episode(ids)
-            for e in ids:
+            for e in ids[::self._group]:
                 self._reset_env(int(e))
         self._obs = self._observe()
         return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
@@ -211,3 +227,4 @@ def _stack_commands(cmds: list[Command]) -> Command:
                    thrust=np.concatenate([c.thrust for c in cmds]),
                    dock=np.concatenate([c.dock for c in cmds]),
                    joint_torque=np.concatenate([c.joint_torque for c in cmds]))
+

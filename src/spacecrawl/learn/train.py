@@ -183,7 +183,10 @@ def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, pl
             plans = load_library(build_library(Path(lib.directory) if lib.directory else out / "library", lib, log))
             log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
                 "of motion)")
-        return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed)
+        return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,
+                               paired=cfg.ppo.antithetic)
+    if cfg.ppo.antithetic:
+        raise SpacecrawlError("ppo.antithetic needs env.targets = \"plans\" (twin pairs are plan windows)")
     return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
 
 
