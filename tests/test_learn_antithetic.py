@@ -18,7 +18,7 @@ from spacecrawl.learn.antithetic import AntitheticPPO, pair_advantages  # noqa: 
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.plan_env import PlanTrackingEnv  # noqa: E402
 from spacecrawl.learn.rsl_adapter import build_ppo  # noqa: E402
-from spacecrawl.learn.train import rollout, train  # noqa: E402
+from spacecrawl.learn.train import export_latest, train  # noqa: E402
 from test_learn_train import synthetic_plans, tiny  # noqa: E402
 
 
@@ -87,8 +87,12 @@ def test_the_odd_twin_explores_with_the_mirrored_held_draw(tmp_path):
 
 def test_config_is_checked_and_a_paired_run_trains(tmp_path):
     plans = synthetic_plans()
-    m = train(antithetic(tiny(2), hold=4), tmp_path / "run", log=lambda s: None, plans=plans)
+    cfg = antithetic(tiny(2), hold=4)
+    m = train(cfg, tmp_path / "run", log=lambda s: None, plans=plans)
     assert m["iteration"] == 1 and np.isfinite(m["step_reward"])
+    # exporting a running antithetic run builds one (unpaired) env
+    dest = export_latest(cfg, tmp_path / "run", log=lambda s: None, dest=tmp_path / "ex", plans=plans)
+    assert (dest / "policy.pt").is_file()
     with pytest.raises(SpacecrawlError, match="needs ppo.antithetic"):
         build_ppo(PlanTrackingEnv(tiny(1).env, 4, plans), replace(tiny(1), ppo=replace(tiny(1).ppo,
                                                                                          noise_hold_steps=2)))

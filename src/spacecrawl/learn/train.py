@@ -162,7 +162,9 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
         raise SpacecrawlError(f"no checkpoint at {ck_path}")
     torch.set_num_threads(1)
     ck = torch.load(ck_path, weights_only=False)
-    env = make_env(dataclasses.replace(cfg, envs=1), out, log, plans)
+    # one unpaired env: exporting reads the weights only (an antithetic run's are rsl_rl PPO's)
+    cfg = dataclasses.replace(cfg, envs=1, ppo=dataclasses.replace(cfg.ppo, antithetic=False, noise_hold_steps=1))
+    env = make_env(cfg, out, log, plans)
     alg = build_ppo(env, cfg)
     alg.load(ck["alg"], None, strict=True)
     dest = Path(dest) if dest else out / "export"
