@@ -55,3 +55,19 @@ def test_members_must_share_the_interface(members, tmp_path):
     with pytest.raises(SpacecrawlError, match="at least two"):
         build_ensemble(members[:1], tmp_path / "ens")
     assert main([str(tmp_path / "ens"), str(members[0]), str(tmp_path / "missing")]) == 1
+
+
+def test_ship_an_ensemble_with_each_members_record(members, tmp_path):
+    from spacecrawl.learn.ship import main as ship_main
+
+    dest = tmp_path / "shipped"
+    runs = [m.parent for m in members]
+    assert ship_main([f"{runs[0]}:{members[0]}", str(runs[1]), "--dest", str(dest)]) == 0
+    info = json.loads((dest / "training.json").read_text())
+    assert [m["seed"] for m in info["ensemble"]] == [1, 2] and info["samples"] == 64
+    for r in runs:
+        for f in ("config.json", "metrics.csv", "curve.png"):
+            assert (dest / "members" / r.name / f).is_file()
+    assert (dest / "curve.png").is_file() and (dest / "policy.pt").is_file()
+    assert json.loads((dest / "policy.json").read_text())["config"] == "ensemble"
+    assert ship_main([str(runs[0]), str(runs[0]), "--dest", str(dest)]) == 1  # duplicate member names

@@ -268,23 +268,35 @@ def plot_metrics(path: Path, png: Path) -> None:
 
 def plot_rows(rows: list[dict], png: Path) -> None:
     """The training curve of metrics.jsonl rows: reward and tracking errors against samples."""
+    plot_runs({"": rows}, png)
+
+
+def plot_runs(runs: dict[str, list[dict]], png: Path) -> None:
+    """The training curves of one or more runs (label -> metrics.jsonl rows), overlaid."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if not rows:
+    runs = {k: v for k, v in runs.items() if v}
+    if not runs:
         return
-    s = np.array([r["samples"] for r in rows]) / 1e6
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
-    ax[0].plot(s, [r["step_reward"] for r in rows])
+    for label, rows in runs.items():
+        s = np.array([r["samples"] for r in rows]) / 1e6
+        pre = f"{label}: " if label else ""
+        ax[0].plot(s, [r["step_reward"] for r in rows], label=label or None)
+        ax[1].plot(s, [100 * r["track/body_err"] for r in rows], label=f"{pre}body")
+        ax[1].plot(s, [100 * r["track/ee_err"] for r in rows], label=f"{pre}EE (mean of arms)")
     ax[0].set_xlabel("samples (M)")
     ax[0].set_ylabel("mean reward per step")
-    ax[1].plot(s, [100 * r["track/body_err"] for r in rows], label="body")
-    ax[1].plot(s, [100 * r["track/ee_err"] for r in rows], label="EE (mean of arms)")
+    if len(runs) > 1:
+        ax[0].legend()
     ax[1].set_xlabel("samples (M)")
     ax[1].set_ylabel("tracking error (cm)")
-    ax[1].legend()
-    if "curriculum/body_range" in rows[0]:  # synthetic targets only (plan windows have no curriculum)
+    ax[1].legend(fontsize="small")
+    rows = next(iter(runs.values()))
+    if len(runs) == 1 and "curriculum/body_range" in rows[0]:  # synthetic targets only (plan windows have none)
+        s = np.array([r["samples"] for r in rows]) / 1e6
         ax2 = ax[1].twinx()
         ax2.plot(s, [r["curriculum/body_range"] for r in rows], "k:", lw=1)
         ax2.set_ylabel("body target range (m), dotted")
