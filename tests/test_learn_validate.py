@@ -31,3 +31,12 @@ def test_validate_reports_the_runs_ratios_and_cells(tmp_path):
     assert out["cells_above_impedance"] == sum(rl[k] > imp[k] for k in rl)
     with pytest.raises(SpacecrawlError, match="no library plans"):
         validate(SHIPPED_POLICY, tmp_path / "empty")
+
+
+def test_plan_library_cli_refuses_bad_input(tmp_path, capsys):
+    from spacecrawl.learn.plan_library import main as library_main
+
+    assert library_main([str(tmp_path / "lib"), "--config", "nonexistent"]) == 1
+    assert library_main([str(tmp_path / "lib"), "--plans", "0", "--seed", "1"]) == 1  # nothing to solve
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("error: ") for e in err)

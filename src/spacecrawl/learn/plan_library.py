@@ -90,8 +90,30 @@ def load_library(dirs: list[Path]) -> list[TrackPlan]:
     return [p.subsampled(p.robot.policy_hz) for p in plans]
 
 
-if __name__ == "__main__":  # python -m spacecrawl.learn.plan_library DIR [N]
+def main(argv: list[str] | None = None) -> int:
+    """python -m spacecrawl.learn.plan_library DIR [--config cpu] [--plans N] [--seed S]: solve a
+    library, e.g. a held-out one (another seed) to pick checkpoints on plans the policy never saw."""
+    import argparse
     import sys
 
-    n = int(sys.argv[2]) if len(sys.argv) > 2 else LibraryConfig.n_plans
-    build_library(sys.argv[1], LibraryConfig(n_plans=n))
+    from spacecrawl.learn.config import load_train_config
+
+    ap = argparse.ArgumentParser(description="solve a plan library (the training config's [env.library])")
+    ap.add_argument("dir")
+    ap.add_argument("--config", default="cpu")
+    ap.add_argument("--plans", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=None, help="other than the config's: a held-out library")
+    a = ap.parse_args(argv)
+    try:
+        spec = load_train_config(a.config).env.library
+        spec = dataclasses.replace(spec, n_plans=a.plans if a.plans is not None else spec.n_plans,
+                                   seed=a.seed if a.seed is not None else spec.seed)
+        build_library(a.dir, spec)
+    except SpacecrawlError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -7,6 +7,10 @@ tracking errors per body, < 1 is better; mean and worst over the plans; and the 
     python -m spacecrawl.learn.validate POLICY [--library DIR] [--plans N]
 
 Prints one JSON line. Used to follow a run by its checkpoints (`spacecrawl train --export-only`).
+
+Pick checkpoints on a held-out library (`python -m spacecrawl.learn.plan_library out/library_val
+--seed 1`), not on the training plans: picked on the training library, run J's iteration 140 was
+0.992x its base there and 0.999x on the held-out plans (session 5).
 """
 
 from __future__ import annotations
