@@ -15,7 +15,7 @@ import torch
 
 from spacecrawl.control.interface import RobotState
 from spacecrawl.control.policy import default_policy_path, make_policy_controller
-from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.robot import load_robot
 from spacecrawl.sim.engine import BatchSim
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from spacecrawl.frames import matrix_to_euler, quat_to_matrix
-from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.robot.centroidal import centroidal_model
 from spacecrawl.surface import FlatSurface
 

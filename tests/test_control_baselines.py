@@ -3,8 +3,9 @@
 import mujoco
 import numpy as np
 import pytest
+import torch
 
-from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
+from spacecrawl.robot.kinematics import ArmKinematics, IKWeights
 from spacecrawl.control.diffik import DiffIKController
 from spacecrawl.control.docking import DockGate, DockGateOptions
 from spacecrawl.control.impedance import ImpedanceController, ImpedanceOptions
@@ -19,10 +20,45 @@ def desc():
     return load_robot("reference")
 
 
+class _Kin:
+    """The batched kinematics on one robot, flat (zeta*n,) joints in NumPy, as the tests read best."""
+
+    def __init__(self, desc):
+        from spacecrawl.robot.model_builder import build_model
+        self.k = ArmKinematics(build_model(desc), desc)
+        self.shape = (1, desc.n_arms, desc.n_joints)
+
+    def fk(self, q):
+        p, R = self.k.forward(self.k.tensor(q).reshape(self.shape))[:2]
+        return p[0].numpy(), R[0].numpy()
+
+    def solve(self, q0, pos, rot, iterations=3, weights=IKWeights(), tol=1e-7):
+        q, res = self.k.solve(self.k.tensor(q0).reshape(self.shape), self.k.tensor(pos)[None], self.k.tensor(rot)[None],
+                              iterations, weights, tol)
+        return q.reshape(-1).numpy(), res[0].numpy()
+
+
 @pytest.fixture(scope="module")
 def kin(desc):
-    from spacecrawl.robot.model_builder import build_model
-    return ArmKinematics(build_model(desc), desc)
+    return _Kin(desc)
+
+
+def test_jacobian_matches_mujoco(desc, kin):
+    """The batched geometric Jacobian equals mj_jacSite's arm columns, at a bent pose."""
+    sim = BatchSim(desc)
+    q = sim.joint_pos[0] + np.random.default_rng(3).uniform(-0.3, 0.3, sim.n_arm_dof)
+    d = sim.get_data(0)
+    d.qpos[sim.arm_qadr] = q
+    mujoco.mj_forward(sim.model, d)
+    _, _, J = kin.k.jacobian(kin.k.tensor(q).reshape(kin.shape))
+    R = d.xmat[sim.body_id].reshape(3, 3)
+    n = desc.n_joints
+    for i, a in enumerate(desc.arm_names):
+        jp, jr = np.zeros((3, sim.model.nv)), np.zeros((3, sim.model.nv))
+        mujoco.mj_jacSite(sim.model, d, jp, jr, sim.model.site(f"{a}_ee").id)
+        cols = sim.arm_vadr[i * n:(i + 1) * n]
+        np.testing.assert_allclose(R @ J[0, i, :3].numpy(), jp[:, cols], atol=1e-12)
+        np.testing.assert_allclose(R @ J[0, i, 3:].numpy(), jr[:, cols], atol=1e-12)
 
 
 def test_fk_matches_the_simulator_in_the_body_frame(desc, kin):
@@ -100,11 +136,9 @@ def test_dock_gate_releases_at_once_and_engages_on_arrival():
     gate = DockGate(1, 2, DockGateOptions(tolerance=0.005, timeout=0.5))
 
     def step(t, contact, ee, docked):
-        tg = type("T", (), {})()
-        tg.t, tg.contact, tg.ee_pos = t, np.array([contact]), np.zeros((1, 2, 3))
-        st = type("S", (), {})()
-        st.ee_pos, st.docked = np.array([ee]), np.array([docked])
-        return gate(st, tg)[0].tolist()
+        return gate(torch.tensor([t], dtype=torch.float64), torch.tensor([contact]),
+                    torch.tensor([ee], dtype=torch.float64), torch.zeros((1, 2, 3), dtype=torch.float64),
+                    torch.tensor([docked]))[0].tolist()
 
     far, near = [0.0, 0.0, 0.03], [0.0, 0.0, 0.003]
     assert step(0.0, [True, True], [near, near], [True, True]) == [True, True]

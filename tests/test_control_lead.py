@@ -5,10 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from spacecrawl.control.docking import DockGate, DockGateOptions
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
-from spacecrawl.evaluate.plan_view import load_track_plan
+from spacecrawl.control.track_plan import load_track_plan
 from spacecrawl.evaluate.runner import run_tracking
 
 PLAN = Path(__file__).parent / "data" / "case1-x"
@@ -43,37 +44,41 @@ def test_previewed_body_targets_remove_the_body_lag(plan, impedance):
         assert res.series[key].sum() == impedance.series[key].sum()
 
 
-class _S:
-    def __init__(self, ee, docked):
-        self.ee_pos, self.docked = np.array([ee], float), np.array([docked])
+def _S(ee, docked):
+    return torch.tensor([ee], dtype=torch.float64), torch.tensor([docked])
 
 
-class _T:
-    def __init__(self, t, contact):
-        self.t, self.contact, self.ee_pos = t, np.array([contact]), np.zeros((1, 1, 3))
+def _T(t, contact):
+    return torch.tensor([t], dtype=torch.float64), torch.tensor([contact])
+
+
+def _gate(gate, s, t):
+    """One step of the batched gate for one robot whose EE targets sit at the origin."""
+    (ee, docked), (time, contact) = s, t
+    return gate(time, contact, ee, torch.zeros_like(ee), docked)
 
 
 def test_settling_gate_docks_at_the_closest_approach():
     gate = DockGate(1, 1, DockGateOptions(tolerance=0.006, timeout=0.5, settle=2e-4))
-    assert gate(_S([[0, 0, 0.03]], [False]), _T(0.0, [False]))[0].tolist() == [False]
+    assert _gate(gate, _S([[0, 0, 0.03]], [False]), _T(0.0, [False]))[0].tolist() == [False]
     # inside the tolerance but still closing in by 1 mm per step: wait
-    assert gate(_S([[0, 0, 0.005]], [False]), _T(0.02, [True]))[0].tolist() == [False]
-    assert gate(_S([[0, 0, 0.004]], [False]), _T(0.04, [True]))[0].tolist() == [False]
+    assert _gate(gate, _S([[0, 0, 0.005]], [False]), _T(0.02, [True]))[0].tolist() == [False]
+    assert _gate(gate, _S([[0, 0, 0.004]], [False]), _T(0.04, [True]))[0].tolist() == [False]
     # stopped closing in (less than 0.2 mm in a step): dock here
-    assert gate(_S([[0, 0, 0.0039]], [False]), _T(0.06, [True]))[0].tolist() == [True]
+    assert _gate(gate, _S([[0, 0, 0.0039]], [False]), _T(0.06, [True]))[0].tolist() == [True]
 
 
 def test_settling_gate_still_times_out():
     gate = DockGate(1, 1, DockGateOptions(tolerance=0.006, timeout=0.1, settle=2e-4))
-    gate(_S([[0, 0, 0.03]], [False]), _T(0.0, [False]))
+    _gate(gate, _S([[0, 0, 0.03]], [False]), _T(0.0, [False]))
     z = 0.0058
     for k, t in enumerate((0.02, 0.04, 0.06, 0.08)):  # approaching steadily: never settled
-        assert not gate(_S([[0, 0, z - 0.001 * k]], [False]), _T(t, [True]))[0, 0]
-    assert gate(_S([[0, 0, 0.0015]], [False]), _T(0.14, [True]))[0, 0]  # over 0.1 s late: dock anyway
+        assert not _gate(gate, _S([[0, 0, z - 0.001 * k]], [False]), _T(t, [True]))[0, 0]
+    assert _gate(gate, _S([[0, 0, 0.0015]], [False]), _T(0.14, [True]))[0, 0]  # over 0.1 s late: dock anyway
 
 
 def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
-    from spacecrawl.control.diffik import DiffIKController, DiffIKGains
+    from spacecrawl.control.diffik import Batch, DiffIKController, DiffIKGains
     from spacecrawl.control.interface import RobotState
     from spacecrawl.sim.engine import BatchSim
 
@@ -89,5 +94,5 @@ def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
     for lateral, hover in ((0.0, 0.0), (0.001, 0.001), (0.02, 0.003)):
         state.ee_pos = state.ee_pos.copy()
         state.ee_pos[0, 0] = [0.3 + lateral, 0.2, h + 0.01]
-        pos, _ = ctrl.ee_goals(state, tg)
-        assert pos[0, 0, 2] == pytest.approx(h + hover, abs=1e-12)
+        pos, _ = ctrl.ee_goals(Batch(state, ctrl.bank.complete(tg), ctrl.device))
+        assert float(pos[0, 0, 2]) == pytest.approx(h + hover, abs=1e-12)

@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("torch")
 
 from spacecrawl.control.policy import SHIPPED_POLICY  # noqa: E402
-from spacecrawl.evaluate.plan_view import load_track_plan  # noqa: E402
+from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
 PLAN = Path(__file__).parent / "data" / "case1-x"

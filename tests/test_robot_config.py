@@ -85,20 +85,20 @@ def test_every_corner_of_the_kinematic_box_is_reachable_face_down(name):
 
     import numpy as np
 
-    from spacecrawl.control.arm_ik import ArmKinematics, IKWeights
+    from spacecrawl.robot.kinematics import ArmKinematics, IKWeights
     from spacecrawl.robot.model_builder import build_model
 
     desc = load_robot(name)
     kin = ArmKinematics(build_model(desc), desc)
-    q0 = kin.q_nominal.copy()
-    p0, R0 = kin.fk(q0)
-    box = np.array([m.box_half_size for m in desc.mounts])
+    q0 = kin.q_nominal[None]
+    p0, R0 = kin.forward(q0)[:2]
+    box = kin.tensor(np.array([m.box_half_size for m in desc.mounts]))
     exact = IKWeights(posture=0.0, damping=0.01, max_step=0.1)
-    worst = 0.0
-    for signs in itertools.product([-1, 0, 1], repeat=3):
-        target = p0 + np.array(signs) * box
-        q, _ = kin.solve(q0, target, R0, iterations=300, weights=exact, tol=1e-8)
-        p, R = kin.fk(q)
-        worst = max(worst, np.linalg.norm(p - target, axis=1).max())
-        assert np.abs(R[:, :, 2] - R0[:, :, 2]).max() < 1e-2  # face still down
-    assert worst < 2e-3
+    # every corner of every arm's box at once: one batch of 27 robots
+    signs = kin.tensor(np.array(list(itertools.product([-1, 0, 1], repeat=3))))  # (27, 3)
+    target = p0 + signs[:, None, :] * box
+    q, _ = kin.solve(q0.expand(len(signs), -1, -1), target, R0.expand(len(signs), -1, -1, -1), iterations=300,
+                     weights=exact, tol=1e-8)
+    p, R = kin.forward(q)[:2]
+    assert (R[..., :, 2] - R0[..., :, 2]).abs().max() < 1e-2  # face still down
+    assert np.linalg.norm((p - target).numpy(), axis=-1).max() < 2e-3

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
+import torch
 
-from spacecrawl.control.interface import RobotState, Targets
+from spacecrawl.torch_frames import DTYPE
 
 
 @dataclass(frozen=True)
@@ -30,25 +30,39 @@ class DockGateOptions:
 
 
 class DockGate:
-    def __init__(self, n_envs: int, n_arms: int, options: DockGateOptions | None = None):
-        self.options = options or DockGateOptions()
-        self.contact_start = np.full((n_envs, n_arms), -np.inf)  # time the current planned contact began
-        self.prev_contact: np.ndarray | None = None
-        self.prev_distance = np.full((n_envs, n_arms), np.inf)
+    """The one dock gate: the baselines, the residual's base and the learned controllers use it.
+    Batched over (N environments, zeta arms), each environment on its own clock."""
 
-    def __call__(self, state: RobotState, targets: Targets) -> np.ndarray:
-        """(N, zeta) dock commands for this step."""
-        contact = np.asarray(targets.contact, bool)
-        if self.prev_contact is None:
-            self.prev_contact = contact.copy()  # contacts the run starts in are already docked
+    def __init__(self, n_envs: int, n_arms: int, options: DockGateOptions | None = None,
+                 device: str | torch.device = "cpu"):
+        self.options = options or DockGateOptions()
+        f = dict(dtype=DTYPE, device=device)
+        self.contact_start = torch.full((n_envs, n_arms), -torch.inf, **f)  # when the current planned contact began
+        self.prev_contact = torch.zeros((n_envs, n_arms), dtype=torch.bool, device=device)
+        self.prev_distance = torch.full((n_envs, n_arms), torch.inf, **f)
+        self._fresh = torch.ones(n_envs, dtype=torch.bool, device=device)  # no step since the last reset
+
+    def reset(self, ids) -> None:
+        """Envs `ids` start a new run: the contacts of its first step count as long begun (docked)."""
+        ids = torch.as_tensor(ids, device=self.contact_start.device)
+        self.contact_start[ids] = -torch.inf
+        self.prev_distance[ids] = torch.inf
+        self._fresh[ids] = True
+
+    def __call__(self, t: torch.Tensor, contact: torch.Tensor, ee_pos: torch.Tensor, ee_target: torch.Tensor,
+                 docked: torch.Tensor) -> torch.Tensor:
+        """(N, zeta) dock commands at times t (N,), from the plan's contact flags, the EE positions and
+        their targets (N, zeta, 3), and the docks that hold (N, zeta)."""
+        self.prev_contact = torch.where(self._fresh[:, None], contact, self.prev_contact)
+        self._fresh[:] = False
         started = contact & ~self.prev_contact
-        self.contact_start[started] = targets.t
-        self.prev_contact = contact.copy()
+        self.contact_start = torch.where(started, t[:, None], self.contact_start)
+        self.prev_contact = contact.clone()
         o = self.options
-        distance = np.linalg.norm(state.ee_pos - targets.ee_pos, axis=-1)
+        distance = torch.linalg.norm(ee_pos - ee_target, dim=-1)
         arrived = distance <= o.tolerance
         if o.settle > 0.0:
             arrived &= self.prev_distance - distance < o.settle
         self.prev_distance = distance
-        late = targets.t - self.contact_start >= o.timeout
-        return contact & (state.docked | arrived | late)
+        late = t[:, None] - self.contact_start >= o.timeout
+        return contact & (docked | arrived | late)

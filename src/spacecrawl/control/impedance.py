@@ -23,19 +23,21 @@ Joint torque of every arm joint:
   torques with which a docked arm in a planned contact phase pushes on the surface so that the
   surface pushes the robot with the plan's contact force f_i (the planner's centroidal dynamics
   m a = sum f_i + thrust count on these forces; without them the arms only push once a tracking
-  error has built up servo torque).
+  error has built up servo torque). M and h come from MuJoCo at the measured state for all N
+  robots at once (control/model_terms.py), J from the batched kinematics.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
+import torch
 
-from spacecrawl.control.diffik import DiffIKController, DiffIKGains
-from spacecrawl.frames import euler_to_matrix, quat_to_matrix
+from spacecrawl.control.diffik import Batch, DiffIKController, DiffIKGains
 from spacecrawl.control.interface import Command, RobotState, Targets
+from spacecrawl.control.model_terms import ModelTerms
+from spacecrawl.torch_frames import DTYPE, euler_to_matrix, quat_to_matrix
 
 
 @dataclass(frozen=True)
@@ -54,96 +56,74 @@ class ImpedanceOptions:
 class ImpedanceController(DiffIKController):
     name = "impedance"
 
-    def __init__(self, gains: DiffIKGains | None = None, options: ImpedanceOptions | None = None):
-        super().__init__(gains)
+    def __init__(self, gains: DiffIKGains | None = None, options: ImpedanceOptions | None = None,
+                 device: str | torch.device = "cpu"):
+        super().__init__(gains, device)
         self.options = options or ImpedanceOptions()
 
     def reset(self, sim, plan) -> None:
         super().reset(sim, plan)
-        self.model = sim.model
-        self.data = mujoco.MjData(sim.model)
         self.kp, self.kd = sim.desc.kp, sim.desc.kd
-        self.arm_qadr, self.arm_vadr = np.asarray(sim.arm_qadr), np.asarray(sim.arm_vadr)
-        root = sim.model.joint("root")
-        self.root_q, self.root_v = int(sim.model.jnt_qposadr[root.id]), int(sim.model.jnt_dofadr[root.id])
-        self.site_ids = [sim.model.site(f"{a}_ee").id for a in sim.desc.arm_names]
-        self._jp = np.zeros((3, sim.model.nv))
-        self._M = np.zeros((sim.model.nv, sim.model.nv))
-        # the plan's EE velocity and acceleration, and the body's acceleration, once
-        t = np.asarray(plan.t, float)
-        self.plan_t0, self.plan_dt, self.plan_k = float(t[0]), float(t[1] - t[0]), len(t)
-        self.ee_vel = np.gradient(np.asarray(plan.ee_pos, float), t, axis=0)
-        self.ee_acc = np.gradient(self.ee_vel, t, axis=0)
-        acc = getattr(plan, "base_acc", None)
-        self.base_acc = np.gradient(np.asarray(plan.base_vel, float), t, axis=0) if acc is None else np.asarray(acc)
-        self.last_torque = np.zeros((self.n, self.zeta * self.nj))
+        self.terms = ModelTerms(sim.model, sim.n, sim.arm_qadr, sim.arm_vadr, sim.zeta,
+                                getattr(sim, "n_threads", 1))
 
     def act(self, state: RobotState, targets: Targets) -> Command:
-        self._solve(state, targets)
-        q_d = self.q_des.copy()
-        qd_d, qdd_d = self._joint_rates(state, targets)
+        b = Batch(state, self.bank.complete(targets), self.device)
+        self._solve(b)
+        q_d = self.q_des
+        qd_d, qdd_d = self._joint_rates(b)
         u = q_d + (self.kd / self.kp) * qd_d if self.options.velocity_reference else q_d
-        tau = self._model_torque(state, targets, qdd_d)
-        self.last_torque = tau
-        return Command(joint_targets=u, thrust=self._thrust(state, targets), dock=self._dock(state, targets),
-                       joint_torque=tau)
+        tau = self._model_torque(state, b, qdd_d)
+        return Command(joint_targets=self._joints(u), thrust=self._thrust(b).cpu().numpy(),
+                       dock=self._dock(b).cpu().numpy(), joint_torque=tau)
 
-    def _joint_rates(self, state: RobotState, targets: Targets) -> tuple[np.ndarray, np.ndarray]:
-        """qdot_d, qddot_d (N, zeta*n): the plan's relative EE motion through the damped pseudo-inverse."""
-        k = int(np.clip(round((targets.t - self.plan_t0) / self.plan_dt), 0, self.plan_k - 1))
-        o, w = self.options, self.gains.ik
-        W = np.r_[np.full(3, w.position), np.full(3, w.orientation)]
+    def _joint_rates(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """qdot_d, qddot_d (N, zeta, n): the plan's relative EE motion through the damped pseudo-inverse."""
+        o, w, tg = self.options, self.gains.ik, b.tg
+        F = dict(dtype=DTYPE, device=self.device)
+        W = torch.tensor([w.position] * 3 + [w.orientation] * 3, **F)
         lam2 = o.rate_damping ** 2
-        R_b = euler_to_matrix(targets.base_euler)
+        RT = euler_to_matrix(b.plan_euler).transpose(-1, -2)[:, None]  # (N, 1, 3, 3)
+        v_b, w_b = b.plan_vel[:, None], b.plan_omega[:, None]
+        a_b = torch.as_tensor(tg.base_acc, **F)[:, None]
+        ee_vel, ee_acc = torch.as_tensor(tg.ee_vel, **F), torch.as_tensor(tg.ee_acc, **F)
+        _, _, J = self.kin.jacobian(self.q_des)  # at the commanded configuration, (N, zeta, 6, n)
+        docked = b.docked[..., None]
         pos_w, _ = self.goals
-        qd = np.zeros((self.n, self.zeta * self.nj))
-        qdd = np.zeros_like(qd)
-        for e in range(self.n):
-            RT, v_b, w_b = R_b[e].T, np.asarray(targets.base_vel[e]), np.asarray(targets.base_omega[e])
-            a_b = self.base_acc[k]
-            self.kin.fk(self.q_des[e])  # Jacobians at the commanded configuration
-            docked = np.asarray(state.docked[e], bool)[:, None]  # (zeta, 1)
-            r = pos_w[e] - targets.base_pos[e]  # (zeta, 3)
-            v_ee = np.where(docked, 0.0, self.ee_vel[k])
-            # twist of the EE goal relative to the body, body frame; a free arm's face keeps its
-            # body-frame orientation, a docked one is fixed in the world
-            v_rel = (v_ee - v_b - np.cross(w_b, r)) @ RT.T
-            w_rel = np.where(docked, -RT @ w_b, 0.0)
-            a_rel = np.where(docked, 0.0, (self.ee_acc[k] - a_b) @ RT.T)  # docked arms: no feed-forward
-            J = np.stack([self.kin._jac(i) for i in range(self.zeta)]) * W[None, :, None]  # (zeta, 6, n)
-            JT = np.swapaxes(J, -1, -2)
-            H = JT @ J + lam2 * np.eye(self.nj)
-            rhs = np.stack([np.einsum("aij,aj->ai", JT, W * np.concatenate([v_rel, w_rel], -1)),
-                            np.einsum("aij,aj->ai", JT, W * np.concatenate([a_rel, np.zeros_like(a_rel)], -1))], -1)
-            sol = np.linalg.solve(H, rhs)  # (zeta, n, 2): rates and accelerations
-            qd[e] = sol[..., 0].ravel()
-            qdd[e] = sol[..., 1].ravel()
-        return np.clip(qd, -o.max_rate, o.max_rate), np.clip(qdd, -o.max_acc, o.max_acc)
+        r = pos_w - b.plan_pos[:, None]
+        v_ee = torch.where(docked, 0.0, ee_vel)
+        # twist of the EE goal relative to the body, body frame; a free arm's face keeps its
+        # body-frame orientation, a docked one is fixed in the world
+        v_rel = (RT @ (v_ee - v_b - torch.cross(w_b.expand_as(r), r, dim=-1))[..., None])[..., 0]
+        w_rel = torch.where(docked, -(RT @ w_b[..., None])[..., 0], 0.0)
+        a_rel = torch.where(docked, 0.0, (RT @ (ee_acc - a_b)[..., None])[..., 0])  # docked: no feed-forward
+        Jw = J * W[:, None]
+        JT = Jw.transpose(-1, -2)
+        H = JT @ Jw + lam2 * self.kin.eye
+        rhs = torch.stack([(JT @ (W * torch.cat([v_rel, w_rel], -1))[..., None])[..., 0],
+                           (JT @ (W * torch.cat([a_rel, torch.zeros_like(a_rel)], -1))[..., None])[..., 0]], -1)
+        sol = torch.linalg.solve(H, rhs)  # (N, zeta, n, 2): rates and accelerations
+        return (torch.clamp(sol[..., 0], -o.max_rate, o.max_rate), torch.clamp(sol[..., 1], -o.max_acc, o.max_acc))
 
-    def _model_torque(self, state: RobotState, targets: Targets, qdd_d: np.ndarray) -> np.ndarray:
-        """M_aa qddot_d + h(q, qdot) - J^T f_plan per environment, full model at the measured state."""
-        m, d, o = self.model, self.data, self.options
-        tau = np.zeros((self.n, self.zeta * self.nj))
-        for e in range(self.n):
-            d.qpos[self.root_q:self.root_q + 3] = state.base_pos[e]
-            d.qpos[self.root_q + 3:self.root_q + 7] = state.base_quat[e]
-            d.qpos[self.arm_qadr] = state.joint_pos[e]
-            R = quat_to_matrix(state.base_quat[e])
-            d.qvel[self.root_v:self.root_v + 3] = state.base_lin_vel[e]
-            d.qvel[self.root_v + 3:self.root_v + 6] = R.T @ state.base_ang_vel[e]  # MuJoCo: body-frame rate
-            d.qvel[self.arm_vadr] = state.joint_vel[e]
-            mujoco.mj_fwdPosition(m, d)
-            mujoco.mj_fwdVelocity(m, d)
+    def _model_torque(self, state: RobotState, b: Batch, qdd_d: torch.Tensor) -> np.ndarray:
+        """M_aa qddot_d + h(q, qdot) - J^T f_plan for every environment, full model at the measured state."""
+        o = self.options
+        N, zeta, nj = self.n, self.zeta, self.nj
+        tau = torch.zeros((N, zeta, nj), dtype=DTYPE, device=self.device)
+        if o.bias or o.inertia:
+            bias, M = self.terms.compute(np.asarray(state.base_pos), np.asarray(state.base_quat),
+                                         np.asarray(state.base_lin_vel), np.asarray(state.base_ang_vel),
+                                         np.asarray(state.joint_pos), np.asarray(state.joint_vel))
             if o.bias:
-                tau[e] += d.qfrc_bias[self.arm_vadr]
+                tau = tau + torch.as_tensor(bias, dtype=DTYPE, device=self.device).reshape(N, zeta, nj)
             if o.inertia:
-                mujoco.mj_fullM(m, d, self._M)
-                tau[e] += self._M[np.ix_(self.arm_vadr, self.arm_vadr)] @ qdd_d[e]
-            if o.contact_force and targets.ee_force is not None:
-                for i in range(self.zeta):
-                    if not (state.docked[e, i] and targets.contact[e, i]):
-                        continue
-                    mujoco.mj_jacSite(m, d, self._jp, None, self.site_ids[i])
-                    cols = self.arm_vadr[i * self.nj:(i + 1) * self.nj]
-                    tau[e, i * self.nj:(i + 1) * self.nj] -= self._jp[:, cols].T @ targets.ee_force[e, i]
-        return tau
+                tau = tau + (torch.as_tensor(M, dtype=DTYPE, device=self.device) @ qdd_d[..., None])[..., 0]
+        if o.contact_force and b.tg.ee_force is not None:
+            # the site Jacobian's translational part at the measured joints, rotated to the world
+            _, _, J = self.kin.jacobian(b.joint_pos.reshape(N, zeta, nj))
+            R = quat_to_matrix(b.base_quat)[:, None]  # (N, 1, 3, 3)
+            f = torch.as_tensor(b.tg.ee_force, dtype=DTYPE, device=self.device)
+            f_body = (R.transpose(-1, -2) @ f[..., None])[..., 0]  # (N, zeta, 3)
+            push = (J[..., :3, :].transpose(-1, -2) @ f_body[..., None])[..., 0]  # (N, zeta, n)
+            tau = tau - torch.where((b.docked & b.contact)[..., None], push, 0.0)
+        return tau.reshape(N, -1).cpu().numpy()

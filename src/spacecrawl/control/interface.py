@@ -17,7 +17,7 @@ import numpy as np
 class RobotState:
     """What a controller may read of the robot (all in the target frame O unless noted)."""
 
-    t: float  # s since the start of the maneuver
+    t: float | np.ndarray  # s since the start of the maneuver: a scalar, or (N,), one clock per environment
     base_pos: np.ndarray  # (N, 3)
     base_quat: np.ndarray  # (N, 4) w, x, y, z, body -> O
     base_lin_vel: np.ndarray  # (N, 3)
@@ -36,9 +36,10 @@ class RobotState:
 
 @dataclass
 class Targets:
-    """The plan at the current time (and, for controllers that want it, a short preview)."""
+    """The plan at the current time, per environment: each environment may track its own plan
+    (`plan_id`, an index into the controller's PlanBank) at its own sample `k` and time `t`."""
 
-    t: float
+    t: float | np.ndarray  # (N,) s (a scalar: every environment at the same time)
     base_pos: np.ndarray  # (N, 3)
     base_euler: np.ndarray  # (N, 3) roll, pitch, yaw; R = Rz Ry Rx
     base_vel: np.ndarray  # (N, 3)
@@ -48,6 +49,10 @@ class Targets:
     thrust_body: np.ndarray  # (N, 3) planned net thrust, body frame
     ee_force: np.ndarray | None = None  # (N, zeta, 3) planned force of the surface on each EE (O frame)
     base_acc: np.ndarray | None = None  # (N, 3) planned body acceleration (O frame)
+    ee_vel: np.ndarray | None = None  # (N, zeta, 3) planned EE velocity (O frame)
+    ee_acc: np.ndarray | None = None  # (N, zeta, 3) planned EE acceleration (O frame)
+    plan_id: np.ndarray | None = None  # (N,) int: which plan of the bank (None: plan 0)
+    k: np.ndarray | None = None  # (N,) int: the sample of that plan
 
 
 @dataclass
@@ -62,7 +67,8 @@ class Controller(Protocol):
     name: str
 
     def reset(self, sim, plan) -> None:
-        """Called once before a run with the simulator (BatchSim) and the plan being tracked."""
+        """Called once before a run with the simulator (BatchSim) and the plan being tracked
+        (a TrackPlan, or a PlanBank when the environments track different plans)."""
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         """One control decision at the policy rate."""

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from spacecrawl.control.diffik import DiffIKGains
 from spacecrawl.control.docking import DockGateOptions
 from spacecrawl.control.impedance import ImpedanceController
@@ -48,9 +50,8 @@ class LeadImpedanceController(ImpedanceController):
 
     def reset(self, sim, plan) -> None:
         super().reset(sim, plan)
-        self.plan = plan
-        self.base_steps = int(round(self.lead.lead_base_s / self.plan_dt))
-        self.ee_steps = int(round(self.lead.lead_ee_s / self.plan_dt))
+        self.base_steps = int(round(self.lead.lead_base_s / self.bank.dt))
+        self.ee_steps = int(round(self.lead.lead_ee_s / self.bank.dt))
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         if self.base_steps == 0 and self.ee_steps == 0:
@@ -58,10 +59,13 @@ class LeadImpedanceController(ImpedanceController):
         return super().act(state, self.previewed(targets))
 
     def previewed(self, targets: Targets) -> Targets:
-        """Body targets base_steps and EE targets ee_steps ahead; gait and forces at t_k."""
-        k = int(round((targets.t - self.plan_t0) / self.plan_dt))
-        last, n = self.plan_k - 1, len(targets.base_pos)
-        tb = self.plan.targets(min(k + self.base_steps, last), n)
-        te = self.plan.targets(min(k + self.ee_steps, last), n)
-        return replace(targets, base_pos=tb.base_pos, base_euler=tb.base_euler, base_vel=tb.base_vel,
-                       base_omega=tb.base_omega, ee_pos=te.ee_pos)
+        """Body targets base_steps and EE targets ee_steps ahead (held at each plan's end); gait,
+        forces and the feed-forward rates at t_k."""
+        targets = self.bank.complete(targets)
+        pid, k = targets.plan_id, targets.k
+        last = self.bank.last(pid)
+        kb, ke = np.minimum(k + self.base_steps, last), np.minimum(k + self.ee_steps, last)
+        g = self.bank.gather
+        return replace(targets, base_pos=g("base_pos", pid, kb), base_euler=g("base_euler", pid, kb),
+                       base_vel=g("base_vel", pid, kb), base_omega=g("base_omega", pid, kb),
+                       ee_pos=g("ee_pos", pid, ke))

@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spacecrawl.evaluate.plan_view import load_track_plan
+    from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate.runner import make_controller, run_tracking
 
     options = {}

@@ -18,7 +18,6 @@ from typing import Callable
 
 import numpy as np
 
-from spacecrawl.control.arm_ik import ArmKinematics
 from spacecrawl.control.diffik import DiffIKController
 from spacecrawl.frames import align, euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
 from spacecrawl.control.impedance import ImpedanceController
@@ -26,7 +25,8 @@ from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate import randomize as rnd
 from spacecrawl.evaluate.metrics import tracking_errors
-from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.control.track_plan import PlanBank, TrackPlan
+from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim
 
 def _learned_policy(**options) -> Controller:
@@ -88,7 +88,7 @@ def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> t
     R0 = euler_to_matrix(plan.base_euler[0])
     p_plan = np.asarray(plan.base_pos[0], float)
     q_nom = np.tile(np.asarray(desc.nominal_joints, float), zeta)
-    _, face_body = kin.fk(q_nom)
+    face_body = kin.forward(kin.q_nominal[None])[1][0].numpy()
     rot_w = np.einsum("ij,ajk->aik", R0, face_body)
     if not sim.surface.is_flat():
         for i in range(zeta):
@@ -99,7 +99,9 @@ def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> t
 
     def solve(base: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pos_b = (plan.ee_pos[0] - base) @ R0  # R0^T (p - base), row-wise
-        return kin.solve(seed, pos_b, rot_b, iterations=100)
+        q, res = kin.solve(kin.tensor(seed).reshape(1, zeta, nj), kin.tensor(pos_b)[None], kin.tensor(rot_b)[None],
+                           iterations=100)
+        return q.reshape(-1).numpy(), res[0].numpy()
 
     q_free, _ = solve(p_plan, q_nom)
     q_free = q_free + pert.joint_offset
@@ -168,11 +170,12 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
 
     ok = record(0)
     ctrl.reset(sim, sub)
+    bank = PlanBank(sub)
     n_done = 0
     wall0 = time.perf_counter()
     for k in range(K - 1):
         state = pert.observe(RobotState.from_sim(sim, float(sub.t[k])), rng)
-        cmd = ctrl.act(state, sub.targets(k))
+        cmd = ctrl.act(state, bank.targets(np.zeros(1, int), np.full(1, k)))
         ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
         cmd_q[k], cmd_thrust[k], cmd_dock[k] = cmd.joint_targets[0], cmd.thrust[0], cmd.dock[0]
         engaged[k], released[k], broken[k] = ev.dock_engaged[0], ev.dock_released[0], ev.dock_broken[0]

@@ -24,10 +24,10 @@ import torch
 from tensordict import TensorDict
 
 from spacecrawl.control.lead import LeadImpedanceController
-from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.control.interface import RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate import randomize as rnd
-from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.evaluate.runner import initial_pose
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.observations import obs_groups, obs_size
@@ -84,8 +84,10 @@ class PlanTrackingEnv:
         self._inertia0 = self._inertia[0].copy()
 
         N = n_envs
-        self.ctrl = [LeadImpedanceController(cfg.base) for _ in range(N)]
-        self.window: list[TrackPlan | None] = [None] * N
+        # one base controller for all N robots, each on its own plan, clock and docks
+        self.ctrl = LeadImpedanceController(cfg.base)
+        self.ctrl.reset(self.sim, self.bank)
+        self.window: list[TrackPlan | None] = [None] * N  # the plan window each env tracks (for inspection)
         self.pert: list[rnd.RunPerturbation | None] = [None] * N
         self.plan_id = np.zeros(N, int)
         self.k0 = np.zeros(N, int)  # window start in the plan
@@ -141,8 +143,8 @@ class PlanTrackingEnv:
         self.k_end[ids] = min(win.n_samples - 1, self.max_episode_length)
         for i in ids:
             self.window[i], self.pert[i] = win, pert
-            self.ctrl[i].reset(_EnvView(sim, i), win)
             self.acc.reset(i)
+        self.ctrl.reset_envs(ids, sim.joint_pos[ids])
         self.episode_length_buf[ids] = 0
         self.prev_action[ids] = 0.0
         self.prev_joint_target[ids] = sim.joint_pos[ids]
@@ -166,15 +168,10 @@ class PlanTrackingEnv:
     def _observe(self) -> TensorDict:
         """Baseline commands for every env (from the noisy state, as deployed) and the observations."""
         noisy = self._state(True)
-        cmds = []
-        for e in range(self.n):
-            st = RobotState(float(self.window[e].t[self.k[e]]), *(getattr(noisy, f)[e:e + 1] for f in
-                                                                   ("base_pos", "base_quat", "base_lin_vel",
-                                                                    "base_ang_vel", "joint_pos", "joint_vel",
-                                                                    "ee_pos", "ee_quat", "docked")))
-            cmds.append(self.ctrl[e].act(st, self.window[e].targets(int(self.k[e]))))
-        self._base = _stack_commands(cmds)
         k_plan = self.k0 + self.k
+        targets = self.bank.targets(self.plan_id, k_plan)
+        noisy.t = targets.t
+        self._base = self.ctrl.act(noisy, targets)
         args = (self.bank, self.plan_id, k_plan, self.spec, self._base, self.q_nominal, self.prev_action,
                 self.surface)
         actor = observation(obs_state(noisy), *args)
@@ -220,11 +217,3 @@ class PlanTrackingEnv:
                 self._reset_env(int(e))
         self._obs = self._observe()
         return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
-
-
-def _stack_commands(cmds: list[Command]) -> Command:
-    return Command(joint_targets=np.concatenate([c.joint_targets for c in cmds]),
-                   thrust=np.concatenate([c.thrust for c in cmds]),
-                   dock=np.concatenate([c.dock for c in cmds]),
-                   joint_torque=np.concatenate([c.joint_torque for c in cmds]))
-

@@ -23,7 +23,7 @@ import numpy as np
 
 from spacecrawl.config import load_toml, resolve_config
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.evaluate.plan_view import TrackPlan, load_track_plan
+from spacecrawl.control.track_plan import TrackPlan, load_track_plan
 from spacecrawl.learn.config import LibraryConfig
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from spacecrawl.control.interface import Command, RobotState
-from spacecrawl.evaluate.plan_view import TrackPlan
+from spacecrawl.control import track_plan
 from spacecrawl.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.learn.observations import ObsState, build_obs
 from spacecrawl.learn.targets import TargetSample
@@ -31,29 +31,13 @@ from spacecrawl.surface import Surface
 ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
 
 
-class PlanBank:
-    """Plans stacked into (P, K_max, ...) arrays (each padded with its last sample) for gathering
-    the targets of many environments, each at its own plan and sample index, in one call."""
-
-    KEYS = ("base_pos", "base_euler", "base_vel", "ee_pos", "contact", "thrust_body")
-
-    def __init__(self, plans: list[TrackPlan]):
-        self.lengths = np.array([p.n_samples for p in plans])
-        K = int(self.lengths.max())
-        self.dt = plans[0].dt
-        self.arrays = {}
-        for key in self.KEYS:
-            rows = []
-            for p in plans:
-                a = np.asarray(getattr(p, key))
-                pad = np.repeat(a[-1:], K - len(a), axis=0)
-                rows.append(np.concatenate([a, pad], 0))
-            self.arrays[key] = np.stack(rows)
+class PlanBank(track_plan.PlanBank):
+    """The controllers' plan bank (control/track_plan.py), also sampled as observation targets."""
 
     def sample(self, plan_id: np.ndarray, k: np.ndarray) -> TargetSample:
         """Targets of plan `plan_id[e]` at sample `k[e]` (held at the plan's last sample after its end)."""
-        k = np.minimum(k, self.lengths[plan_id] - 1)
-        g = {key: a[plan_id, k] for key, a in self.arrays.items()}
+        g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
+                                                          "contact", "thrust_body")}
         return TargetSample(g["base_pos"], euler_to_matrix(g["base_euler"]), g["base_vel"], g["ee_pos"],
                             g["contact"].astype(bool), thrust_body=g["thrust_body"])
 

@@ -27,7 +27,7 @@ from spacecrawl.errors import SpacecrawlError
 
 def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
     from spacecrawl.control.policy import make_base_controller, make_policy_controller
-    from spacecrawl.evaluate.plan_view import load_track_plan
+    from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate.runner import run_tracking
 
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]

@@ -43,6 +43,7 @@ class BatchSim:
         self.surface = surface or FlatSurface()
         self.model = build_model(desc, self.surface)
         self.n = n_envs
+        self.n_threads = n_threads
         self.batch = mjbatch.Batch(self.model, nsim=n_envs, nthread=n_threads)
         m = self.model
         self.zeta, self.nj = desc.n_arms, desc.n_joints

@@ -1,0 +1,86 @@
+"""Rotation helpers in PyTorch, batched over '...' (the NumPy ones are in frames.py, same conventions):
+Euler angles (roll, pitch, yaw) with R = Rz Ry Rx, quaternions (w, x, y, z) as MuJoCo stores them.
+The batched controllers run on them, on any torch device.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+DTYPE = torch.float64  # the controllers' math: float64, so that batched and per-robot runs agree to 1e-12
+
+
+def euler_to_matrix(e: torch.Tensor) -> torch.Tensor:
+    """(..., 3) roll, pitch, yaw -> (..., 3, 3) R = Rz Ry Rx."""
+    r, p, y = e[..., 0], e[..., 1], e[..., 2]
+    cr, sr, cp, sp, cy, sy = torch.cos(r), torch.sin(r), torch.cos(p), torch.sin(p), torch.cos(y), torch.sin(y)
+    return torch.stack([
+        torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+        torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+        torch.stack([-sp, cp * sr, cp * cr], -1)], -2)
+
+
+def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
+    """(..., 4) w, x, y, z -> (..., 3, 3)."""
+    q = q / torch.linalg.norm(q, dim=-1, keepdim=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return torch.stack([
+        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def skew(v: torch.Tensor) -> torch.Tensor:
+    """(..., 3) -> (..., 3, 3) cross-product matrix."""
+    z = torch.zeros_like(v[..., 0])
+    return torch.stack([torch.stack([z, -v[..., 2], v[..., 1]], -1),
+                        torch.stack([v[..., 2], z, -v[..., 0]], -1),
+                        torch.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def align(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(..., 3) unit a, b -> (..., 3, 3) the smallest rotation taking a onto b (Rodrigues)."""
+    v = torch.cross(a, b, dim=-1)
+    c = (a * b).sum(-1)
+    K = skew(v)
+    eye = torch.eye(3, dtype=a.dtype, device=a.device)
+    opposite = c < -1.0 + 1e-9
+    R = eye + K + K @ K / torch.where(opposite, torch.ones_like(c), 1.0 + c)[..., None, None]
+    # opposite: rotate pi about an axis normal to a
+    other = torch.where((a[..., :1].abs() < 0.9), torch.tensor([1.0, 0.0, 0.0], dtype=a.dtype, device=a.device),
+                        torch.tensor([0.0, 1.0, 0.0], dtype=a.dtype, device=a.device))
+    axis = torch.cross(a, other, dim=-1)
+    axis = axis / torch.linalg.norm(axis, dim=-1, keepdim=True)
+    flip = 2.0 * axis[..., :, None] * axis[..., None, :] - eye
+    return torch.where(opposite[..., None, None], flip, R)
+
+
+def rotation_vector(R: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) -> (..., 3) axis * angle (log map), angle in [0, pi]; as frames.rotation_vector."""
+    cos = torch.clamp(0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0), -1.0, 1.0)
+    angle = torch.arccos(cos)
+    v = 0.5 * torch.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    s = torch.sin(angle)
+    ok = s > 1e-9
+    scale = torch.where(ok, angle / torch.where(ok, s, torch.ones_like(s)), torch.ones_like(s))
+    out = v * scale[..., None]
+    # near pi the skew part vanishes: the axis is the largest column of (R + I) / 2
+    B = 0.5 * (R + torch.eye(3, dtype=R.dtype, device=R.device))
+    col = torch.argmax(torch.diagonal(B, dim1=-2, dim2=-1), -1)
+    axis = torch.gather(B, -1, col[..., None, None].expand(*col.shape, 3, 1))[..., 0]
+    axis = axis / torch.linalg.norm(axis, dim=-1, keepdim=True).clamp_min(1e-12)
+    near_pi = (angle > np.pi - 1e-6)[..., None]
+    return torch.where(near_pi, axis * angle[..., None], out)
+
+
+def rotation_from_vector(v: torch.Tensor) -> torch.Tensor:
+    """(..., 3) axis * angle -> (..., 3, 3) rotation (exp map); as frames.rotation_from_vector."""
+    a = torch.linalg.norm(v, dim=-1)
+    K = skew(v)
+    small = a < 1e-12
+    a_safe = torch.where(small, torch.ones_like(a), a)
+    c1 = torch.where(small, torch.ones_like(a), torch.sin(a_safe) / a_safe)[..., None, None]
+    c2 = torch.where(small, torch.zeros_like(a), (1.0 - torch.cos(a_safe)) / a_safe ** 2)[..., None, None]
+    eye = torch.eye(3, dtype=v.dtype, device=v.device)
+    return eye + c1 * K + c2 * (K @ K)
