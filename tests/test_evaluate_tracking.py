@@ -35,7 +35,7 @@ class Replay:
         self.k = 0
 
     def act(self, state, targets):
-        k = int(round(targets.t / POLICY_DT))
+        k = int(round(float(np.asarray(targets.t).ravel()[0]) / POLICY_DT))
         assert k == self.k, "targets must arrive once per control step, in order"
         self.k += 1
         return Command(self.q[k][None], self.thrust[k][None], self.dock[k][None])

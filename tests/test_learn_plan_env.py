@@ -65,13 +65,13 @@ def test_shapes_and_no_nan_under_random_actions(env: PlanTrackingEnv):
 
 
 def test_windows_start_on_the_plan_and_end_with_it(env: PlanTrackingEnv):
+    env._reset_envs(np.arange(N))  # all together: one batched placement
     for e in range(N):
-        env._reset_env(e)
-        w = env.window[e]
+        plan, k0 = env.plans[env.plan_id[e]], env.k0[e]
         if env.pert[e].spec is None:  # clean starts sit on the plan's pose at the window start
-            np.testing.assert_allclose(env.sim.base_pos[e], w.base_pos[0], atol=1e-9)
-        np.testing.assert_array_equal(env.sim.docked[e], w.contact[0])
-        assert env.k_end[e] == min(w.n_samples - 1, env.max_episode_length)
+            np.testing.assert_allclose(env.sim.base_pos[e], plan.base_pos[k0], atol=1e-9)
+        np.testing.assert_array_equal(env.sim.docked[e], plan.contact[k0])
+        assert env.k_end[e] == min(plan.n_samples - k0 - 1, env.max_episode_length)
     env.k[:] = env.k_end - 1
     _, _, done, extras = env.step(torch.zeros(N, 27))
     assert done.all() and extras["time_outs"].all() and (env.k == 0).all()

@@ -19,15 +19,16 @@ from typing import Callable
 import numpy as np
 
 from spacecrawl.control.diffik import DiffIKController
-from spacecrawl.frames import align, euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix
+from spacecrawl.control.initial_pose import initial_poses
+from spacecrawl.frames import matrix_to_euler, quat_to_matrix
 from spacecrawl.control.impedance import ImpedanceController
 from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.evaluate import randomize as rnd
+from spacecrawl.control import randomize as rnd
 from spacecrawl.evaluate.metrics import tracking_errors
 from spacecrawl.control.track_plan import PlanBank, TrackPlan
 from spacecrawl.robot.kinematics import ArmKinematics
-from spacecrawl.sim.engine import BatchSim
+from spacecrawl.sim.engine import BatchSim, SimModel
 
 def _learned_policy(**options) -> Controller:
     # imported on use: torch is an optional dependency (the 'learn' extra)
@@ -76,73 +77,37 @@ class TrackingResult:
 
 # ---------------------------------------------------------------------- initial pose
 def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> tuple[np.ndarray, np.ndarray]:
-    """qpos and docked flags of the plan's t=0 pose (plus the run's perturbation).
-
-    Arms in contact at t=0 are solved by IK onto their planned EE positions from the (perturbed)
-    body pose, so they start docked on the surface; the joint offsets only seed that IK. Free arms
-    take the IK pose of their planned EE positions relative to the planned body, plus the offsets.
-    """
-    desc, model = sim.desc, sim.model
-    kin = ArmKinematics(model, desc)
-    zeta, nj = desc.n_arms, desc.n_joints
-    R0 = euler_to_matrix(plan.base_euler[0])
-    p_plan = np.asarray(plan.base_pos[0], float)
-    q_nom = np.tile(np.asarray(desc.nominal_joints, float), zeta)
-    face_body = kin.forward(kin.q_nominal[None])[1][0].numpy()
-    rot_w = np.einsum("ij,ajk->aik", R0, face_body)
-    if not sim.surface.is_flat():
-        for i in range(zeta):
-            n = sim.surface.normal(plan.ee_pos[0, i, 0], plan.ee_pos[0, i, 1])
-            rot_w[i] = align(rot_w[i][:, 2], -n) @ rot_w[i]
-    rot_b = np.einsum("ji,ajk->aik", R0, rot_w)
-    docked = np.asarray(plan.contact[0], bool)
-
-    def solve(base: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pos_b = (plan.ee_pos[0] - base) @ R0  # R0^T (p - base), row-wise
-        q, res = kin.solve(kin.tensor(seed).reshape(1, zeta, nj), kin.tensor(pos_b)[None], kin.tensor(rot_b)[None],
-                           iterations=100)
-        return q.reshape(-1).numpy(), res[0].numpy()
-
-    q_free, _ = solve(p_plan, q_nom)
-    q_free = q_free + pert.joint_offset
-    # A body offset of up to 0.2 m per axis can stretch a docked stance beyond reach: the offset is
-    # then halved until the docked arms reach their planned anchors (at most 4 times).
-    offset = np.array(pert.base_offset, float)
-    for _ in range(5):
-        p0 = p_plan + offset
-        q_dock, res = solve(p0, q_nom + pert.joint_offset)
-        if not np.any(docked & (res > 5e-3)):
-            break
-        offset *= 0.5
-    q = np.empty(zeta * nj)
-    for i in range(zeta):
-        sl = slice(i * nj, (i + 1) * nj)
-        q[sl] = q_dock[sl] if docked[i] else q_free[sl]
-        if docked[i] and res[i] > 5e-3:
-            raise SpacecrawlError(f"arm {desc.arm_names[i]} cannot reach its planned initial EE position "
-                                  f"from the initial body pose (IK residual {res[i]:.3f})")
-    qpos = sim.q_nominal.copy()
-    qpos[0:3] = p0
-    qpos[3:7] = matrix_to_quat(R0)
-    qpos[sim.arm_qadr] = q
-    return qpos, docked
+    """qpos and docked flags of the plan's t=0 pose plus the run's perturbation (control/initial_pose.py)."""
+    kin = ArmKinematics(sim.model, sim.desc)
+    qpos, docked, ok, res = initial_poses(kin, sim.q_nominal, sim.arm_qadr, sim.surface, plan.base_pos[:1],
+                                          plan.base_euler[:1], plan.ee_pos[:1], plan.contact[:1],
+                                          np.asarray(pert.base_offset, float)[None],
+                                          np.asarray(pert.joint_offset, float)[None])
+    if not ok[0]:
+        i = int(np.argmax(res[0]))
+        raise SpacecrawlError(f"arm {sim.desc.arm_names[i]} cannot reach its planned initial EE position "
+                              f"from the initial body pose (IK residual {res[0, i]:.3f})")
+    return qpos[0], docked[0]
 
 
 # ---------------------------------------------------------------------- the run
 def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed: int = 0,
-                 randomize: bool | rnd.Randomization = False, n_threads: int = 1) -> TrackingResult:
-    """Track `plan` with one simulated robot; returns the series and the tracking.json summary."""
+                 randomize: bool | rnd.Randomization = False, n_threads: int = 1,
+                 sim_model: SimModel | None = None) -> TrackingResult:
+    """Track `plan` with one simulated robot; returns the series and the tracking.json summary.
+    sim_model: how to step the physics (default: the evaluation model, the robot config's)."""
     plan.validate()
     ctrl = make_controller(controller) if isinstance(controller, str) else controller
     rng = np.random.default_rng(seed)
     spec = rnd.PAPER_A3 if randomize is True else (randomize or None)
     desc0 = plan.robot
-    pert = rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec)
+    pert = rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec,
+                    np.tile(np.asarray(desc0.nominal_joints, float), desc0.n_arms))
     desc = pert.robot(desc0)
     sub = plan.subsampled(desc.policy_hz)
     K, zeta = sub.n_samples, desc.n_arms
 
-    sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads)
+    sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads, model=sim_model)
     qpos, docked0 = initial_pose(sim, sub, pert)
     sim.reset(qpos=qpos[None], docked=docked0[None])
     applied_offset = qpos[0:3] - sub.base_pos[0]

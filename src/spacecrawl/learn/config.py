@@ -14,6 +14,7 @@ from typing import Mapping
 
 from spacecrawl.config import Section, load_toml, resolve_config
 from spacecrawl.control.lead import LeadOptions
+from spacecrawl.control.randomize import NoiseConfig, Randomization
 from spacecrawl.learn.targets import CrawlParams
 
 # Paper Appendix A.2 (w_body, w_ee split into position and orientation halves of the same weight).
@@ -32,15 +33,10 @@ class RandomizationConfig:
     init_joint_scale: float = 0.0  # relative spread of the joints (§5.1.2's +-25 %: 0.25), 0 = off
     mass: float = 0.1  # relative system mass change U(-v, v) (A.3)
 
-
-@dataclass(frozen=True)
-class NoiseConfig:  # uniform U(-v, v) on the actor's observations (A.3)
-    base_pos: float = 0.025
-    base_rot: float = 0.02
-    lin_vel: float = 0.05
-    ang_vel: float = 0.05
-    joint_pos: float = 0.02
-    joint_vel: float = 0.1
+    def spec(self, noise: NoiseConfig) -> Randomization:
+        """The randomization module's spec (control/randomize.py) of this table and the noise."""
+        return Randomization(base_pos=tuple(self.init_body_pos), joint_pos=self.init_joint,
+                             joint_scale=self.init_joint_scale, mass_frac=self.mass, noise=noise)
 
 
 @dataclass(frozen=True)
@@ -128,11 +124,21 @@ class PPOConfig:  # Appendix A.4
     # append every mini-batch's left-right mirror image (learn/symmetry.py; rsl_rl's symmetry data
     # augmentation, Mittal et al. 2024): twice the data for the price of the update only
     symmetry: bool = False
-    # antithetic twin pairs (learn/antithetic.py): envs 2i, 2i+1 share start and noise, explore with
-    # mirrored noise, and learn from the difference of their advantages (needs targets = "plans")
-    antithetic: bool = False
-    # steps each exploration draw is held for (learn/antithetic.py; 1 = rsl_rl's per-step noise)
-    noise_hold_steps: int = 1
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The training model (sim/engine.py SimModel); evaluation always steps the robot config's own."""
+
+    integrator: str = ""  # "" = the robot config's (RK4); or "implicitfast", "Euler", "implicit"
+    timestep: float = 0.0  # s, 0 = the robot config's (5 ms)
+    contacts: str = "all"  # "all", "surface" or "body" (robot/model_builder.py build_model)
+    multiccd: bool = True  # MuJoCo's multi-point convex collision (sim/engine.py SimModel)
+
+    def model(self):
+        from spacecrawl.sim.engine import SimModel
+
+        return SimModel(self.integrator or None, self.timestep or None, self.contacts, self.multiccd)
 
 
 @dataclass(frozen=True)
@@ -147,6 +153,7 @@ class TrainConfig:
     env: EnvConfig = EnvConfig()
     policy: PolicyConfig = PolicyConfig()
     ppo: PPOConfig = PPOConfig()
+    sim: SimConfig = SimConfig()
 
 
 def with_overrides(cfg: TrainConfig, *, envs: int | None = None, iterations: int | None = None,
@@ -213,11 +220,14 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
         env_sec.fail("env.targets", f"must be \"crawl\" or \"plans\" (got {env.targets!r})")
     env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))
     cfg = _read(TrainConfig, root, name=Path(path).stem, env=env,
-                policy=_read(PolicyConfig, root.section("policy", {})), ppo=_read(PPOConfig, root.section("ppo", {})))
+                policy=_read(PolicyConfig, root.section("policy", {})), ppo=_read(PPOConfig, root.section("ppo", {})),
+                sim=_read(SimConfig, root.section("sim", {})))
+    from spacecrawl.robot.model_builder import CONTACTS
+
+    if cfg.sim.integrator not in ("", "RK4", "implicitfast", "Euler", "implicit"):
+        root.fail("sim.integrator", f"must be RK4, implicitfast, Euler or implicit (got {cfg.sim.integrator!r})")
+    if cfg.sim.contacts not in CONTACTS:
+        root.fail("sim.contacts", f"must be one of {', '.join(CONTACTS)} (got {cfg.sim.contacts!r})")
     if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:
         root.fail("envs/steps_per_env/ppo.mini_batches", "must be >= 1")
-    if cfg.ppo.noise_hold_steps < 1 or (cfg.ppo.noise_hold_steps > 1 and not cfg.ppo.antithetic):
-        root.fail("ppo.noise_hold_steps", "must be >= 1, and above 1 only with ppo.antithetic = true")
-    if cfg.ppo.antithetic and (cfg.env.targets != "plans" or cfg.envs % 2):
-        root.fail("ppo.antithetic", "needs env.targets = \"plans\" and an even number of envs")
     return cfg

@@ -57,13 +57,6 @@ def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
         rcfg["algorithm"]["symmetry_cfg"] = {
             "data_augmentation_func": augmentation(env.desc, len(cfg.env.preview_s)),
             "use_data_augmentation": True, "use_mirror_loss": False, "mirror_loss_coeff": 0.0}
-    if cfg.ppo.antithetic:
-        from spacecrawl.learn.antithetic import AntitheticPPO
-
-        rcfg["algorithm"]["class_name"] = AntitheticPPO
-        rcfg["algorithm"]["noise_hold"] = cfg.ppo.noise_hold_steps
-    elif cfg.ppo.noise_hold_steps != 1:
-        raise SpacecrawlError("ppo.noise_hold_steps needs ppo.antithetic = true")
     alg = PPO.construct_algorithm(env.get_observations(), env, rcfg, device)
     # Small actor outputs at the start: with residual actions the untrained policy then acts as the
     # IK reference plus exploration noise, instead of a random offset PPO must first unlearn.

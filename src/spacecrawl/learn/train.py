@@ -29,7 +29,7 @@ from spacecrawl.learn.config import TrainConfig
 from spacecrawl.learn.env import ACTION_CLIP, SpaceCrawlEnv
 from spacecrawl.learn.rsl_adapter import build_ppo
 
-KEEP_CHECKPOINTS = 3
+KEEP_CHECKPOINTS = 1000  # every checkpoint: the shipped one is picked among them on held-out plans
 
 
 def config_dict(cfg: TrainConfig) -> dict:
@@ -162,8 +162,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
         raise SpacecrawlError(f"no checkpoint at {ck_path}")
     torch.set_num_threads(1)
     ck = torch.load(ck_path, weights_only=False)
-    # one unpaired env: exporting reads the weights only (an antithetic run's are rsl_rl PPO's)
-    cfg = dataclasses.replace(cfg, envs=1, ppo=dataclasses.replace(cfg.ppo, antithetic=False, noise_hold_steps=1))
+    cfg = dataclasses.replace(cfg, envs=1)  # exporting reads the weights only
     env = make_env(cfg, out, log, plans)
     alg = build_ppo(env, cfg)
     alg.load(ck["alg"], None, strict=True)
@@ -186,9 +185,7 @@ def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, pl
             log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
                 "of motion)")
         return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,
-                               paired=cfg.ppo.antithetic)
-    if cfg.ppo.antithetic:
-        raise SpacecrawlError("ppo.antithetic needs env.targets = \"plans\" (twin pairs are plan windows)")
+                               sim_model=cfg.sim.model())
     return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
 
 

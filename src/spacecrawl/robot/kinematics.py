@@ -98,6 +98,23 @@ class ArmKinematics:
         self.upper = torch.tensor([[model.jnt_range[j, 1] for j in row] for row in jid], **f)
         self.q_nominal = torch.tensor(np.asarray(desc.nominal_joints, float), **f).expand(self.zeta, -1).clone()
         self.eye = torch.eye(self.nj, **f)
+        # Fast path for chains like the UR5's: hinges about body-frame coordinate axes through the
+        # body origins. A hinge then only mixes two columns of the rotation (a few elementwise ops
+        # instead of a 3x3 matrix product, which costs ~20x more per element in batched torch).
+        self._coord_axes = []
+        for a, anchor in zip(units, anchors):
+            k = int(np.argmax(np.abs(a)))
+            if abs(abs(a[k]) - 1.0) > 1e-12 or np.any(np.asarray(anchor) != 0.0):
+                self._coord_axes = None
+                break
+            self._coord_axes.append((k, float(np.sign(a[k]))))
+        eye3 = torch.eye(3, **f)
+        self._rot_identity = [bool(torch.allclose(self.body_rot[:, b], eye3, atol=0.0, rtol=0.0))
+                              for b in range(n_bodies)]
+        self._offset_axes = {b: [m for m in range(3) if bool(torch.any(self.body_pos[:, b, m] != 0.0))]
+                             for b in range(n_bodies)}
+        self._offset_axes[None] = [m for m in range(3) if float(self.site_pos[m]) != 0.0]
+        self._site_identity = bool(torch.allclose(self.site_rot, eye3, atol=0.0, rtol=0.0))
 
     def tensor(self, a) -> torch.Tensor:
         return torch.as_tensor(a, dtype=DTYPE, device=self.device)
@@ -105,6 +122,8 @@ class ArmKinematics:
     def forward(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """q (B, zeta, nj) -> docking-face position (B, zeta, 3) and rotation (B, zeta, 3, 3), and each
         hinge's axis (B, zeta, nj, 3) and anchor (B, zeta, nj, 3), all in the body frame."""
+        if self._coord_axes is not None:
+            return self._forward_coordinate_axes(q)
         B = q.shape[0]
         R = self.body_rot[:, 0].expand(B, -1, -1, -1)
         p = self.body_pos[:, 0].expand(B, -1, -1)
@@ -127,6 +146,46 @@ class ArmKinematics:
         ee = p + R @ self.site_pos
         return ee, R @ self.site_rot, torch.stack(axes, -2), torch.stack(anchors, -2)
 
+    def _forward_coordinate_axes(self, q: torch.Tensor):
+        """`forward` for hinges about coordinate axes through the body origins, on rotation columns."""
+        B = q.shape[0]
+        qj = q.permute(2, 0, 1).contiguous()  # (nj, B, zeta): each joint's angles contiguous
+        sin, cos = torch.sin(qj)[..., None], torch.cos(qj)[..., None]
+        shape = (B, self.zeta, 3)
+
+        def rotate(cols, C):  # cols @ C for a constant per-arm rotation C (zeta, 3, 3)
+            return [cols[0] * C[:, 0, k, None] + cols[1] * C[:, 1, k, None] + cols[2] * C[:, 2, k, None]
+                    for k in range(3)]
+
+        def move(p, cols, b):  # p + R @ offset of body b (the site for b = None); only the axes it has
+            offset = self.site_pos.expand(self.zeta, 3) if b is None else self.body_pos[:, b]
+            for m in self._offset_axes[b]:
+                p = p + cols[m] * offset[:, m, None]
+            return p
+
+        cols = [self.body_rot[:, 0, :, k].expand(shape).contiguous() for k in range(3)]
+        p = self.body_pos[:, 0].expand(shape).contiguous()
+        axes, origins = [], []
+        j = 0
+        for b in range(self.n_bodies):
+            if b > 0:
+                p = move(p, cols, b)
+                if not self._rot_identity[b]:
+                    cols = rotate(cols, self.body_rot[:, b])
+            while j < self.nj and self.joint_body[j] == b:
+                k, sign = self._coord_axes[j]
+                axes.append(cols[k] if sign > 0 else -cols[k])
+                origins.append(p)
+                i, l = (k + 1) % 3, (k + 2) % 3  # R Rot_k(q): columns i, l turn, column k stays
+                s, c = (sin[j] if sign > 0 else -sin[j]), cos[j]
+                cols[i], cols[l] = c * cols[i] + s * cols[l], c * cols[l] - s * cols[i]
+                j += 1
+        ee = move(p, cols, None)
+        R = torch.stack(cols, -1)
+        if not self._site_identity:
+            R = R @ self.site_rot
+        return ee, R, torch.stack(axes, -2), torch.stack(origins, -2)
+
     def jacobian(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """EE position (B, zeta, 3), rotation (B, zeta, 3, 3) and the geometric Jacobian (B, zeta, 6, nj):
         rows 0-2 the face's linear, 3-5 its angular velocity per joint rate (body frame)."""
@@ -135,12 +194,14 @@ class ArmKinematics:
         return ee, R, torch.cat([jp, axes], -1).transpose(-1, -2)
 
     def solve(self, q0: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor, iterations: int = 3,
-              weights: IKWeights = IKWeights(), tol: float = 1e-7) -> tuple[torch.Tensor, torch.Tensor]:
+              weights: IKWeights = IKWeights(), tol: float = 1e-7,
+              step_tol: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
         """DLS iterations from q0 (B, zeta, nj) towards EE poses pos (B, zeta, 3), rot (B, zeta, 3, 3).
 
         Each step: dq = argmin |W (J dq - e)|^2 + lambda^2 |dq|^2 + mu^2 |q + dq - q_nominal|^2.
         A robot whose arms have all converged (weighted error < tol) stops iterating, as a robot
-        solved alone would.
+        solved alone would. Long solves (more than 10 iterations, e.g. placing robots at a start)
+        also stop once no joint moves by step_tol any more (0: run them all).
 
         Returns (q, residual) with residual (B, zeta) the weighted pose error norm left per arm.
         """
@@ -148,10 +209,13 @@ class ArmKinematics:
         lam2, mu2 = weights.damping ** 2, weights.posture ** 2
         q = torch.clamp(q0, self.lower, self.upper)
         active = torch.ones(q.shape[0], dtype=torch.bool, device=q.device)
+        long = iterations > 10  # the early-exit checks wait for the device: not on the per-step path
         for _ in range(iterations):
             p, R, J = self.jacobian(q)
             err = torch.cat([pos - p, rotation_vector(rot @ R.transpose(-1, -2))], -1) * w
             active = active & (torch.linalg.norm(err, dim=-1).amax(-1) >= tol)
+            if long and not bool(active.any()):
+                break  # every robot converged
             Jw = J * w[:, None]
             JT = Jw.transpose(-1, -2)
             H = JT @ Jw + (lam2 + mu2) * self.eye
@@ -159,7 +223,11 @@ class ArmKinematics:
             dq = torch.linalg.solve(H, rhs)
             big = dq.abs().amax(-1, keepdim=True)
             dq = dq * torch.clamp(weights.max_step / big.clamp_min(1e-12), max=1.0)
-            q = torch.where(active[:, None, None], torch.clamp(q + dq, self.lower, self.upper), q)
+            q_new = torch.where(active[:, None, None], torch.clamp(q + dq, self.lower, self.upper), q)
+            if long and step_tol > 0.0 and float((q_new - q).abs().max()) < step_tol:
+                q = q_new
+                break  # a fixed point: the remaining iterations would not move any joint
+            q = q_new
         p, R = self.forward(q)[:2]
         err = torch.cat([pos - p, rotation_vector(rot @ R.transpose(-1, -2))], -1) * w
         return q, torch.linalg.norm(err, dim=-1)

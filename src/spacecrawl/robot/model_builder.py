@@ -177,8 +177,33 @@ def _add_sensors(spec: mujoco.MjSpec, desc: RobotDescription) -> None:
                             objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"{arm}_{link.name}", intprm=[1, 0, 1])
 
 
-def build_model(desc: RobotDescription, surface: Surface | None = None) -> mujoco.MjModel:
+CONTACTS = ("all", "surface", "body")
+
+
+def build_model(desc: RobotDescription, surface: Surface | None = None, contacts: str = "all") -> mujoco.MjModel:
+    """The compiled model. contacts, for cheaper training models:
+    - "all": every geom pair (the evaluation model);
+    - "surface": robot geoms collide with the surface only, not with each other (the body-collision,
+      pad and link-contact sensors keep working, except for link-link touches);
+    - "body": only the body box and the arm bases fixed to it collide, with the surface: the
+      body-collision event stays, pads and links pass through (the docks' capture and hold are
+      not contacts, so docking is unchanged; a pad pressed onto the surface is not pushed back)."""
     model = build_spec(desc, surface).compile()
+    if contacts not in CONTACTS:
+        raise ValueError(f"contacts must be one of {CONTACTS}, got {contacts!r}")
+    if contacts in ("surface", "body"):
+        # collide iff (contype_a & conaffinity_b) or (contype_b & conaffinity_a): robot 2/1, surface 1/2
+        surface_id = model.geom("surface").id
+        robot = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+        model.geom_contype[robot], model.geom_conaffinity[robot] = 2, 1
+        model.geom_contype[surface_id], model.geom_conaffinity[surface_id] = 1, 2
+    if contacts == "body":
+        body_id = model.body("body").id
+        fixed = (model.geom_bodyid == body_id) | ((model.body_jntnum[model.geom_bodyid] == 0)
+                                                   & (model.body_parentid[model.geom_bodyid] == body_id))
+        moving = robot & ~fixed
+        moving[surface_id] = False
+        model.geom_contype[moving], model.geom_conaffinity[moving] = 0, 0
     return model
 
 

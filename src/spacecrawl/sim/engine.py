@@ -23,6 +23,31 @@ from spacecrawl.sim.thrusters import split_thrust
 from spacecrawl.surface import FlatSurface, Surface
 
 
+@dataclass(frozen=True)
+class SimModel:
+    """How the physics is stepped, where it may differ from the robot config: the evaluation model
+    is the robot config's own (the defaults); training may choose a cheaper one (a training
+    config's [sim] table, chosen by measurement: see docs/experiments.md)."""
+
+    integrator: str | None = None  # None: the robot config's (RK4)
+    timestep: float | None = None  # s; None: the robot config's (5 ms). Must divide the policy period.
+    contacts: str = "all"  # "all", "surface" or "body" (robot/model_builder.py build_model)
+    # MuJoCo's multi-point convex collision: off, a pad docked flat on the surface reports one
+    # contact instead of several (measured: 1.3x faster, tracking errors within 0.5 % of with it)
+    multiccd: bool = True
+
+    def robot(self, desc: RobotDescription) -> RobotDescription:
+        changes = {}
+        if self.integrator is not None:
+            changes["integrator"] = self.integrator
+        if self.timestep is not None:
+            n = 1.0 / (desc.policy_hz * self.timestep)
+            if abs(n - round(n)) > 1e-9 or round(n) < 1:
+                raise ValueError(f"timestep {self.timestep} does not divide the policy period 1/{desc.policy_hz} s")
+            changes["timestep"] = self.timestep
+        return desc.with_changes(**changes) if changes else desc
+
+
 @dataclass
 class StepEvents:
     """What happened during the last step, per environment."""
@@ -38,10 +63,15 @@ class BatchSim:
     """N robots of one description on one surface, stepped together on `n_threads` threads."""
 
     def __init__(self, desc: RobotDescription, surface: Surface | None = None, n_envs: int = 1,
-                 n_threads: int = 2, orbit: bool | None = None):
+                 n_threads: int = 2, orbit: bool | None = None, model: SimModel | None = None):
+        """model: how to step the physics (default: the robot config's, the evaluation model)."""
+        self.sim_model = model or SimModel()
+        desc = self.sim_model.robot(desc)
         self.desc = desc
         self.surface = surface or FlatSurface()
-        self.model = build_model(desc, self.surface)
+        self.model = build_model(desc, self.surface, self.sim_model.contacts)
+        if not self.sim_model.multiccd:
+            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD.value
         self.n = n_envs
         self.n_threads = n_threads
         self.batch = mjbatch.Batch(self.model, nsim=n_envs, nthread=n_threads)

@@ -1,4 +1,6 @@
-"""Per-run domain randomization and observation noise of the paper's Appendix A.3 (optional).
+"""Per-run domain randomization and observation noise of the paper's Appendix A.3: the one module
+for training (learn/plan_env.py, from a training config's [env.randomization] and [env.noise]) and
+`track --randomize` (the A.3 values, PAPER_A3).
 
 Tables A.3: initial body position U(-0.2, 0.2) m per axis, initial joint positions U(-0.1, 0.1) rad,
 system mass U(-10 %, +10 %); observation noise on body position U(±0.025) m, orientation U(±0.02) rad,
@@ -17,16 +19,26 @@ import numpy as np
 
 from spacecrawl.frames import matrix_to_quat, quat_to_matrix
 from spacecrawl.control.interface import RobotState
-from spacecrawl.learn.config import NoiseConfig
 from spacecrawl.robot.description import RobotDescription
 
 
 @dataclass(frozen=True)
+class NoiseConfig:  # uniform U(-v, v) on what a controller observes (A.3)
+    base_pos: float = 0.025  # m
+    base_rot: float = 0.02  # rad, per axis of a small rotation
+    lin_vel: float = 0.05  # m/s
+    ang_vel: float = 0.05  # rad/s
+    joint_pos: float = 0.02  # rad
+    joint_vel: float = 0.1  # rad/s
+
+
+@dataclass(frozen=True)
 class Randomization:
-    base_pos: float = 0.2  # m, half-width of the initial body position offset, per axis
-    joint_pos: float = 0.1  # rad, initial joint offsets
+    base_pos: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, half-width of the initial body offset per axis
+    joint_pos: float = 0.1  # rad, initial joint offsets U(-v, v)
+    joint_scale: float = 0.0  # relative joint spread q_nominal * U(-v, v) (§5.1.2's +-25 %: 0.25), 0 = off
     mass_frac: float = 0.1  # relative system-mass change
-    noise: NoiseConfig = NoiseConfig()  # observation noise: the A.3 values, one definition with training's
+    noise: NoiseConfig = NoiseConfig()  # observation noise
 
 
 PAPER_A3 = Randomization()
@@ -47,8 +59,7 @@ class RunPerturbation:
         return desc.with_changes(total_mass=desc.total_mass * self.mass_scale)
 
     def observe(self, state: RobotState, rng: np.random.Generator, repeat: int = 1) -> RobotState:
-        """The state a controller sees: the true state plus uniform sensor noise. `repeat` > 1 gives
-        each run of `repeat` consecutive robots one draw (the twin pairs of learn/antithetic.py)."""
+        """The state a controller sees: the true state plus uniform sensor noise."""
         s = self.spec
         if s is None:
             return state
@@ -73,10 +84,18 @@ class RunPerturbation:
             ee_pos=state.ee_pos, ee_quat=state.ee_quat, docked=state.docked)
 
 
-def draw(rng: np.random.Generator, n_joints_total: int, spec: Randomization | None) -> RunPerturbation:
-    """One run's perturbation; spec None gives the unperturbed run (reproducible numbers)."""
+def draw(rng: np.random.Generator, n_joints_total: int, spec: Randomization | None,
+         q_nominal: np.ndarray | None = None) -> RunPerturbation:
+    """One run's perturbation; spec None gives the unperturbed run (reproducible numbers).
+    q_nominal (n_joints_total,): the nominal joints that spec.joint_scale spreads (needed if > 0)."""
     if spec is None:
         return RunPerturbation(np.zeros(3), np.zeros(n_joints_total), 1.0, None)
-    return RunPerturbation(base_offset=rng.uniform(-spec.base_pos, spec.base_pos, 3),
-                           joint_offset=rng.uniform(-spec.joint_pos, spec.joint_pos, n_joints_total),
+    base = rng.uniform(-1.0, 1.0, 3) * np.asarray(spec.base_pos, float)
+    joints = rng.uniform(-spec.joint_pos, spec.joint_pos, n_joints_total)
+    if spec.joint_scale > 0.0:
+        if q_nominal is None:
+            raise ValueError("a joint_scale randomization needs the nominal joints")
+        joints = joints + np.asarray(q_nominal, float) * rng.uniform(-spec.joint_scale, spec.joint_scale,
+                                                                    n_joints_total)
+    return RunPerturbation(base_offset=base, joint_offset=joints,
                            mass_scale=1.0 + rng.uniform(-spec.mass_frac, spec.mass_frac), spec=spec)
