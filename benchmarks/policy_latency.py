@@ -1,6 +1,6 @@
 """Inference latency of an exported policy on one thread: the network alone (TorchScript, one
 observation) and the whole controller step (IK reference, observation, network, action map) of
-control/policy.py for one robot (for the shipped residual policy: the impedance baseline it
+learn/controller.py for one robot (for the shipped residual policy: the impedance baseline it
 corrects, the observation, the network and the action map). Median and 95th percentile in microseconds. Prints one JSON line.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from spacecrawl.control.interface import RobotState
-from spacecrawl.control.policy import default_policy_path, make_policy_controller
+from spacecrawl.learn.controller import default_policy_path, make_policy_controller
 from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.robot import load_robot
 from spacecrawl.sim.engine import BatchSim

@@ -10,7 +10,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from spacecrawl.control.policy import load_policy, make_policy_controller  # noqa: E402
+from spacecrawl.learn.controller import load_policy, make_policy_controller  # noqa: E402
 from spacecrawl.errors import SpacecrawlError  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 from spacecrawl.learn.ensemble import build_ensemble, main  # noqa: E402

@@ -16,7 +16,7 @@ pytest.importorskip("rsl_rl")
 from synthetic_plans import crawl_plan  # noqa: E402
 
 from spacecrawl.control.impedance import ImpedanceController  # noqa: E402
-from spacecrawl.control.policy import ResidualPolicyController, make_policy_controller  # noqa: E402
+from spacecrawl.learn.controller import ResidualPolicyController, make_policy_controller  # noqa: E402
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa: E402
 from spacecrawl.evaluate.runner import make_controller, run_tracking  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402

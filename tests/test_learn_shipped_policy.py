@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("torch")
 
-from spacecrawl.control.policy import SHIPPED_POLICY  # noqa: E402
+from spacecrawl.learn.controller import SHIPPED_POLICY  # noqa: E402
 from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 

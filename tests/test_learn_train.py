@@ -12,7 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 
-from spacecrawl.control.policy import PolicyController  # noqa: E402
+from spacecrawl.learn.controller import PolicyController  # noqa: E402
 from spacecrawl.errors import ConfigError  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.train import train  # noqa: E402
@@ -58,7 +58,7 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
 
     # The exported policy behind the Controller protocol: a residual on the impedance baseline.
     from synthetic_plans import crawl_plan
-    from spacecrawl.control.policy import ResidualPolicyController, make_policy_controller
+    from spacecrawl.learn.controller import ResidualPolicyController, make_policy_controller
     from spacecrawl.evaluate.runner import run_tracking
 
     ctl = make_policy_controller(out / "export")

@@ -59,7 +59,7 @@ def _run(argv: list[str]) -> None:
 def _default_controllers() -> list[str]:
     ctrls = ["diffik", "impedance"]
     try:
-        from spacecrawl.control.policy import SHIPPED_POLICY
+        from spacecrawl.learn.controller import SHIPPED_POLICY
 
         if (SHIPPED_POLICY / "policy.pt").is_file():
             ctrls += ["rl-base", "rl"]

@@ -30,6 +30,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video", action="store_true", help="also render the run to DIR/tracking.gif (25 fps)")
     p.set_defaults(func=run)
 
+    v = sub.add_parser("validate", help="score policies against impedance and their base on library plans",
+                       description="Track every plan of a (held-out) library with each policy, its base and "
+                                   "impedance; print one JSON line per policy (evaluate/validate.py).")
+    v.add_argument("policies", nargs="+", metavar="POLICY", help="exported policies (files or directories)")
+    v.add_argument("--library", default="out/library_val", help="plan library directory (default out/library_val)")
+    v.add_argument("--plans", type=int, default=16, help="how many of its plans (default 16)")
+    v.add_argument("--out", type=Path, help="also append the JSON lines to this file")
+    v.set_defaults(func=_validate)
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from spacecrawl.evaluate.validate import validate
+
+    if args.plans < 1:
+        raise SpacecrawlError(f"--plans must be >= 1 (got {args.plans})")
+    for policy in args.policies:
+        line = json.dumps(validate(policy, args.library, args.plans))
+        print(line, flush=True)
+        if args.out is not None:
+            with open(args.out, "a") as f:
+                f.write(line + "\n")
+    return 0
+
 
 def run(args: argparse.Namespace) -> int:
     from spacecrawl.control.track_plan import load_track_plan
@@ -52,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize)
     save_result(res, out, plots=not args.no_plots)
     if args.video:
-        from spacecrawl.evaluate.render import render_video
+        from spacecrawl.robot.render import render_video
         from spacecrawl.robot.model_builder import build_model
 
         stride = max(1, int(round(plan.robot.policy_hz / 25.0)))

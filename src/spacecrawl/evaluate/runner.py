@@ -32,13 +32,13 @@ from spacecrawl.sim.engine import BatchSim, SimModel
 
 def _learned_policy(**options) -> Controller:
     # imported on use: torch is an optional dependency (the 'learn' extra)
-    from spacecrawl.control.policy import make_policy_controller
+    from spacecrawl.learn.controller import make_policy_controller
 
     return make_policy_controller(**options)
 
 
 def _learned_policy_base(**options) -> Controller:
-    from spacecrawl.control.policy import make_base_controller
+    from spacecrawl.learn.controller import make_base_controller
 
     return make_base_controller(**options)
 

@@ -7,5 +7,5 @@ rewards.py (named terms), dock_gate.py, curriculum.py, env.py (the VecEnv on syn
 plan_library.py + residual.py + plan_env.py (the VecEnv on planner windows, residual on the
 impedance baseline: what the shipped `cpu` policy trains on), rsl_adapter.py (the only place
 rsl_rl's config schema appears), train.py (the loop), commands.py (`spacecrawl train`).
-The deployed controller is control/policy.py; the shipped policy lives in learn/policy/.
+The deployed controller is learn/controller.py; the shipped policy lives in learn/policy/.
 """

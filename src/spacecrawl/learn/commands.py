@@ -20,6 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/latest.pt")
     p.add_argument("--export-only", action="store_true",
                    help="export OUT/checkpoints/latest.pt to OUT/export without training (e.g. after a kill)")
+    p.add_argument("--checkpoint", type=Path, help="with --export-only: this checkpoint instead of latest.pt")
+    p.add_argument("--export-dir", type=Path, help="with --export-only: write the export here instead of OUT/export")
     p.set_defaults(func=_train)
 
 
@@ -39,7 +41,7 @@ def _train(args: argparse.Namespace) -> int:
     cfg = with_overrides(load_train_config(args.config), envs=args.envs, iterations=args.iterations,
                          seed=args.seed, n_threads=args.threads)
     if args.export_only:
-        export_latest(cfg, args.out)
+        export_latest(cfg, args.out, dest=args.export_dir, checkpoint=args.checkpoint)
         return 0
     max_wall = None if args.max_minutes is None else 60.0 * args.max_minutes
     m = train(cfg, args.out, resume=args.resume, max_wall_s=max_wall)

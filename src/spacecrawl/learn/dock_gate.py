@@ -1,5 +1,5 @@
 """Dock commands from the gait, gated on arrival: the same rule in training (env.py) and in
-deployment (control/policy.py), vectorized over environments with per-environment clocks.
+deployment (learn/controller.py), vectorized over environments with per-environment clocks.
 
 The simulator captures any EE within 2 cm of the surface and welds it where it is, so commanding
 'dock' from the first instant of a planned contact would hold a lagging EE up to 2 cm above the

@@ -13,7 +13,7 @@ where the members' deviations are independent.
 DEST gets policy.pt (TorchScript: observation -> action, each member's normalizer inside),
 policy.onnx when the exporter manages it, and policy.json: the members' common metadata (they must
 agree on observation, action and base controller), with `ensemble` listing the members and
-`samples` their sum. control/policy.py loads it as any other export.
+`samples` their sum. learn/controller.py loads it as any other export.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def build_ensemble(members: list[str | Path], dest: str | Path) -> dict:
     dest; returns its policy.json."""
     import torch
 
-    from spacecrawl.control.policy import resolve_policy
+    from spacecrawl.learn.controller import resolve_policy
 
     if len(members) < 2:
         raise SpacecrawlError("an ensemble needs at least two exported policies")

@@ -1,5 +1,5 @@
 """The policy's observation, built by one function for training (env.py) and deployment
-(control/policy.py), so the two cannot drift apart.
+(learn/controller.py), so the two cannot drift apart.
 
 Paper Table "Policy Observations" and how each entry appears here (all vectors in the body frame,
 which makes the policy invariant to where on the hull it stands and which way it faces):

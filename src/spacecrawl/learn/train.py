@@ -6,7 +6,7 @@ Output directory layout:
     OUT/metrics.jsonl        one line per iteration (rewards per term, errors, throughput)
     OUT/tb/                  TensorBoard
     OUT/checkpoints/model_<it>.pt, latest.pt   (latest.pt is what --resume reads)
-    OUT/export/policy.pt (TorchScript), policy.onnx, policy.json (what control/policy.py needs)
+    OUT/export/policy.pt (TorchScript), policy.onnx, policy.json (what learn/controller.py needs)
     OUT/curve.png            reward and tracking error over samples
 """
 
@@ -232,7 +232,7 @@ def _truncate_metrics(path: Path, last_it: int) -> None:
 
 def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None, samples: int | None = None) -> None:
     """TorchScript and ONNX of the deterministic actor (observation normalizer included), plus the
-    metadata control/policy.py needs to rebuild observations and map actions."""
+    metadata learn/controller.py needs to rebuild observations and map actions."""
     dest.mkdir(parents=True, exist_ok=True)
     policy = alg.get_policy()
     was_training = policy.training

@@ -52,7 +52,7 @@ def _show(args: argparse.Namespace) -> int:
     desc = load_robot(args.config)
     print(describe(desc))
     if args.png:
-        from spacecrawl.evaluate.render import render_nominal
+        from spacecrawl.robot.render import render_nominal
 
         render_nominal(desc, args.png)
         print(f"wrote {args.png}")

@@ -28,7 +28,7 @@ from spacecrawl.learn.targets import PlanTargets, TargetSample, thrust_feedforwa
 
 
 # Where the shipped policy lives (a training run's export/ copied into the package).
-SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "learn" / "policy"
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policy"
 
 
 def default_policy_path() -> Path:

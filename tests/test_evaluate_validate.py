@@ -1,4 +1,4 @@
-"""`python -m spacecrawl.learn.validate`: the ratios it reports are those of the tracking runs."""
+"""`python -m spacecrawl.evaluate.validate`: the ratios it reports are those of the tracking runs."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import pytest
 
 pytest.importorskip("torch")
 
-from spacecrawl.control.policy import SHIPPED_POLICY, make_base_controller, make_policy_controller  # noqa: E402
+from spacecrawl.learn.controller import SHIPPED_POLICY, make_base_controller, make_policy_controller  # noqa: E402
 from spacecrawl.errors import SpacecrawlError  # noqa: E402
 from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
-from spacecrawl.learn.validate import validate  # noqa: E402
+from spacecrawl.evaluate.validate import validate  # noqa: E402
 
 PLAN = Path(__file__).parent / "data" / "case1-x"
 

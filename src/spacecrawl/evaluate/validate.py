@@ -4,20 +4,16 @@ tracking errors per body, < 1 is better; mean and worst over the plans; and the 
 (plan, body) cells in which the policy is worse than impedance, which is how the issue's goal
 ("below both baselines for every body") reads on the library.
 
-    python -m spacecrawl.learn.validate POLICY [--library DIR] [--plans N]
+    spacecrawl validate POLICY [POLICY ...] [--library DIR] [--plans N] [--out FILE]
 
-Prints one JSON line. Used to follow a run by its checkpoints (`spacecrawl train --export-only`).
-
-Pick checkpoints on a held-out library (`python -m spacecrawl.learn.plan_library out/library_val
---seed 1`), not on the training plans: picked on the training library, run J's iteration 140 was
-0.992x its base there and 0.999x on the held-out plans (session 5).
+Prints one JSON line per policy (and writes them to --out). Used to pick a run's checkpoint
+(exported with `spacecrawl train --export-only --checkpoint ...`) on a held-out library
+(`python -m spacecrawl.learn.plan_library out/library_val --seed 1`), never on the training
+plans nor on the evaluation cases.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +22,7 @@ from spacecrawl.errors import SpacecrawlError
 
 
 def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
-    from spacecrawl.control.policy import make_base_controller, make_policy_controller
+    from spacecrawl.learn.controller import make_base_controller, make_policy_controller
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate.runner import run_tracking
 
@@ -50,16 +46,3 @@ def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
             "cells": len(dirs) * len(over_imp[0]),
             "rl_over_impedance": stats(over_imp, np.mean), "rl_over_impedance_worst": stats(over_imp, np.max),
             "rl_over_base": stats(over_base, np.mean), "rl_over_base_worst": stats(over_base, np.max)}
-
-
-if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("policy")
-    ap.add_argument("--library", default="out/library")
-    ap.add_argument("--plans", type=int, default=8)
-    a = ap.parse_args()
-    try:
-        print(json.dumps(validate(a.policy, a.library, a.plans)))
-    except SpacecrawlError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(1)
