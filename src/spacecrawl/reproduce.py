@@ -167,7 +167,7 @@ def summary_markdown(s: dict) -> str:
         lines.append(f"| {name} | {p['status']} | {_f(p['solve_time_s'], '.2f')} | {p['iterations']} | "
                      f"{_f(p['final_base_pos_error_m'], '.1e')} | {_f(p['peak_contact_force_N'], '.1f')} | "
                      f"{_f(p['rms_base_acc'], '.2e')} |")
-    lines += ["", "## Tracking (mean error, m; SPEC §8)", "",
+    lines += ["", "## Tracking (mean error, m; docs/metrics.md)", "",
               "| case | controller | " + " | ".join(BODIES) + " | collision | breakaways |",
               "|---|---|" + "---|" * len(BODIES) + "---|---|"]
     for case, by_ctrl in s["tracking"].items():

@@ -1,6 +1,6 @@
 """The part of a plan the tracking harness reads, and the one adapter from the planner's plan file.
 
-`TrackPlan` holds the sampled arrays of the plan contract (issue 3: `t`, `base_pos`, `base_euler`,
+`TrackPlan` holds the sampled arrays of the plan contract (docs/plan_file.md: `t`, `base_pos`, `base_euler`,
 `base_vel`, `base_omega`, `thrust_body`, `ee_pos`, `ee_force`, `contact`, `arm_names`) plus the
 robot and surface objects they refer to. Tests build one directly; `load_track_plan` reads a plan
 directory through `spacecrawl.planner.plan_io` and converts it here, in one place.

@@ -1,4 +1,4 @@
-"""Tracking metrics (SPEC §8), one definition shared by every controller.
+"""Tracking metrics (docs/metrics.md), one definition shared by every controller.
 
 Mean tracking error of a body (the base or one EE): the time mean, over the whole maneuver, of the
 Euclidean distance between planned and simulated position, in metres. Samples are the control-rate

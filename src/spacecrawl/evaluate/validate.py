@@ -1,7 +1,7 @@
 """Score a policy against the impedance baseline and against its own base (a zero residual,
 `rl-base`) on library plans (the training distribution, not the evaluation cases): ratios of mean
 tracking errors per body, < 1 is better; mean and worst over the plans; and the number of
-(plan, body) cells in which the policy is worse than impedance, which is how the issue's goal
+(plan, body) cells in which the policy is worse than impedance, which is how the goal
 ("below both baselines for every body") reads on the library.
 
     spacecrawl validate POLICY [POLICY ...] [--library DIR] [--plans N] [--out FILE]

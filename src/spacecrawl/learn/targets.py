@@ -190,7 +190,7 @@ class CrawlTargets:
 
 
 class PlanTargets:
-    """A plan's sampled arrays (issue 3's plan.npz: t, base_pos, base_euler, base_vel, ee_pos, contact)
+    """A plan's sampled arrays (the plan file's arrays, docs/plan_file.md: t, base_pos, base_euler, base_vel, ee_pos, contact)
     interpolated linearly at any time; held at the last sample after the end."""
 
     def __init__(self, t: np.ndarray, base_pos: np.ndarray, base_euler: np.ndarray, base_vel: np.ndarray,

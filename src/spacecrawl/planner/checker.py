@@ -1,7 +1,7 @@
 """Plan checker, independent of the solver: re-derives every physical requirement from the
 sampled 100 Hz arrays of a plan file (plus the robot model and the surface it names).
 
-Checks and limits (issue 3):
+Checks and limits (docs/plan_file.md):
   dynamics_linear    max |m a - sum f - R u|  <= 2 % of max m|a|
   dynamics_angular   max |I w' + w x I w - torques| (w' by finite differences) <= 2 % of the peak torque
   contact_fixed      EE displacement within each contact phase <= 1 mm
