@@ -13,7 +13,7 @@ pytest.importorskip("rsl_rl")
 
 from spacecrawl.learn.config import EnvConfig, load_train_config  # noqa: E402
 from spacecrawl.learn.env import SpaceCrawlEnv  # noqa: E402
-from spacecrawl.learn.kinematics import ArmKinematics  # noqa: E402
+from spacecrawl.robot.kinematics import NumpyArmKinematics as ArmKinematics  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
 from spacecrawl.learn.targets import PlanTargets  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402

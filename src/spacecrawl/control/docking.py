@@ -42,12 +42,26 @@ class DockGate:
         self.prev_distance = torch.full((n_envs, n_arms), torch.inf, **f)
         self._fresh = torch.ones(n_envs, dtype=torch.bool, device=device)  # no step since the last reset
 
-    def reset(self, ids) -> None:
-        """Envs `ids` start a new run: the contacts of its first step count as long begun (docked)."""
+    def reset(self, ids, contact=None) -> None:
+        """Envs `ids` start a new run: the contacts of its first step count as long begun (docked),
+        or those given in `contact` (len(ids), zeta), e.g. the docks that hold at the start."""
         ids = torch.as_tensor(ids, device=self.contact_start.device)
         self.contact_start[ids] = -torch.inf
         self.prev_distance[ids] = torch.inf
-        self._fresh[ids] = True
+        if contact is None:
+            self._fresh[ids] = True
+        else:
+            self.prev_contact[ids] = torch.as_tensor(contact, dtype=torch.bool, device=self.prev_contact.device)
+            self._fresh[ids] = False
+
+    def numpy(self, t, contact, ee_pos, ee_target, docked):
+        """The gate on NumPy arrays (controllers whose math is NumPy)."""
+        f = torch.as_tensor
+        dev = self.contact_start.device
+        out = self(f(t, dtype=DTYPE, device=dev), f(contact, dtype=torch.bool, device=dev),
+                   f(ee_pos, dtype=DTYPE, device=dev), f(ee_target, dtype=DTYPE, device=dev),
+                   f(docked, dtype=torch.bool, device=dev))
+        return out.cpu().numpy()
 
     def __call__(self, t: torch.Tensor, contact: torch.Tensor, ee_pos: torch.Tensor, ee_target: torch.Tensor,
                  docked: torch.Tensor) -> torch.Tensor:

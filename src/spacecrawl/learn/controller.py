@@ -4,7 +4,7 @@ Controller protocol.
 It rebuilds exactly the training observation (learn/observations.py): the plan is sampled one
 policy step ahead (the state the action produces) and at the preview offsets the policy was
 trained with; the joint reference comes from the same IK; docks follow the plan's gait through
-the same arrival gate as in training (learn/dock_gate.py).
+the one dock gate (control/docking.py), as in training.
 
 Files: `policy.pt` (TorchScript: observation -> action, normalizer included) and `policy.json`
 beside it (action scales, preview offsets, sizes).
@@ -20,8 +20,8 @@ import torch
 
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.learn.dock_gate import ArrivalDockGate
-from spacecrawl.learn.kinematics import ArmKinematics
+from spacecrawl.control.docking import DockGate
+from spacecrawl.robot.kinematics import NumpyArmKinematics as ArmKinematics
 from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, thrust_reference
 from spacecrawl.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.learn.targets import PlanTargets, TargetSample, thrust_feedforward
@@ -116,7 +116,7 @@ class PolicyController:
         self.prev_action = np.zeros((self.n, desc.action_size))
         self.q_ref = sim.joint_pos.copy()
         self._ref_iters = 10  # converge from the start pose once, then warm-start
-        self.dock_gate = ArrivalDockGate(self.n, self.zeta)
+        self.dock_gate = DockGate(self.n, self.zeta)
         self.dock_gate.reset(np.arange(self.n), sim.docked)
 
     def _sample(self, t: float, targets: Targets) -> TargetSample:
@@ -153,7 +153,7 @@ class PolicyController:
         lo = np.tile(self.kin.lower, self.zeta)
         hi = np.tile(self.kin.upper, self.zeta)
         q_cmd = np.clip(self.q_ref + m["joint_action_scale"] * a[:, : self.n_dof], lo, hi)
-        dock = self.dock_gate(np.full(self.n, state.t + self.dt), target.contact, state.ee_pos, target.ee_pos,
+        dock = self.dock_gate.numpy(np.full(self.n, state.t + self.dt), target.contact, state.ee_pos, target.ee_pos,
                               state.docked)
         return Command(joint_targets=q_cmd, thrust=ff + m["thrust_action_scale"] * a[:, self.n_dof:], dock=dock)
 

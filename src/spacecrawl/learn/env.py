@@ -15,7 +15,7 @@ the joint ranges), thrust = feed-forward + thrust_action_scale * a[24:27] N per 
 feed-forward being the plan's thrust or, for synthetic targets, mass x target acceleration. The IK reference puts
 every EE on its target for the body at its target pose, so a zero action already crawls; the
 policy learns the corrections (momentum coupling, docking, mismatch). Docks follow the targets'
-gait every step through the same arrival gate deployment uses (learn/dock_gate.py): release at a
+gait every step through the one dock gate (control/docking.py): release at a
 swing start, engage once the EE has reached its touchdown target (or 0.5 s late), so what the
 policy learns about docking is what the plan-driven deployment does.
 """
@@ -28,9 +28,9 @@ from tensordict import TensorDict
 
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
-from spacecrawl.learn.dock_gate import ArrivalDockGate
+from spacecrawl.control.docking import DockGate
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
-from spacecrawl.learn.kinematics import ArmKinematics
+from spacecrawl.robot.kinematics import NumpyArmKinematics as ArmKinematics
 from spacecrawl.learn.observations import (ObsState, build_obs, ik_targets, obs_groups, obs_size,
                                            thrust_reference)
 from spacecrawl.learn.targets import CrawlTargets, TargetSample, thrust_feedforward
@@ -57,12 +57,12 @@ class SpaceCrawlEnv:
         self.dt = self.sim.dt
         self.max_episode_length = int(round(cfg.episode_s / self.dt))
         self.rng = np.random.default_rng(seed)
-        self.kin = ArmKinematics(self.desc)
+        self.kin = ArmKinematics(self.desc, self.sim.model)
         self.q_nominal = np.tile(self.kin.q_nominal, self.zeta)
         ee_nom, _, _, _ = self.kin.forward(self.kin.q_nominal[None, None].repeat(self.zeta, 1))
         self.targets = CrawlTargets(n_envs, ee_nom[0], self.surface, cfg.crawl, self.rng)
         self.curriculum = BodyRangeCurriculum(cfg.curriculum, cfg.crawl.max_body_range)
-        self.dock_gate = ArrivalDockGate(n_envs, self.zeta)
+        self.dock_gate = DockGate(n_envs, self.zeta)
         self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
         self._mass = self.sim.batch.expand("body_mass")
         self._inertia = self.sim.batch.expand("body_inertia")
@@ -212,7 +212,7 @@ class SpaceCrawlEnv:
         self.joint_target = np.clip(self.q_ref + cfg.joint_action_scale * a[:, : self.n_dof],
                                     np.tile(lo, self.zeta), np.tile(hi, self.zeta))
         thrust = self._thrust_ff + cfg.thrust_action_scale * a[:, self.n_dof:]
-        dock = self.dock_gate(self.t + self.dt, target.contact, sim.ee_pos, target.ee_pos, sim.docked)
+        dock = self.dock_gate.numpy(self.t + self.dt, target.contact, sim.ee_pos, target.ee_pos, sim.docked)
         ev = sim.step(self.joint_target, thrust, dock)
         self.t += self.dt
         self.episode_length_buf += 1

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.learn.kinematics import ArmKinematics
+from spacecrawl.robot.kinematics import NumpyArmKinematics as ArmKinematics
 from spacecrawl.robot.description import RobotDescription
 
 M = np.array([1.0, -1.0, 1.0])  # the mirror (body x-z plane), as a diagonal

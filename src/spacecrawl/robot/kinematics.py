@@ -231,3 +231,52 @@ class ArmKinematics:
         p, R = self.forward(q)[:2]
         err = torch.cat([pos - p, rotation_vector(rot @ R.transpose(-1, -2))], -1) * w
         return q, torch.linalg.norm(err, dim=-1)
+
+    def face_ik(self, q0: torch.Tensor, ee_target: torch.Tensor, normal_target: torch.Tensor, iters: int = 4,
+                damping: float = 1e-3, rot_weight: float = 0.3, null_gain: float = 1e-4) -> torch.Tensor:
+        """Damped least squares from q0 (B, zeta, nj) towards EE positions (B, zeta, 3) and docking-face
+        normals (B, zeta, 3), body frame: the IK reference of the learned controllers on synthetic targets.
+
+        The roll about the face normal is left free (the pad is round); a weak pull towards the
+        nominal joints resolves the remaining redundancy. Warm-started from the previous solution,
+        a few iterations per policy step track a moving target.
+        """
+        q = q0.clone()
+        for _ in range(iters):
+            ee, R, a, o = self.forward(q)
+            n = R[..., :, 2]  # the face normal: the docking site's z axis
+            e_pos = ee_target - ee
+            e_rot = torch.cross(n, normal_target, dim=-1)  # rotation taking n onto the target normal
+            Jp = torch.cross(a, ee[..., None, :] - o, dim=-1)  # (B, zeta, nj, 3)
+            Jr = torch.cross(a, n[..., None, :].expand_as(a), dim=-1)  # d(normal)/dq
+            Jr = torch.cross(n[..., None, :].expand_as(Jr), Jr, dim=-1)  # angular-rate form: n x dn
+            J = torch.cat([Jp, rot_weight * Jr], -1).transpose(-1, -2)  # (B, zeta, 6, nj)
+            e = torch.cat([e_pos, rot_weight * e_rot], -1)
+            # Tikhonov form of min |J dq - e|^2 + damping |dq|^2 + null_gain |q + dq - q_nominal|^2
+            JtJ = J.transpose(-1, -2) @ J + (damping + null_gain) * self.eye
+            rhs = (J.transpose(-1, -2) @ e[..., None])[..., 0] + null_gain * (self.q_nominal - q)
+            q = torch.clamp(q + torch.linalg.solve(JtJ, rhs), self.lower, self.upper)
+        return q
+
+
+class NumpyArmKinematics:
+    """The same kinematics on NumPy arrays, for the learning code whose math is NumPy:
+    `forward(q)` -> EE position, face normal, joint axes and origins; `ik` = `ArmKinematics.face_ik`."""
+
+    def __init__(self, desc: RobotDescription, model: mujoco.MjModel | None = None):
+        from spacecrawl.robot.model_builder import build_model
+
+        self.torch = ArmKinematics(model if model is not None else build_model(desc), desc)
+        self.zeta, self.nj = self.torch.zeta, self.torch.nj
+        self.q_nominal = self.torch.q_nominal[0].numpy().copy()
+        self.lower, self.upper = self.torch.lower[0].numpy().copy(), self.torch.upper[0].numpy().copy()
+
+    def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q (B, zeta, nj) -> EE position (B, zeta, 3), face normal (B, zeta, 3), joint axes and
+        origins (B, zeta, nj, 3), body frame."""
+        ee, R, a, o = self.torch.forward(self.torch.tensor(q))
+        return ee.numpy(), R[..., :, 2].numpy(), a.numpy(), o.numpy()
+
+    def ik(self, q0: np.ndarray, ee_target: np.ndarray, normal_target: np.ndarray, **kw) -> np.ndarray:
+        t = self.torch.tensor
+        return self.torch.face_ik(t(q0), t(ee_target), t(normal_target), **kw).numpy()
