@@ -1,4 +1,5 @@
-"""`spacecrawl train`: PPO training of the tracking policy (see learn/train.py for the outputs)."""
+"""`spacecrawl train`: PPO training of the tracking policy (see learn/train.py for the outputs);
+`spacecrawl ship`: a run's policy into the package (learn/ship.py)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", type=Path, help="with --export-only: this checkpoint instead of latest.pt")
     p.add_argument("--export-dir", type=Path, help="with --export-only: write the export here instead of OUT/export")
     p.set_defaults(func=_train)
+
+    from spacecrawl.learn import ship
+
+    ship.register(sub)
 
 
 def _train(args: argparse.Namespace) -> int:

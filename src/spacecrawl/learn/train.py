@@ -263,12 +263,13 @@ def plot_metrics(path: Path, png: Path) -> None:
     plot_rows([json.loads(ln) for ln in Path(path).read_text().splitlines() if ln], png)
 
 
-def plot_rows(rows: list[dict], png: Path) -> None:
-    """The training curve of metrics.jsonl rows: reward and tracking errors against samples."""
-    plot_runs({"": rows}, png)
+def plot_rows(rows: list[dict], png: Path, validation: list[dict] | None = None) -> None:
+    """The training curve of metrics.jsonl rows: reward and tracking errors against samples, and
+    the held-out validation ratios (`spacecrawl validate` lines with their samples) if given."""
+    plot_runs({"": rows}, png, validation)
 
 
-def plot_runs(runs: dict[str, list[dict]], png: Path) -> None:
+def plot_runs(runs: dict[str, list[dict]], png: Path, validation: list[dict] | None = None) -> None:
     """The training curves of one or more runs (label -> metrics.jsonl rows), overlaid."""
     import matplotlib
     matplotlib.use("Agg")
@@ -277,7 +278,7 @@ def plot_runs(runs: dict[str, list[dict]], png: Path) -> None:
     runs = {k: v for k, v in runs.items() if v}
     if not runs:
         return
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+    fig, ax = plt.subplots(1, 3 if validation else 2, figsize=(15 if validation else 10, 3.5))
     for label, rows in runs.items():
         s = np.array([r["samples"] for r in rows]) / 1e6
         pre = f"{label}: " if label else ""
@@ -291,6 +292,15 @@ def plot_runs(runs: dict[str, list[dict]], png: Path) -> None:
     ax[1].set_xlabel("samples (M)")
     ax[1].set_ylabel("tracking error (cm)")
     ax[1].legend(fontsize="small")
+    if validation:
+        v = sorted(validation, key=lambda r: r["samples"])
+        s = np.array([r["samples"] for r in v]) / 1e6
+        ax[2].plot(s, [np.mean(list(r["rl_over_base"].values())) for r in v], "o-", label="policy / its base")
+        ax[2].plot(s, [np.mean(list(r["rl_over_impedance"].values())) for r in v], "s-", label="policy / impedance")
+        ax[2].axhline(1.0, color="k", lw=0.8)
+        ax[2].set_xlabel("samples (M)")
+        ax[2].set_ylabel("mean tracking error ratio, held-out plans")
+        ax[2].legend(fontsize="small")
     rows = next(iter(runs.values()))
     if len(runs) == 1 and "curriculum/body_range" in rows[0]:  # synthetic targets only (plan windows have none)
         s = np.array([r["samples"] for r in rows]) / 1e6
