@@ -159,3 +159,27 @@ def test_symmetry_augmentation_trains(tmp_path, monkeypatch):
     assert m["iteration"] == 0 and np.isfinite(m["loss/value"])
     # one epoch, two mini-batches of 4 envs x 8 steps / 2, each doubled
     assert sizes == [(16, 32), (16, 32)]
+
+
+def test_direct_actions_train_and_deploy_on_the_nominal_stance(tmp_path):
+    """The paper's formulation (configs/training/direct.toml): no base controller; the exported
+    policy runs behind `--controller rl-paper`, and its zero action is the nominal stance."""
+    from spacecrawl.evaluate.runner import make_controller, run_tracking
+    from spacecrawl.learn.residual import NominalBase
+
+    cfg = load_train_config("direct")
+    cfg = replace(cfg, envs=4, steps_per_env=8, iterations=1, save_interval=1, n_threads=1,
+                  ppo=replace(cfg.ppo, epochs=1, mini_batches=2))
+    out = tmp_path / "run"
+    train(cfg, out, log=lambda s: None, plans=synthetic_plans())
+    meta = json.loads((out / "export" / "policy.json").read_text())
+    assert meta["base_controller"] == "nominal" and not meta["residual"]
+    ctrl = make_controller("rl-paper", policy=out / "export")
+    assert ctrl.name == "rl-paper" and isinstance(ctrl.base, NominalBase)
+    res = run_tracking(synthetic_plans()[0], ctrl)
+    assert res.completed
+    base = make_controller("rl-base", policy=out / "export")
+    stance = run_tracking(synthetic_plans()[0], base)
+    q_nom = np.tile(np.asarray(load_robot("reference").nominal_joints), 4)
+    np.testing.assert_allclose(stance.series["cmd_joint_targets"], np.broadcast_to(q_nom, stance.series["cmd_joint_targets"].shape))
+    assert np.all(stance.series["cmd_thrust"] == 0.0)

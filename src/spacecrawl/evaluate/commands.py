@@ -41,16 +41,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from spacecrawl.evaluate.validate import validate
+    from spacecrawl.evaluate.validate import validate_many
 
     if args.plans < 1:
         raise SpacecrawlError(f"--plans must be >= 1 (got {args.plans})")
-    for policy in args.policies:
-        line = json.dumps(validate(policy, args.library, args.plans))
+
+    def emit(res: dict) -> None:
+        line = json.dumps(res)
         print(line, flush=True)
         if args.out is not None:
             with open(args.out, "a") as f:
                 f.write(line + "\n")
+
+    validate_many(args.policies, args.library, args.plans, on_result=emit)
     return 0
 
 
@@ -60,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
 
     options = {}
     if args.policy is not None:
-        if args.controller not in ("rl", "rl-base"):
-            raise SpacecrawlError(f"--policy applies to --controller rl or rl-base, not '{args.controller}'")
+        if args.controller not in ("rl", "rl-base", "rl-paper"):
+            raise SpacecrawlError(f"--policy applies to --controller rl, rl-base or rl-paper, not '{args.controller}'")
         options["policy"] = args.policy
     ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail first
     plan = load_track_plan(args.plan_dir)

@@ -37,6 +37,14 @@ def _learned_policy(**options) -> Controller:
     return make_policy_controller(**options)
 
 
+def _paper_policy(policy=None, **options) -> Controller:
+    from spacecrawl.learn.controller import make_policy_controller, paper_policy_path
+
+    ctrl = make_policy_controller(policy=policy if policy is not None else paper_policy_path(), **options)
+    ctrl.name = "rl-paper"
+    return ctrl
+
+
 def _learned_policy_base(**options) -> Controller:
     from spacecrawl.learn.controller import make_base_controller
 
@@ -49,6 +57,7 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "impedance": ImpedanceController,
     "rl": _learned_policy,  # options: policy=PATH (default: the shipped policy)
     "rl-base": _learned_policy_base,  # the rl controller's base with a zero residual (ablation)
+    "rl-paper": _paper_policy,  # the paper's formulation (direct actions, configs/training/direct.toml)
 }
 
 

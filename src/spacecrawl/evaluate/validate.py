@@ -14,6 +14,7 @@ plans nor on the evaluation cases.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -22,27 +23,48 @@ from spacecrawl.errors import SpacecrawlError
 
 
 def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
-    from spacecrawl.learn.controller import make_base_controller, make_policy_controller
+    """One policy's scores on the first n_plans plans of a library."""
+    return validate_many([policy], library, n_plans)[0]
+
+
+def validate_many(policies: list[str | Path], library: str | Path, n_plans: int = 8,
+                  on_result=None) -> list[dict]:
+    """Several policies (e.g. one run's checkpoints) on the same plans: impedance is tracked once
+    per plan, and each distinct base (policy.json "base") once per plan. on_result(dict) sees
+    each policy's scores as they come."""
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate.runner import run_tracking
+    from spacecrawl.learn.controller import make_base_controller, make_policy_controller, resolve_policy
 
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]
     if not dirs:
         raise SpacecrawlError(f"no library plans in {library}")
-    over_imp, over_base, above = [], [], 0
-    for d in dirs:
-        plan = load_track_plan(d)
-        imp = run_tracking(plan, "impedance").summary["mean_error_m"]
-        base = run_tracking(plan, make_base_controller(policy)).summary["mean_error_m"]
-        rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
-        over_imp.append({k: rl[k] / imp[k] for k in rl})
-        over_base.append({k: rl[k] / base[k] for k in rl})
-        above += sum(rl[k] > imp[k] for k in rl)
+    plans = [load_track_plan(d) for d in dirs]
+    imp = [run_tracking(p, "impedance").summary["mean_error_m"] for p in plans]
+    bases: dict[str, list[dict]] = {}
+    out = []
+    for policy in policies:
+        key = json.dumps(json.loads(resolve_policy(policy)[1].read_text()).get("base"), sort_keys=True)
+        if key not in bases:
+            bases[key] = [run_tracking(p, make_base_controller(policy)).summary["mean_error_m"] for p in plans]
+        over_imp, over_base, above = [], [], 0
+        for plan, i, b in zip(plans, imp, bases[key]):
+            rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
+            over_imp.append({k: rl[k] / i[k] for k in rl})
+            over_base.append({k: rl[k] / b[k] for k in rl})
+            above += sum(rl[k] > i[k] for k in rl)
+        res = {"policy": str(policy), "plans": len(dirs), "cells_above_impedance": int(above),
+               "cells": len(dirs) * len(over_imp[0]),
+               "rl_over_impedance": _stats(over_imp, np.mean), "rl_over_impedance_worst": _stats(over_imp, np.max),
+               "rl_over_base": _stats(over_base, np.mean), "rl_over_base_worst": _stats(over_base, np.max),
+               "rl_over_base_all": round(float(np.mean([np.mean(list(r.values())) for r in over_base])), 4)}
+        meta = json.loads(resolve_policy(policy)[1].read_text())
+        res["samples"], res["iteration"] = meta.get("samples"), meta.get("iteration")
+        if on_result is not None:
+            on_result(res)
+        out.append(res)
+    return out
 
-    def stats(ratios: list[dict], how) -> dict:
-        return {k: round(float(how([r[k] for r in ratios])), 3) for k in ratios[0]}
 
-    return {"policy": str(policy), "plans": len(dirs), "cells_above_impedance": int(above),
-            "cells": len(dirs) * len(over_imp[0]),
-            "rl_over_impedance": stats(over_imp, np.mean), "rl_over_impedance_worst": stats(over_imp, np.max),
-            "rl_over_base": stats(over_base, np.mean), "rl_over_base_worst": stats(over_base, np.max)}
+def _stats(ratios: list[dict], how) -> dict:
+    return {k: round(float(how([r[k] for r in ratios])), 3) for k in ratios[0]}

@@ -27,6 +27,8 @@ from spacecrawl.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.learn.targets import PlanTargets, TargetSample, thrust_feedforward
 
 
+PLAN_BASES = ("impedance", "nominal")  # policies trained on plan windows, and what their action adds to
+
 # Where the shipped policy lives (a training run's export/ copied into the package).
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policy"
 
@@ -38,13 +40,25 @@ def default_policy_path() -> Path:
     return SHIPPED_POLICY
 
 
+# Where the shipped policy of the paper's formulation lives (`--controller rl-paper`).
+SHIPPED_PAPER_POLICY = Path(__file__).resolve().parent / "policy_paper"
+
+
+def paper_policy_path() -> Path:
+    if not (SHIPPED_PAPER_POLICY / "policy.pt").is_file():
+        raise SpacecrawlError(f"no rl-paper policy shipped in {SHIPPED_PAPER_POLICY}; train one (spacecrawl train "
+                              "--config direct --out RUN), then spacecrawl ship RUN --dest "
+                              f"{SHIPPED_PAPER_POLICY}, or pass --policy RUN/export")
+    return SHIPPED_PAPER_POLICY
+
+
 def make_policy_controller(policy: str | Path | None = None, **_ignored):
     """Factory for the tracking harness: `register_controller("rl", make_policy_controller)`.
     A policy trained on plan windows (policy.json `base_controller = "impedance"`) runs as a
     residual on the impedance baseline; one trained on synthetic targets on its IK reference."""
     path = policy if policy is not None else default_policy_path()
     _, meta = resolve_policy(path)
-    if json.loads(meta.read_text()).get("base_controller") == "impedance":
+    if json.loads(meta.read_text()).get("base_controller") in PLAN_BASES:
         return ResidualPolicyController(path)
     return PolicyController(path)
 
@@ -54,17 +68,19 @@ def make_base_controller(policy: str | Path | None = None, **_ignored):
     adds to its base. `track --controller rl-base [--policy FILE]`."""
     _, meta = resolve_policy(policy if policy is not None else default_policy_path())
     m = json.loads(meta.read_text())
-    if m.get("base_controller") != "impedance":
+    if m.get("base_controller") not in PLAN_BASES:
         raise SpacecrawlError(f"{meta.parent} is not a residual policy; it has no base controller")
     return base_controller(m)
 
 
 def base_controller(meta: dict):
-    """A residual policy's base from its policy.json; policies shipped before the preview base have
-    no "base" and get plain impedance."""
-    from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
+    """A plan-window policy's base from its policy.json: impedance on previewed targets (the
+    residual), or the nominal stance (direct actions); policies shipped before the preview base
+    have no "base" and get plain impedance."""
+    from spacecrawl.control.lead import LeadOptions
+    from spacecrawl.learn.residual import make_base
 
-    return LeadImpedanceController(LeadOptions(**meta.get("base", {})))
+    return make_base(meta.get("base_controller", "impedance"), LeadOptions(**meta.get("base", {})))
 
 
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:

@@ -26,14 +26,13 @@ import torch
 from tensordict import TensorDict
 
 from spacecrawl.control.initial_pose import initial_poses
-from spacecrawl.control.lead import LeadImpedanceController
 from spacecrawl.control.interface import RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.control import randomize as rnd
 from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.observations import obs_groups, obs_size
-from spacecrawl.learn.residual import (ACTION_CLIP, PlanBank, ResidualSpec, compose, joint_vectors, obs_state,
+from spacecrawl.learn.residual import (ACTION_CLIP, make_base, PlanBank, ResidualSpec, compose, joint_vectors, obs_state,
                                        observation)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.robot.kinematics import ArmKinematics
@@ -72,7 +71,7 @@ class PlanTrackingEnv:
 
         N = n_envs
         # one base controller for all N robots, each on its own plan, clock and docks
-        self.ctrl = LeadImpedanceController(cfg.base)
+        self.ctrl = make_base("impedance" if cfg.residual else "nominal", cfg.base)
         self.ctrl.reset(self.sim, self.bank)
         self.pert: list[rnd.RunPerturbation | None] = [None] * N
         self.plan_id = np.zeros(N, int)

@@ -42,6 +42,43 @@ class PlanBank(track_plan.PlanBank):
                             g["contact"].astype(bool), thrust_body=g["thrust_body"])
 
 
+class NominalBase:
+    """The base of the paper's own formulation ("direct" actions): the nominal stance, no thrust and
+    no feed-forward torque, docks from the plan's gait through the one dock gate. A policy on it
+    commands joint targets = nominal + joint_action_scale * a and thrust = thrust_action_scale * a,
+    the paper's 27-D action; `compose` and the observation are the residual's own."""
+
+    name = "nominal"
+
+    def reset(self, sim, plan) -> None:
+        from spacecrawl.control.docking import DockGate
+
+        self.n = sim.n
+        self.q_nominal = joint_vectors(sim.desc)[0]
+        self.gate = DockGate(sim.n, sim.zeta)
+        self.gate.reset(np.arange(sim.n))
+
+    def reset_envs(self, ids: np.ndarray, joint_pos: np.ndarray) -> None:
+        self.gate.reset(np.asarray(ids))
+
+    def act(self, state: RobotState, targets) -> Command:
+        n = len(state.base_pos)
+        dock = self.gate.numpy(np.broadcast_to(np.asarray(targets.t, float), (n,)), targets.contact, state.ee_pos,
+                               targets.ee_pos, state.docked)
+        return Command(joint_targets=np.tile(self.q_nominal, (n, 1)), thrust=np.zeros((n, 3)), dock=dock,
+                       joint_torque=np.zeros((n, len(self.q_nominal))))
+
+
+def make_base(kind: str, lead=None):
+    """The base a plan-window policy acts on: "impedance" (control/lead.py with `lead` options: the
+    residual controller) or "nominal" (NominalBase: the paper's direct actions)."""
+    if kind == "nominal":
+        return NominalBase()
+    from spacecrawl.control.lead import LeadImpedanceController
+
+    return LeadImpedanceController(lead)
+
+
 @dataclass(frozen=True)
 class ResidualSpec:
     joint_action_scale: float

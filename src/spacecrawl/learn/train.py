@@ -254,7 +254,8 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
             "reference_feedback": cfg.env.reference_feedback, "thrust_kp": cfg.env.thrust_kp,
             "thrust_kd": cfg.env.thrust_kd, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
             "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name,
-            "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.targets == "plans" else "ik",
+            "targets": cfg.env.targets, "base_controller": (("impedance" if cfg.env.residual else "nominal") if cfg.env.targets == "plans"
+                                else "ik"),
             "base": dataclasses.asdict(cfg.env.base), "iteration": iteration, "samples": samples}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
 
