@@ -41,28 +41,27 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) -> (..., 4) w, x, y, z with w >= 0 (Shepperd's method, stable for every rotation)."""
+    """(..., 3, 3) -> (..., 4) w, x, y, z with w >= 0 (Shepperd's method, stable for every rotation),
+    vectorized: each matrix takes the branch of its largest of (trace, R00, R11, R22)."""
     R = np.asarray(R, float)
-    flat = R.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for k, m in enumerate(flat):
-        tr = m[0, 0] + m[1, 1] + m[2, 2]
-        i = int(np.argmax([tr, m[0, 0], m[1, 1], m[2, 2]]))
-        if i == 0:
-            s = 2.0 * np.sqrt(1.0 + tr)
-            q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-        elif i == 1:
-            s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-            q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-        elif i == 2:
-            s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-            q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-            q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-        out[k] = q
-    out *= np.where(out[:, :1] < 0, -1.0, 1.0)
-    return out.reshape(R.shape[:-2] + (4,))
+    m = R.reshape(-1, 3, 3)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    tr = m00 + m11 + m22
+    branch = np.argmax(np.stack([tr, m00, m11, m22], -1), -1)
+    d21, d02, d10 = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
+    s01, s02, s12 = m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s0 = 2.0 * np.sqrt(np.maximum(1.0 + tr, 0.0))
+        s1 = 2.0 * np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0.0))
+        s2 = 2.0 * np.sqrt(np.maximum(1.0 + m11 - m00 - m22, 0.0))
+        s3 = 2.0 * np.sqrt(np.maximum(1.0 + m22 - m00 - m11, 0.0))
+        q = np.select([branch[:, None] == i for i in range(4)], [
+            np.stack([0.25 * s0, d21 / s0, d02 / s0, d10 / s0], -1),
+            np.stack([d21 / s1, 0.25 * s1, s01 / s1, s02 / s1], -1),
+            np.stack([d02 / s2, s01 / s2, 0.25 * s2, s12 / s2], -1),
+            np.stack([d10 / s3, s02 / s3, s12 / s3, 0.25 * s3], -1)])
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q.reshape(R.shape[:-2] + (4,))
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:

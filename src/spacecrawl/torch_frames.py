@@ -65,12 +65,14 @@ def rotation_vector(R: torch.Tensor) -> torch.Tensor:
     ok = s > 1e-9
     scale = torch.where(ok, angle / torch.where(ok, s, torch.ones_like(s)), torch.ones_like(s))
     out = v * scale[..., None]
+    near_pi = (angle > np.pi - 1e-6)[..., None]
+    if not bool(near_pi.any()):  # the common case: skip the axis search (a host sync on a GPU)
+        return out
     # near pi the skew part vanishes: the axis is the largest column of (R + I) / 2
     B = 0.5 * (R + torch.eye(3, dtype=R.dtype, device=R.device))
     col = torch.argmax(torch.diagonal(B, dim1=-2, dim2=-1), -1)
     axis = torch.gather(B, -1, col[..., None, None].expand(*col.shape, 3, 1))[..., 0]
     axis = axis / torch.linalg.norm(axis, dim=-1, keepdim=True).clamp_min(1e-12)
-    near_pi = (angle > np.pi - 1e-6)[..., None]
     return torch.where(near_pi, axis * angle[..., None], out)
 
 

@@ -74,6 +74,7 @@ class PlanTrackingEnv:
         self.ctrl = make_base("impedance" if cfg.residual else "nominal", cfg.base)
         self.ctrl.reset(self.sim, self.bank)
         self.pert: list[rnd.RunPerturbation | None] = [None] * N
+        self.noisy = np.zeros(N, bool)  # envs whose episode is randomized: their observations are noisy
         self.plan_id = np.zeros(N, int)
         self.k0 = np.zeros(N, int)  # window start in the plan
         self.k = np.zeros(N, int)  # current sample in the window
@@ -154,6 +155,7 @@ class PlanTrackingEnv:
         b = sim.body_id
         # the system mass change goes to the body (the fuel), as control/randomize.py does
         scale = np.array([self.pert[e].mass_scale for e in ids])
+        self.noisy[ids] = [self.pert[e].spec is not None for e in ids]
         self.mass_scale[ids] = 1.0 + (scale - 1.0) * self.desc.total_mass / self._mass0[b]
         self._mass[ids, b] = self._mass0[b] * self.mass_scale[ids]
         self._inertia[ids, b] = self._inertia0[b] * self.mass_scale[ids, None]
@@ -173,7 +175,7 @@ class PlanTrackingEnv:
         s = RobotState.from_sim(self.sim, 0.0)
         if not noisy:
             return s
-        noisy_ids = np.array([p.spec is not None for p in self.pert])
+        noisy_ids = self.noisy
         if not noisy_ids.any():
             return s
         ns = rnd.RunPerturbation(np.zeros(3), np.zeros(self.n_dof), 1.0, self.rand_spec).observe(s, self.rng)
