@@ -1,9 +1,14 @@
 """The RL environment on planner trajectories (rsl_rl VecEnv contract, as learn/env.py).
 
 Each environment tracks a window of one plan from the plan library (learn/plan_library.py),
-driven by the residual controller of learn/residual.py: its own base controller (impedance on
-previewed targets, control/lead.py, n=1) plus the policy's action. So what the policy
-learns on is exactly what `spacecrawl track --controller rl` runs.
+driven by the policy's action added to a base (learn/residual.py): with `residual = true` the
+impedance controller on previewed targets (control/lead.py), one batched controller for all N
+robots, each at its own plan, clock and docks; with `residual = false` the nominal stance (the
+paper's direct actions). What the policy learns on is what `spacecrawl track --controller rl`
+(or `rl-paper`) runs. The physics may be a cheaper training model (`[sim]`, sim/engine.py SimModel).
+
+Resets are batched: the unperturbed start pose of every plan sample is solved once (one batched
+IK), so a nominal episode start is a lookup; perturbed starts are placed together.
 
 Episodes: a window of `episode_s` (15 s) starting at a random plan sample (clipped at the plan's
 end, which is a time-out, bootstrapped), from the plan's pose at that sample with the docks the
