@@ -17,9 +17,13 @@ from spacecrawl.evaluate.validate import validate  # noqa: E402
 PLAN = Path(__file__).parent / "data" / "case1-x"
 
 
-def test_validate_reports_the_runs_ratios_and_cells(tmp_path):
+def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp_path, monkeypatch):
+    import spacecrawl.evaluate.runner as runner
+    from spacecrawl.evaluate.validate import validate_many
+
     (tmp_path / "plan_000").symlink_to(PLAN.resolve())
-    out = validate(SHIPPED_POLICY, tmp_path, n_plans=3)
+    cache = tmp_path / "cache.json"
+    out = validate_many([SHIPPED_POLICY], tmp_path, 3, cache=cache)[0]
     plan = load_track_plan(PLAN)
     imp = run_tracking(plan, "impedance").summary["mean_error_m"]
     base = run_tracking(plan, make_base_controller(SHIPPED_POLICY)).summary["mean_error_m"]
@@ -31,6 +35,20 @@ def test_validate_reports_the_runs_ratios_and_cells(tmp_path):
     assert out["cells_above_impedance"] == sum(rl[k] > imp[k] for k in rl)
     with pytest.raises(SpacecrawlError, match="no library plans"):
         validate(SHIPPED_POLICY, tmp_path / "empty")
+    with pytest.raises(SpacecrawlError, match="no exported policy"):
+        validate_many([tmp_path / "missing"], tmp_path, 1)
+
+    # a second call with the cache tracks only the policy: impedance and its base come from the file
+    calls = []
+    real = runner.run_tracking
+
+    def counting(plan, controller, *a, **k):
+        calls.append(controller)
+        return real(plan, controller, *a, **k)
+
+    monkeypatch.setattr(runner, "run_tracking", counting)
+    again = validate_many([SHIPPED_POLICY], tmp_path, 1, cache=cache)[0]
+    assert len(calls) == 1 and again["rl_over_base"] == out["rl_over_base"]
 
 
 def test_plan_library_cli_refuses_bad_input(tmp_path, capsys):

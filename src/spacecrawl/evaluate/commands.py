@@ -37,6 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--library", default="out/library_val", help="plan library directory (default out/library_val)")
     v.add_argument("--plans", type=int, default=16, help="how many of its plans (default 16)")
     v.add_argument("--out", type=Path, help="also append the JSON lines to this file")
+    v.add_argument("--cache", type=Path, help="keep the baselines' errors in this JSON file between calls")
     v.set_defaults(func=_validate)
 
 
@@ -53,7 +54,7 @@ def _validate(args: argparse.Namespace) -> int:
             with open(args.out, "a") as f:
                 f.write(line + "\n")
 
-    validate_many(args.policies, args.library, args.plans, on_result=emit)
+    validate_many(args.policies, args.library, args.plans, on_result=emit, cache=args.cache)
     return 0
 
 

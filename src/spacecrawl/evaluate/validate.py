@@ -28,10 +28,11 @@ def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
 
 
 def validate_many(policies: list[str | Path], library: str | Path, n_plans: int = 8,
-                  on_result=None) -> list[dict]:
+                  on_result=None, cache: str | Path | None = None) -> list[dict]:
     """Several policies (e.g. one run's checkpoints) on the same plans: impedance is tracked once
     per plan, and each distinct base (policy.json "base") once per plan. on_result(dict) sees
-    each policy's scores as they come."""
+    each policy's scores as they come. cache: a JSON file that keeps the baselines' errors between
+    calls (keyed by plan and base; delete it when the simulator or the controllers change)."""
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate.runner import run_tracking
     from spacecrawl.learn.controller import make_base_controller, make_policy_controller, resolve_policy
@@ -39,14 +40,26 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]
     if not dirs:
         raise SpacecrawlError(f"no library plans in {library}")
+    for policy in policies:  # every policy is readable before any work starts
+        resolve_policy(policy)
     plans = [load_track_plan(d) for d in dirs]
-    imp = [run_tracking(p, "impedance").summary["mean_error_m"] for p in plans]
+    store = json.loads(Path(cache).read_text()) if cache and Path(cache).is_file() else {}
+
+    def tracked(plan_dir: Path, key: str, make) -> dict:
+        k = f"{plan_dir.resolve()}|{key}"
+        if k not in store:
+            store[k] = run_tracking(load_track_plan(plan_dir), make()).summary["mean_error_m"]
+            if cache:
+                Path(cache).write_text(json.dumps(store))
+        return store[k]
+
+    imp = [tracked(d, "impedance", lambda: "impedance") for d in dirs]
     bases: dict[str, list[dict]] = {}
     out = []
     for policy in policies:
         key = json.dumps(json.loads(resolve_policy(policy)[1].read_text()).get("base"), sort_keys=True)
         if key not in bases:
-            bases[key] = [run_tracking(p, make_base_controller(policy)).summary["mean_error_m"] for p in plans]
+            bases[key] = [tracked(d, f"base {key}", lambda: make_base_controller(policy)) for d in dirs]
         over_imp, over_base, above = [], [], 0
         for plan, i, b in zip(plans, imp, bases[key]):
             rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
