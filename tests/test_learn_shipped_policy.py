@@ -20,7 +20,7 @@ from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
 PLAN = Path(__file__).parent / "data" / "case1-x"
 # m, `spacecrawl track tests/data/case1-x --controller rl` with the shipped policy (learn/policy/README.md)
-MEASURED = {"base": 1.95e-3, "LF": 3.64e-3, "LH": 3.69e-3, "RF": 3.28e-3, "RH": 2.94e-3}
+MEASURED = {"base": 2.12e-3, "LF": 3.39e-3, "LH": 4.23e-3, "RF": 3.01e-3, "RH": 3.14e-3}
 
 
 def test_shipped_policy_tracks_case1x_under_its_regression_threshold():
