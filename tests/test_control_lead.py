@@ -78,7 +78,7 @@ def test_settling_gate_still_times_out():
 
 
 def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
-    from spacecrawl.control.diffik import Batch, DiffIKController, DiffIKGains
+    from spacecrawl.control.diffik import DiffIKController, DiffIKGains, TensorInputs
     from spacecrawl.control.interface import RobotState
     from spacecrawl.sim.engine import BatchSim
 
@@ -94,5 +94,5 @@ def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
     for lateral, hover in ((0.0, 0.0), (0.001, 0.001), (0.02, 0.003)):
         state.ee_pos = state.ee_pos.copy()
         state.ee_pos[0, 0] = [0.3 + lateral, 0.2, h + 0.01]
-        pos, _ = ctrl.ee_goals(Batch(state, ctrl.bank.complete(tg), ctrl.device))
+        pos, _ = ctrl.ee_goals(TensorInputs(state, ctrl.bank.complete(tg), ctrl.device))
         assert float(pos[0, 0, 2]) == pytest.approx(h + hover, abs=1e-12)

@@ -65,7 +65,7 @@ class DiffIKGains:
     dock_gate: DockGateOptions | None = field(default_factory=DockGateOptions)
 
 
-class Batch:
+class TensorInputs:
     """RobotState and Targets as float64 tensors on one device, with per-environment clocks."""
 
     def __init__(self, state: RobotState, targets: Targets, device: torch.device):
@@ -133,7 +133,7 @@ class DiffIKController:
             self.gate.reset(ids)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
-        b = Batch(state, self.bank.complete(targets), self.device)
+        b = TensorInputs(state, self.bank.complete(targets), self.device)
         self._solve(b)
         return Command(joint_targets=self._joints(self.q_des), thrust=self._thrust(b).cpu().numpy(),
                        dock=self._dock(b).cpu().numpy())
@@ -142,12 +142,12 @@ class DiffIKController:
     def _joints(self, q: torch.Tensor) -> np.ndarray:
         return q.reshape(self.n, -1).cpu().numpy().copy()
 
-    def _dock(self, b: Batch) -> torch.Tensor:
+    def _dock(self, b: TensorInputs) -> torch.Tensor:
         if self.gate is None:
             return b.contact.clone()
         return self.gate(b.t, b.contact, b.ee_pos, b.plan_ee, b.docked)
 
-    def _update_anchors(self, b: Batch) -> None:
+    def _update_anchors(self, b: TensorInputs) -> None:
         """Remember each dock's pose when it engages; forget it when it opens."""
         new = b.docked & torch.isnan(self.anchor_pos[..., 0])
         # also for the arms docked at the start: a randomized start puts the body up to 0.2 m off
@@ -157,7 +157,7 @@ class DiffIKController:
         self.anchor_pos = torch.where(b.docked[..., None], self.anchor_pos, torch.nan)
         self.anchor_rot = torch.where(b.docked[..., None, None], self.anchor_rot, torch.nan)
 
-    def ee_goals(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+    def ee_goals(self, b: TensorInputs) -> tuple[torch.Tensor, torch.Tensor]:
         """World-frame EE goals (N, zeta, 3), (N, zeta, 3, 3): anchors for docked arms, plan otherwise."""
         self._update_anchors(b)
         g = self.gains
@@ -184,7 +184,7 @@ class DiffIKController:
         return (torch.where(d[..., None], self.anchor_pos, free_pos),
                 torch.where(d[..., None, None], self.anchor_rot, free_rot))
 
-    def _solve(self, b: Batch) -> None:
+    def _solve(self, b: TensorInputs) -> None:
         pos_w, rot_w = self.ee_goals(b)
         self.goals = (pos_w, rot_w)
         # Docked arms are posed relative to the planned body (that is what moves the body there);
@@ -202,7 +202,7 @@ class DiffIKController:
         rot_b = RT @ rot_w
         self.q_des, self.residual = self.kin.solve(self.q_des, pos_b, rot_b, self.gains.iterations, self.gains.ik)
 
-    def _thrust(self, b: Batch) -> torch.Tensor:
+    def _thrust(self, b: TensorInputs) -> torch.Tensor:
         thrust = b.thrust_body.clone()
         g = self.gains
         if g.thrust_kp or g.thrust_kd:

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from spacecrawl.control.diffik import Batch, DiffIKController, DiffIKGains
+from spacecrawl.control.diffik import DiffIKController, DiffIKGains, TensorInputs
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.control.model_terms import ModelTerms
 from spacecrawl.torch_frames import DTYPE, euler_to_matrix, quat_to_matrix
@@ -68,7 +68,7 @@ class ImpedanceController(DiffIKController):
                                 getattr(sim, "n_threads", 1))
 
     def act(self, state: RobotState, targets: Targets) -> Command:
-        b = Batch(state, self.bank.complete(targets), self.device)
+        b = TensorInputs(state, self.bank.complete(targets), self.device)
         self._solve(b)
         q_d = self.q_des
         qd_d, qdd_d = self._joint_rates(b)
@@ -77,7 +77,7 @@ class ImpedanceController(DiffIKController):
         return Command(joint_targets=self._joints(u), thrust=self._thrust(b).cpu().numpy(),
                        dock=self._dock(b).cpu().numpy(), joint_torque=tau)
 
-    def _joint_rates(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+    def _joint_rates(self, b: TensorInputs) -> tuple[torch.Tensor, torch.Tensor]:
         """qdot_d, qddot_d (N, zeta, n): the plan's relative EE motion through the damped pseudo-inverse."""
         o, w, tg = self.options, self.gains.ik, b.tg
         F = dict(dtype=DTYPE, device=self.device)
@@ -105,7 +105,7 @@ class ImpedanceController(DiffIKController):
         sol = torch.linalg.solve(H, rhs)  # (N, zeta, n, 2): rates and accelerations
         return (torch.clamp(sol[..., 0], -o.max_rate, o.max_rate), torch.clamp(sol[..., 1], -o.max_acc, o.max_acc))
 
-    def _model_torque(self, state: RobotState, b: Batch, qdd_d: torch.Tensor) -> np.ndarray:
+    def _model_torque(self, state: RobotState, b: TensorInputs, qdd_d: torch.Tensor) -> np.ndarray:
         """M_aa qddot_d + h(q, qdot) - J^T f_plan for every environment, full model at the measured state."""
         o = self.options
         N, zeta, nj = self.n, self.zeta, self.nj

@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 import torch
 
+from spacecrawl.frames import quat_to_matrix
 from spacecrawl.robot.description import RobotDescription
 from spacecrawl.torch_frames import DTYPE, rotation_vector
 
@@ -40,13 +41,6 @@ class IKWeights:
     # back of its box) it keeps the arm on the nominal elbow branch instead of letting it flip through.
     posture: float = 0.01
     max_step: float = 0.2  # rad, largest joint change in one iteration (trust region)
-
-
-def quat_rotation(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -72,7 +66,7 @@ class ArmKinematics:
             chains.append(chain[::-1])
         n_bodies = len(chains[0])
         self.body_pos = torch.tensor(np.array([[model.body_pos[b] for b in c] for c in chains]), **f)
-        self.body_rot = torch.tensor(np.array([[quat_rotation(model.body_quat[b]) for b in c] for c in chains]), **f)
+        self.body_rot = torch.tensor(np.array([[quat_to_matrix(model.body_quat[b]) for b in c] for c in chains]), **f)
         # which body of the chain each hinge belongs to, its axis and anchor (body frame)
         self.joint_body, axes, anchors = [], [], []
         jid = [[model.joint(f"{a}_{j.name}").id for j in desc.joints] for a in desc.arm_names]
@@ -93,7 +87,7 @@ class ArmKinematics:
         self.n_bodies = n_bodies
         site = model.site(f"{desc.arm_names[0]}_ee")
         self.site_pos = torch.tensor(model.site_pos[site.id], **f)
-        self.site_rot = torch.tensor(quat_rotation(model.site_quat[site.id]), **f)
+        self.site_rot = torch.tensor(quat_to_matrix(model.site_quat[site.id]), **f)
         self.lower = torch.tensor([[model.jnt_range[j, 0] for j in row] for row in jid], **f)  # (zeta, nj)
         self.upper = torch.tensor([[model.jnt_range[j, 1] for j in row] for row in jid], **f)
         self.q_nominal = torch.tensor(np.asarray(desc.nominal_joints, float), **f).expand(self.zeta, -1).clone()
