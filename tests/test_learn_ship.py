@@ -4,7 +4,6 @@ runs as the run's own export does, and bad input is refused with one line."""
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import pytest
 

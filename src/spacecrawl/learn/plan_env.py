@@ -212,7 +212,7 @@ class PlanTrackingEnv:
 
     # ------------------------------------------------------------------ step
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        sim, cfg = self.sim, self.cfg
+        sim = self.sim
         a = actions.detach().cpu().numpy().astype(float)
         cmd = compose(self._base, a, self.spec, self.lower, self.upper)
         ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
