@@ -1,6 +1,10 @@
 """Planner benchmark: one JSON line per scenario.
 
-    python benchmarks/planner.py --json [--cases case1-x ...] [--repeats 3]
+    python benchmarks/planner.py --json [--cases case1-x ...] [--repeats 3] [--no-first-plan]
+
+first_plan_* is what a user waits for: `spacecrawl plan CASE` in a new process, wall time and peak
+memory, once with an empty solver cache (first_plan_cold_s) and once with the entry that run left
+(first_plan_warm_s), in a temporary SPACECRAWL_CACHE_DIR.
 
 solve_time_s is the median wall time of `repeats` cold IPOPT solves (default initial guess, no warm
 start) on one core, reusing the solver built once for the structure; build_time_s (symbolic
@@ -15,11 +19,15 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
+import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+os.environ.setdefault("SPACECRAWL_CACHE_DIR", "off")  # the in-process rows measure the set-up itself
 from spacecrawl.planner.scenario import load_scenario  # noqa: E402
 from spacecrawl.planner.solve import solve  # noqa: E402
 
@@ -44,15 +52,39 @@ def bench(name: str, repeats: int, thrusters: bool = True) -> dict:
             "rms_base_acc": med.plan.summary["rms_base_acc"]}
 
 
+def first_plan(name: str, thrusters: bool) -> dict:
+    """Wall time and peak RSS of `spacecrawl plan` in a fresh process: empty cache, then warm."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "SPACECRAWL_CACHE_DIR": os.path.join(tmp, "cache")}
+        for label in ("cold", "warm"):
+            cmd = [sys.executable, "-m", "spacecrawl", "plan", name, "--out", os.path.join(tmp, label), "--quiet"]
+            if not thrusters:
+                cmd.append("--no-thrusters")
+            t0 = time.perf_counter()
+            proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            _, status, usage = os.wait4(proc.pid, 0)
+            wall = time.perf_counter() - t0
+            if status != 0:
+                raise SystemExit(f"spacecrawl plan {name} failed: {proc.stderr.read().decode().strip()[-300:]}")
+            out[f"first_plan_{label}_s"] = round(wall, 2)
+            out[f"first_plan_{label}_peak_mb"] = round(usage.ru_maxrss / 1024, 1)  # KiB on Linux
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON line per case (the default output)")
     ap.add_argument("--cases", nargs="*", default=list(CASES))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-thrusters", action="store_true")
+    ap.add_argument("--no-first-plan", action="store_true", help="skip the fresh-process first_plan_* timings")
     a = ap.parse_args(argv)
     for c in a.cases:
-        print(json.dumps(bench(c, a.repeats, not a.no_thrusters)), flush=True)
+        row = bench(c, a.repeats, not a.no_thrusters)
+        if not a.no_first_plan:
+            row.update(first_plan(c, not a.no_thrusters))
+        print(json.dumps(row), flush=True)
     return 0
 
 

@@ -87,3 +87,9 @@ def test_track_requires_out(plan_dir):
     with pytest.raises(SystemExit) as e:
         main(["track", str(plan_dir)])
     assert e.value.code != 0
+
+
+def test_cli_controller_names_match_the_registry():
+    from spacecrawl.evaluate.commands import CONTROLLER_NAMES
+    from spacecrawl.evaluate.runner import CONTROLLERS
+    assert set(CONTROLLER_NAMES) == set(CONTROLLERS)

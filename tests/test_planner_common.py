@@ -28,7 +28,9 @@ def solved(thrusters: bool = True):
 
 
 def family_rows(prob, family: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(values, lower, upper) of one constraint family at x."""
+    """(values, lower, upper) of one constraint family at x (lifted samples made consistent with
+    the splines that x sets)."""
+    x = prob.complete(x)
     arr = prob.arrays()
     g = ca.Function("g", [prob.xvec()], [prob.gvec()])
     vals = np.array(g(x)).ravel()

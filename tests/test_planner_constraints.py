@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from test_planner_common import family_rows, small_scenario
 
-from spacecrawl.planner.constraints import (contact_surface, dynamics, gait_order, kinematic_box, swing_clearance,
-                                             thrusters)
+from spacecrawl.planner.constraints import (body_continuity, contact_surface, dynamics, gait_order, kinematic_box,
+                                             surface_extent, swing_clearance, thrusters)
 from spacecrawl.planner.formulation import build
 
 
@@ -25,7 +25,8 @@ def within(vals, lb, ub, tol=1e-9):
     return np.all(vals >= lb - tol) and np.all(vals <= ub + tol)
 
 
-@pytest.mark.parametrize("fam", [dynamics, kinematic_box, contact_surface, swing_clearance, thrusters, gait_order])
+@pytest.mark.parametrize("fam", [dynamics, body_continuity, kinematic_box, contact_surface, surface_extent,
+                                 swing_clearance, thrusters, gait_order])
 def test_family_feasible_at_rest(rest, fam):
     f, x = rest
     vals, lb, ub = family_rows(f.prob, fam.NAME, x)
@@ -125,3 +126,45 @@ def test_gait_order_detects_overlapping_swings(rest):
     vals, lb, ub = family_rows(f.prob, gait_order.NAME, x)
     assert np.isclose(vals.min(), -0.05)
     assert np.isclose(np.sort(vals)[1], 0.0)
+
+
+def test_foothold_beyond_the_plate_edge_violates_surface_extent(rest):
+    f, x0 = rest
+    vals, lb, ub = family_rows(f.prob, surface_extent.NAME, x0)
+    assert len(vals) > 0 and within(vals, lb, ub)
+    x = x0.copy()
+    blk = f.prob.blocks["ee.LF.contact_pos"]
+    rx = f.parts.surface.extent[0]
+    x[blk.offset + 3 * 1] = rx + 0.1  # the second LF foothold 10 cm beyond the +x edge
+    vals, lb, ub = family_rows(f.prob, surface_extent.NAME, x)
+    assert not within(vals, lb, ub)
+    assert np.isclose((vals - ub).max(), 0.1 + surface_extent.MARGIN)
+
+
+def test_start_off_a_small_plate_is_refused(tmp_path, capsys):
+    from spacecrawl.cli import main
+    text = ('duration = 10.0\n[start]\nbase_pos = [0, 0, 0.65]\n[goal]\nbase_pos = [0.1, 0, 0.65]\n'
+            '[surface]\ntype = "flat"\nextent = [0.2, 0.2]\n')
+    path = tmp_path / "small_plate.toml"
+    path.write_text(text)
+    rc = main(["plan", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0 and len(err) == 1 and "off the surface" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_body_continuity_is_the_jump_in_acceleration(rest):
+    """Moving one interior body-position node's derivative changes the acceleration on both sides
+    of that knot by different amounts: the continuity row there reads the jump."""
+    f, x0 = rest
+    x = x0.copy()
+    v = f.prob.blocks["base_pos.deriv"]
+    k = 5
+    x[v.offset + 3 * k] += 0.01  # vx at knot k
+    vals, lb, ub = family_rows(f.prob, body_continuity.NAME, x)
+    h = float(f.parts.knots[1] - f.parts.knots[0])
+    rows = vals.reshape(2, -1, 3)[0]  # position rows come first, one per interior knot
+    # Hermite second derivatives: at the end of piece k-1 the node derivative enters with 4/h, at
+    # the start of piece k with -4/h: a jump of 8/h per unit of vx at knot k (row k-1)
+    assert np.isclose(rows[k - 1, 0], 8 / h * 0.01)
+    assert np.allclose(np.delete(rows[:, 0], [k - 2, k - 1, k]), 0.0)

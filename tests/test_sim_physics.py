@@ -151,3 +151,20 @@ def test_orbital_perturbations_are_off_by_default_and_act_when_on(robot):
     on.reset(qpos=q[None], qvel=qvel[None])
     on.step(on.joint_pos, np.zeros((1, 3)))
     assert abs(on._xfrc[0, on.body_id, 0]) > 0  # along-track force from the radial velocity
+
+
+def test_no_capture_beyond_the_plate_edge(robot):
+    """A plate has edges: pads hovering within capture distance dock only where the plate is under
+    them (here the plate ends at x = 0, between the rear and the front pads)."""
+    from spacecrawl.surface import FlatSurface
+
+    plate = FlatSurface(extent=(0.5, 2.0))
+    plate.center = (-0.5, 0.0)  # covers x in [-1, 0]
+    sim = BatchSim(robot, plate, n_envs=1, n_threads=1)
+    q = sim.q_nominal.copy()
+    q[2] += 0.5 * robot.capture_distance
+    sim.reset(qpos=q[None])
+    x = sim.ee_pos[0, :, 0]
+    assert (x < 0).any() and (x > 0).any()
+    ev = sim.step(sim.joint_pos, np.zeros((1, 3)), np.ones((1, robot.n_arms), bool))
+    assert np.array_equal(ev.dock_engaged[0], x < 0)

@@ -62,6 +62,12 @@ class Surface(ABC):
     def is_flat(self) -> bool:
         return False
 
+    def contains(self, x: np.ndarray | float, y: np.ndarray | float, margin: float = 0.0) -> np.ndarray:
+        """Whether (x, y) lies over the surface patch (its extent about its center), `margin` inside
+        the edges: a plate has edges, and nothing docks beyond them."""
+        (rx, ry), (cx, cy) = self.extent, self.center
+        return (np.abs(np.asarray(x, float) - cx) <= rx - margin) & (np.abs(np.asarray(y, float) - cy) <= ry - margin)
+
     def add_to_spec(self, spec: Any, resolution: float = 0.02) -> None:
         """Add the surface to a MuJoCo model spec as collision geometry named 'surface'.
 
@@ -175,5 +181,8 @@ def parse_surface(sec: Section, base_dir: Path | None = None) -> Surface:
             s = HeightMapSurface(d["xs"], d["ys"], d["heights"])
         except (KeyError, ValueError, OSError) as e:
             sec.fail(f"{sec.where}.file", f"is not a height map .npz with xs, ys, heights ({e})")
+    if kind != "heightmap":  # a height map's extent is its grid
+        s.extent = tuple(sec.vector("extent", 2, s.extent, positive=True))  # half sizes (m) of the patch
+        s.center = tuple(sec.vector("center", 2, s.center))
     sec.done()
     return s

@@ -8,8 +8,16 @@ from pathlib import Path
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.evaluate.runner import CONTROLLERS, TrackingResult
+
+if TYPE_CHECKING:
+    from spacecrawl.evaluate.runner import TrackingResult
+
+# runner.CONTROLLERS' names, written out so that building the CLI does not import torch and MuJoCo
+# (tests/test_evaluate_cli.py keeps the two equal)
+CONTROLLER_NAMES = ("diffik", "impedance", "rl", "rl-base", "rl-paper")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("plan_dir", metavar="PLAN_DIR", help="directory written by `spacecrawl plan`")
     # not `choices=`: controllers registered later (the learned policy) must be accepted, and an
     # unknown name must give the project's one-line error
-    p.add_argument("--controller", default="diffik", help=f"controller name ({', '.join(sorted(CONTROLLERS))})")
+    p.add_argument("--controller", default="diffik", help=f"controller name ({', '.join(sorted(CONTROLLER_NAMES))})")
     p.add_argument("--policy", default=None,
                    help="exported policy (file or directory) for --controller rl or rl-base (default: the shipped one)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random draws (default 0)")

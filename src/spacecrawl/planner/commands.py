@@ -17,8 +17,9 @@ def register(sub) -> None:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     p = sub.add_parser("plan", help="plan a scenario by trajectory optimization (paper §3)",
                        description="Solve SCENARIO (a built-in name: case1-x, case1-xy, case2-approach; or a "
-                                   ".toml path) with IPOPT, showing its progress, and write DIR/plan.npz, "
-                                   "DIR/plan.json and figures.")
+                                   ".toml path) with IPOPT, showing its progress on one line, and write "
+                                   "DIR/plan.npz, DIR/plan.json and figures. The solver set-up is cached in "
+                                   "~/.cache/spacecrawl (SPACECRAWL_CACHE_DIR; 'off' disables it).")
     p.add_argument("scenario")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-thrusters", action="store_true", help="plan without thrusters (paper's previous work)")
@@ -26,7 +27,8 @@ def register(sub) -> None:
                    help="also plan the same scenario with thrusters off and overlay both in the figures")
     p.add_argument("--polys-per-phase", type=int, help="cubic pieces per swing / contact phase (2..5)")
     p.add_argument("--contacts", type=int, help="contact phases per arm")
-    p.add_argument("--quiet", action="store_true", help="hide IPOPT's iteration log")
+    p.add_argument("--verbose", action="store_true", help="show IPOPT's own iteration log")
+    p.add_argument("--quiet", action="store_true", help="no progress line, only the summary")
     p.set_defaults(func=cmd_plan)
 
     c = sub.add_parser("check", help="check a plan's physics from its sampled arrays",
@@ -61,14 +63,14 @@ def cmd_plan(args) -> int:
     from spacecrawl.planner.solve import solve
 
     sc = _scenario(args)
-    if args.quiet:
+    if not args.verbose:
         sc = sc.with_changes(print_level=0)
     out = Path(args.out)
-    r = solve(sc)
+    r = solve(sc, progress=not args.quiet and not args.verbose)
     save_plan(r.plan, out)
     plans = {"thrusters on" if sc.thrusters.enabled else "thrusters off": r.plan}
     if args.compare and sc.thrusters.enabled:
-        r_off = solve(sc.with_changes(thrusters=False))
+        r_off = solve(sc.with_changes(thrusters=False), progress=not args.quiet and not args.verbose)
         save_plan(r_off.plan, out / "no_thrusters")
         plans["thrusters off"] = r_off.plan
         print(f"thrusters off: status {r_off.status}, peak contact force {r_off.plan.summary['peak_contact_force_N']:.3g} N, "

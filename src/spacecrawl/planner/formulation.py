@@ -2,13 +2,14 @@
 families. Adding a constraint is one file in constraints/ and one entry in CONSTRAINTS.
 
 Where each constraint is sampled (the one place that says it):
-  dynamics        at both ends of every body-spline piece (knots every disc.dynamics_dt, default
-                  0.1 s): sampling each knot from both sides makes the body acceleration
-                  continuous, so m a matches the (smooth) forces between the samples too
+  dynamics        at every body-spline knot (every disc.dynamics_dt, default 0.1 s), once
+  body continuity at every interior knot: equal second derivatives from both sides (C2 body
+                  splines), so m a matches the (smooth) forces between the samples too
   kinematic box   every disc.box_dt s (default 0.1 s), shrunk by kinematic_box.MARGIN
   thruster bounds at the nodes (bounds) and every disc.thrust_dt s (default 0.5 s)
   swing clearance disc.swing_samples per swing piece, in phase-local time
   on surface      once per contact phase (the EE is constant there)
+  surface extent  once per contact phase: the foothold over the surface patch, inside its edges
   gait order      once per pair of consecutive swings (linear in the switch times)
   start / goal    pose and rest at both ends: bounds on the body spline's first and last nodes
 """
@@ -24,8 +25,8 @@ import numpy as np
 
 from spacecrawl.errors import ConfigError
 from spacecrawl.planner import constraints as _c  # noqa: F401
-from spacecrawl.planner.constraints import (contact_surface, dynamics, gait_order, kinematic_box, swing_clearance,
-                                             thrusters)
+from spacecrawl.planner.constraints import (body_continuity, contact_surface, dynamics, gait_order, kinematic_box,
+                                             surface_extent, swing_clearance, thrusters)
 from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, force_rate, swing_velocity, thrust
 from spacecrawl.planner.kinematics import rotation_np
 from spacecrawl.planner.nlp import Problem
@@ -40,7 +41,8 @@ from spacecrawl.robot import load_robot
 from spacecrawl.robot.centroidal import CentroidalModel, centroidal_model
 from spacecrawl.surface import Surface
 
-CONSTRAINTS = (dynamics, kinematic_box, contact_surface, swing_clearance, thrusters, gait_order)
+CONSTRAINTS = (dynamics, body_continuity, kinematic_box, contact_surface, surface_extent, swing_clearance, thrusters,
+               gait_order)
 COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"),
          (swing_velocity, "swing_vel"), (force_rate, "force_rate"))
 
@@ -80,8 +82,11 @@ class Formulation:
     build_s: float
 
 
-def build(sc: Scenario, families: tuple | None = None) -> Formulation:
-    """Assemble the NLP for scenario `sc` (all constraint families unless `families` is given)."""
+def build(sc: Scenario, families: tuple | None = None, layout_only: bool = False) -> Formulation:
+    """Assemble the NLP for scenario `sc` (all constraint families unless `families` is given).
+
+    layout_only: only the variables, their bounds and initial guess (no lifted samples, no
+    constraints or costs): the numbers a new start or goal changes, in milliseconds."""
     t0 = time.perf_counter()
     model = robot_model(sc.robot)
     validate(sc, model)
@@ -125,6 +130,11 @@ def build(sc: Scenario, families: tuple | None = None) -> Formulation:
     n_th = max(1, int(np.ceil(T / sc.disc.thrust_dt - 1e-9)))
     parts = Parts(model, sc.surface, sc.costs, sc.disc, sc.clearance, sc.thrusters.enabled, base_pos, base_eul,
                   th, arms, th_switch, tk, box_t, np.linspace(0.0, T, n_th + 1), tls, ttl)
+    if layout_only:
+        return Formulation(sc, prob, parts, time.perf_counter() - t0)
+    if sc.disc.lift:
+        for sp in [th] + [s for arm in arms for s in (arm.force, arm.motion)]:
+            sp.lift(prob, tk)
     for fam in (families if families is not None else CONSTRAINTS):
         fam.add(prob, parts)
     for mod, key in COSTS:
@@ -188,6 +198,10 @@ def validate(sc: Scenario, model: CentroidalModel) -> None:
                                   f"(nominal EE at z = {ee[2]:.3f} m, surface at {h:.3f} m, box +-{model.box_half_size[i][2]:g} m)")
             if not must_reach and ee[2] < h:
                 raise ConfigError(f"{src}: at the free start arm {a}'s EE is below the surface")
+            if must_reach and not sc.surface.contains(ee[0], ee[1], surface_extent.MARGIN):
+                (rx, ry), (cx, cy) = sc.surface.extent, sc.surface.center
+                raise ConfigError(f"{src}: at the {what} pose arm {a}'s foothold ({ee[0]:.2f}, {ee[1]:.2f}) m is off "
+                                  f"the surface (x in {cx - rx:g}..{cx + rx:g} m, y in {cy - ry:g}..{cy + ry:g} m)")
     if not sc.docked and not sc.thrusters.enabled:
         raise ConfigError(f"{src}: a free-floating start needs thrusters (thrusters.enabled = false)")
     if np.linalg.norm(np.array(sc.goal_pos[:2]) - np.array(sc.start_pos[:2])) / sc.duration > 0.5:

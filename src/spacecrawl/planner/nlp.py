@@ -32,6 +32,7 @@ class Problem:
     ubg: list[np.ndarray] = field(default_factory=list)
     g_names: list[tuple[str, int, int]] = field(default_factory=list)  # (family, first row, rows)
     costs: list[tuple[str, float, Any]] = field(default_factory=list)
+    lifted: list[tuple[str, Any]] = field(default_factory=list)  # (block, defining expression)
     n_x: int = 0
     n_g: int = 0
 
@@ -60,6 +61,23 @@ class Problem:
         self.ubg.append(np.broadcast_to(np.asarray(ub, float).reshape(-1) if np.ndim(ub) else ub, (n,)).astype(float))
         self.g_names.append((family, self.n_g, n))
         self.n_g += n
+
+    def lifted_variable(self, name: str, expr: Any, x0: np.ndarray) -> Any:
+        """A (K, 3) block equal to expr (K*3 rows, family "lifted_samples"): a value sampled once
+        and shared by every family that reads it, instead of its whole expression in each."""
+        V = self.variable(name, x0.shape, x0)
+        self.constrain("lifted_samples", ca.vec(V.T) - ca.vec(expr.T), 0.0, 0.0)  # row-major, as V
+        self.lifted.append((name, expr))
+        return V
+
+    def complete(self, x: np.ndarray) -> np.ndarray:
+        """x with every lifted block recomputed from the other variables (a consistent point)."""
+        x = np.array(x, float).copy()
+        for name, expr in self.lifted:
+            b = self.blocks[name]
+            n = int(np.prod(b.shape))
+            x[b.offset:b.offset + n] = np.array(ca.Function("lift", [self.xvec()], [ca.vec(expr.T)])(x)).ravel()
+        return x
 
     def cost(self, name: str, weight: float, expr: Any) -> None:
         if weight:

@@ -37,6 +37,7 @@ class Discretization:
     dynamics_dt: float = 0.1  # body spline knot spacing = dynamics sample spacing (s), as TOWR
     box_dt: float = 0.1  # kinematic box sample spacing (s)
     thrust_dt: float = 0.5  # thrust bound sample spacing between nodes (s)
+    lift: bool = True  # EE positions, forces and thrust at the knots as variables (splines.Spline.lift)
     swing_samples: int = 4  # clearance samples per swing polynomial
 
 
@@ -181,7 +182,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
     disc = Discretization(dynamics_dt=ds.number("dynamics_dt", dd.dynamics_dt, positive=True),
                           box_dt=ds.number("box_dt", dd.box_dt, positive=True),
                           thrust_dt=ds.number("thrust_dt", dd.thrust_dt, positive=True),
-                          swing_samples=ds.integer("swing_samples", dd.swing_samples, minimum=1))
+                          swing_samples=ds.integer("swing_samples", dd.swing_samples, minimum=1),
+                          lift=ds.boolean("lift", dd.lift))
     ds.done()
 
     so = top.section("solver", {})

@@ -16,9 +16,11 @@ import casadi as ca
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.planner import solver_cache
 from spacecrawl.planner.formulation import Formulation, build
 from spacecrawl.planner.kinematics import omega_np
 from spacecrawl.planner.plan_io import SAMPLE_HZ, Plan
+from spacecrawl.planner.progress import IterationProgress
 from spacecrawl.planner.scenario import Scenario
 from spacecrawl.planner.splines import eval_packed
 
@@ -26,11 +28,16 @@ from spacecrawl.planner.splines import eval_packed
 @dataclass
 class Compiled:
     form: Formulation
-    solver: Any
+    solver: Any  # cold start
     pack: Any
     pack_names: list[str]
     g_fn: Any
     setup_s: float  # nlpsol construction (derivatives, sparsity), after the problem build
+    derivatives: dict[str, Any]  # nlpsol's grad_f, jac_g and hess_lag, shared by the warm solver
+    source: str  # where the derivatives came from: "built" or "disk cache" (solver_cache.py)
+    lift_fn: Any  # x -> the lifted samples' values (a consistent initial guess for a new pose)
+    progress: IterationProgress  # IPOPT's iteration callback, on for solves that show progress
+    warm_solver: Any = None  # built on first use from the same derivatives (about 1 s)
 
 
 @dataclass
@@ -57,12 +64,12 @@ class Result:
 _CACHE: dict[str, Compiled] = {}
 
 
-def structure_key(sc: Scenario, warm: bool) -> str:
+def structure_key(sc: Scenario) -> str:
     """Everything that shapes the symbolic problem; start and goal poses only enter as bounds."""
     s = dataclasses.replace(sc, start_pos=(0, 0, 0), start_euler=(0, 0, 0), goal_pos=(0, 0, 0),
                             goal_euler=(0, 0, 0), name="", source="",
                             solver=dataclasses.replace(sc.solver, print_level=0))
-    return repr(s) + f"|warm={warm}|print={sc.solver.print_level}"
+    return repr(s)
 
 
 def ipopt_options(sc: Scenario, warm: bool) -> dict:
@@ -74,27 +81,73 @@ def ipopt_options(sc: Scenario, warm: bool) -> dict:
             "ipopt.linear_solver": "mumps", "ipopt.fixed_variable_treatment": "make_parameter",
             "ipopt.print_frequency_iter": 1}
     if warm:
-        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5, "ipopt.max_iter": min(so.max_iter, 150),
+        # mu_init 1e-3: stage 2 (free durations) from stage 1's optimum took 29 iterations on case1-x,
+        # against 36 at 1e-5 and 42 at 1e-6 (the timing moves the solution more than a tiny mu allows)
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.max_iter": min(so.max_iter, 150),
                      "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
     return opts
 
 
-def compile_problem(sc: Scenario, warm: bool = False) -> tuple[Compiled, bool]:
+DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+
+
+def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     """The cached solver for sc's structure (built on first use). Returns (compiled, was_cached)."""
-    key = structure_key(sc, warm)
+    structure = structure_key(sc)
+    key = structure + f"|print={sc.solver.print_level}"
     hit = _CACHE.get(key)
     if hit is not None:
         return hit, True
     form = build(sc)
     t0 = time.perf_counter()
     x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
-    solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g}, ipopt_options(sc, warm))
+    exact = sc.solver.hessian == "exact"
+    disk_key = solver_cache.entry_key(structure, form.parts.model)
+    derivs = solver_cache.load(disk_key) if exact else None
+    source = "disk cache" if derivs else "built"
+    progress = IterationProgress(form.prob.n_x, form.prob.n_g)
+    solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g},
+                       {**ipopt_options(sc, False), **(derivs or {}), "iteration_callback": progress})
+    if exact and not derivs:
+        derivs = {opt: solver.get_function(name) for opt, name in DERIVATIVES.items()}
+        solver_cache.store(disk_key, derivs)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     g_fn = ca.Function("g", [x], [g])
-    c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0)
+    lifted = [ca.vec(e.T) for _, e in form.prob.lifted]
+    lift_fn = ca.Function("lift", [x], [ca.vertcat(*lifted) if lifted else ca.SX(0, 1)])
+    c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0, derivs or {}, source, lift_fn, progress)
     _CACHE[key] = c
     return c, False
+
+
+def arrays_for(comp: Compiled, sc: Scenario) -> dict[str, np.ndarray]:
+    """Bounds and initial guess of sc on the compiled structure. A new start or goal pose only
+    re-lays the variables out numerically (formulation.build(layout_only=True)) and refills the
+    lifted samples from the compiled lift function: no symbolic rebuild, no new solver."""
+    arr = comp.form.prob.arrays()
+    if not _poses_differ(comp.form.scenario, sc):
+        return arr
+    lay = build(sc, layout_only=True).prob.arrays()
+    n = len(lay["x0"])
+    for k in ("x0", "lbx", "ubx"):  # the lifted blocks come last; their bounds are free
+        arr[k][:n] = lay[k]
+    arr["x0"][n:] = np.array(comp.lift_fn(arr["x0"])).ravel()
+    return arr
+
+
+def solver_for(comp: Compiled, warm: bool) -> Any:
+    """The cold solver, or the warm-start one (IPOPT's warm-start options) built on the same
+    derivative functions, so that a staged solve differentiates the problem once."""
+    if not warm:
+        return comp.solver
+    if comp.warm_solver is None:
+        form = comp.form
+        x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
+        comp.warm_solver = ca.nlpsol("spacecrawl_warm", "ipopt", {"x": x, "f": f, "g": g},
+                                     {**ipopt_options(form.scenario, True), **comp.derivatives,
+                                      "iteration_callback": comp.progress})
+    return comp.warm_solver
 
 
 def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
@@ -114,25 +167,25 @@ def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
     return names, outs
 
 
-def fixed_timing(sc: Scenario) -> Scenario:
-    """The same problem with every switch time held at its initial guess (windows of 0 s)."""
-    return dataclasses.replace(sc, gait=dataclasses.replace(sc.gait, window=0.0),
-                               thrusters=dataclasses.replace(sc.thrusters, window=0.0))
+def switch_blocks(form: Formulation) -> list[str]:
+    """Names of the switch-time variable blocks (one per arm and one for the thrust segments)."""
+    return [n for n in form.prob.blocks if n.endswith(".switch")]
 
 
-def solve(sc: Scenario, warm: Result | None = None, staged: bool = True) -> Result:
+def solve(sc: Scenario, warm: Result | None = None, staged: bool = True, progress: bool = False) -> Result:
     """Plan `sc`. With free switch times and no warm start the solve is staged: first with the
     durations fixed at the initial-guess gait (IPOPT converges in ~20 iterations), then with the
     durations free, warm-started from it (optimizing both at once from the cold guess measured
     31-366 iterations). If stage 2 fails, stage 1's plan is returned (feasible for the full
-    problem too: its durations lie inside the windows) and the summary says so."""
+    problem too: its durations lie inside the windows) and the summary says so. progress shows a
+    line per stage on stderr (planner/progress.py)."""
     free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
     if warm is not None or not staged or not free:
-        return _solve_once(sc, warm)
-    r1 = _solve_once(fixed_timing(sc))
+        return _solve_once(sc, warm, progress=progress)
+    r1 = _solve_once(sc, fixed_timing=True, progress=progress, label=f"{sc.name} (durations fixed)")
     if not r1.success:
         return r1
-    r2 = _solve_once(sc, r1)
+    r2 = _solve_once(sc, r1, progress=progress, label=f"{sc.name} (durations free)")
     stages = [{"durations": "fixed", "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
                "cost": r.cost} for r in (r1, r2)]
     stages[1]["durations"] = "free (warm start)"
@@ -143,31 +196,46 @@ def solve(sc: Scenario, warm: Result | None = None, staged: bool = True) -> Resu
     best.timings = {k: r1.timings.get(k, 0) + r2.timings.get(k, 0) for k in set(r1.timings) | set(r2.timings)}
     best.plan.summary.update({
         "solve_time_s": best.solve_s, "iterations": best.iterations, "build_time_s": best.build_s,
-        "setup_time_s": best.setup_s, "durations_optimized": r2.success,
+        "setup_time_s": best.setup_s, "durations_optimized": r2.success, "solver_source": r1.plan.summary["solver_source"],
         "stages": stages})
     best.plan.summary["scenario"] = sc.name
     return best
 
 
-def _solve_once(sc: Scenario, warm: Result | None = None) -> Result:
-    comp, cached = compile_problem(sc, warm=warm is not None)
+def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = False, progress: bool = False,
+                label: str | None = None) -> Result:
+    """One IPOPT call. fixed_timing holds every switch time at its initial guess (by its bounds:
+    the same compiled problem serves both stages)."""
+    comp, cached = compile_problem(sc)
     build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
     form = comp.form
-    if cached and _poses_differ(form.scenario, sc):
-        t0 = time.perf_counter()
-        form = build(sc)  # same structure, new numbers: reuse the solver, refresh bounds and guess
+    t0 = time.perf_counter()
+    arr = arrays_for(comp, sc)
+    if cached:
         build_s = time.perf_counter() - t0
-    arr = form.prob.arrays()
+    if fixed_timing:
+        for name in switch_blocks(form):
+            b = form.prob.blocks[name]
+            sl = slice(b.offset, b.offset + int(np.prod(b.shape)))
+            arr["lbx"][sl] = arr["ubx"][sl] = arr["x0"][sl]
     args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
     if warm is not None:
         args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
+    if warm is not None and comp.warm_solver is None:
+        t0 = time.perf_counter()
+        solver_for(comp, True)
+        setup_s += time.perf_counter() - t0
+    solver = solver_for(comp, warm is not None)
+    comp.progress.start(label or sc.name, arr["lbg"], arr["ubg"], progress)
     t0 = time.perf_counter()
     try:
-        sol = comp.solver(**args)
+        sol = solver(**args)
     except RuntimeError as e:  # IPOPT / CasADi evaluation errors: one line, not a traceback
         raise SpacecrawlError(f"IPOPT could not run on {sc.name}: {str(e).strip().splitlines()[-1]}") from None
+    finally:
+        comp.progress.finish()
     solve_s = time.perf_counter() - t0
-    st = comp.solver.stats()
+    st = solver.stats()
     x = np.array(sol["x"]).ravel()
     g = np.array(comp.g_fn(x)).ravel()
     viol = np.maximum(np.maximum(arr["lbg"] - g, g - arr["ubg"]), 0.0)
@@ -197,6 +265,7 @@ def _solve_once(sc: Scenario, warm: Result | None = None) -> Result:
                         np.gradient(plan.base_omega, plan.t, axis=0) ** 2, 1)))),
                     "max_abs_base_euler_deg": np.degrees(np.abs(plan.base_euler).max(0)).tolist(),
                     "worst_constraint": worst, "build_time_s": build_s, "setup_time_s": setup_s,
+                    "solver_source": "memory" if cached else comp.source,
                     "variables": form.prob.n_x, "constraints": form.prob.n_g,
                     "polys_per_phase": sc.gait.polys_per_phase, "contacts": sc.gait.contacts,
                     "duration_s": sc.duration, "goal_base_pos": list(sc.goal_pos),

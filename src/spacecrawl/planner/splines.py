@@ -97,6 +97,26 @@ class Spline:
         self._memo[key] = expr
         return expr
 
+    def lift(self, prob: Any, times: np.ndarray) -> None:
+        """Make the spline's values at `times` variables of their own, tied to the spline by
+        equality rows, so that every family sampling it there (at(t)) reads the variable.
+
+        A product such as (p_i - c) x f_i(t) then couples 3 force values with the lever arm
+        instead of every node and switch time that f_i(t) is built from: a sparser, smaller
+        Hessian. Samples that are constant or already a plain variable are left alone."""
+        keep = []
+        for t in times:
+            e = self.at(float(t), 0)
+            if not (e.is_constant() or all(e[k].is_symbolic() for k in range(e.numel()))):
+                keep.append((float(t), e))
+        if not keep:
+            return
+        exprs = ca.horzcat(*[e for _, e in keep]).T  # (K, 3)
+        guess = np.array(ca.Function("guess", [prob.xvec()], [exprs])(np.concatenate(prob.x0)))
+        V = prob.lifted_variable(f"{self.name}.samples", exprs, guess)
+        for k, (t, _) in enumerate(keep):
+            self._memo[(t, 0)] = V[k, :].T
+
     def _piece_at(self, i: int, t: float, deriv: int) -> Any:
         p = self.pieces[i]
         if p.kind == "zero" or (p.kind == "const" and deriv > 0):

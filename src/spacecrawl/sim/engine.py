@@ -188,10 +188,12 @@ class BatchSim:
         return self._events
 
     def _engage(self, want: np.ndarray, ids: np.ndarray | None = None, force: bool = False) -> np.ndarray:
-        """Engage docks that are wanted, free, and (unless force) within capture distance of the surface."""
+        """Engage docks that are wanted, free, and (unless force) within capture distance of the surface,
+        with the pad over the surface patch (beyond a plate's edge there is nothing to dock to)."""
         ids = np.arange(self.n) if ids is None else ids
         ee = self.ee_pos[ids]
         gap = ee[..., 2] - self.surface.height(ee[..., 0], ee[..., 1])
+        gap = np.where(self.surface.contains(ee[..., 0], ee[..., 1]), gap, np.inf)
         new = self.docks.engage(ids, want, gap, force)
         if new.any():
             e, a = np.nonzero(new)

@@ -6,9 +6,9 @@
 with I_w = R I R^T (inertia about the whole-robot CoM at the nominal stance) and u the body-frame
 thrust acting at the body origin. The whole-robot CoM offset enters the lever arms; the linear
 equation uses the body origin's acceleration (the offset is 2.7 cm, its rotation-induced
-acceleration is below 1e-4 m/s^2 here). Each knot is sampled from both adjacent pieces: the body
-accelerations on both sides then equal the same force, so the Hermite spline is C2 and the
-residual stays small between knots. Linear rows are divided by m and angular rows by the largest
+acceleration is below 1e-4 m/s^2 here). Each knot is sampled once, from the piece that starts there
+(the last knot from the piece that ends there); body_continuity makes the splines C2, so the
+acceleration from the other side equals the same force and the residual stays small between knots. Linear rows are divided by m and angular rows by the largest
 principal inertia, so both read as accelerations (better IPOPT scaling).
 """
 
@@ -48,7 +48,8 @@ def residual(parts, k: int, s: float):
 
 def add(prob: Problem, parts) -> None:
     rows = []
-    for k in range(len(parts.base_pos.pieces)):
-        for s in (0.0, 1.0):
-            rows += list(residual(parts, k, s))
+    n = len(parts.base_pos.pieces)
+    for k in range(n):
+        rows += list(residual(parts, k, 0.0))
+    rows += list(residual(parts, n - 1, 1.0))
     prob.constrain(NAME, ca.vertcat(*rows), 0.0, 0.0)

@@ -1,0 +1,7 @@
+"""`python -m spacecrawl ...`: the same as the `spacecrawl` command."""
+
+import sys
+
+from spacecrawl.cli import main
+
+sys.exit(main())
