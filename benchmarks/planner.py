@@ -31,7 +31,7 @@ os.environ.setdefault("SPACECRAWL_CACHE_DIR", "off")  # the in-process rows meas
 from spacecrawl.planner.scenario import load_scenario  # noqa: E402
 from spacecrawl.planner.solve import solve  # noqa: E402
 
-CASES = ("case1-x", "case1-xy", "case2-approach")
+CASES = ("case1-x", "case1-xy", "case2-approach", "crawl-3m")
 EVALS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 
 

@@ -40,6 +40,7 @@ class TrackPlan:
     surface: Surface
     name: str = "plan"
     base_acc: np.ndarray | None = None  # (K, 3)
+    not_trackable: str | None = None  # why the plan file says it should not be tracked (plan_io.why_not_trackable)
 
     @property
     def n_samples(self) -> int:
@@ -51,20 +52,9 @@ class TrackPlan:
 
     def validate(self) -> None:
         """Shapes, finiteness, uniform time and arms that match the robot: one-line errors."""
-        K, zeta = len(self.t), len(self.arm_names)
-        if K < 2:
-            raise SpacecrawlError(f"plan '{self.name}' has {K} samples; need at least 2")
-        shapes = {"base_pos": (K, 3), "base_euler": (K, 3), "base_vel": (K, 3), "base_omega": (K, 3),
-                  "thrust_body": (K, 3), "ee_pos": (K, zeta, 3), "ee_force": (K, zeta, 3), "contact": (K, zeta)}
-        for key, shape in shapes.items():
-            a = np.asarray(getattr(self, key))
-            if a.shape != shape:
-                raise SpacecrawlError(f"plan '{self.name}': {key} has shape {a.shape}, expected {shape}")
-            if a.dtype != bool and not np.all(np.isfinite(a)):
-                raise SpacecrawlError(f"plan '{self.name}': {key} contains NaN or infinity")
-        steps = np.diff(self.t)
-        if np.any(steps <= 0) or np.ptp(steps) > 1e-6 * max(1.0, float(steps.mean())):
-            raise SpacecrawlError(f"plan '{self.name}': time samples are not uniform and increasing")
+        from spacecrawl.planner.plan_io import check_arrays
+
+        check_arrays(self.name, {k: getattr(self, k) for k in SERIES + ("base_acc",)}, len(self.arm_names))
         if tuple(self.arm_names) != tuple(self.robot.arm_names):
             raise SpacecrawlError(f"plan '{self.name}' has arms {list(self.arm_names)} but its robot "
                                   f"'{self.robot.name}' has {list(self.robot.arm_names)}")
@@ -183,7 +173,8 @@ def load_track_plan(path: str | Path) -> TrackPlan:
         raise SpacecrawlError(f"plan directory not found: {p}")
     plan = plan_io.load_plan(p)
     d = p if p.is_dir() else p.parent
-    return from_planner_plan(plan, name=d.name, base_dir=d)
+    tp = from_planner_plan(plan, name=d.name, base_dir=d)
+    return replace(tp, not_trackable=plan_io.why_not_trackable(plan))
 
 
 def from_planner_plan(plan, name: str = "plan", base_dir: Path | None = None) -> TrackPlan:

@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--video", action="store_true", help="also render the run to DIR/tracking.gif (25 fps)")
+    p.add_argument("--force", action="store_true",
+                   help="track a plan that plan.json marks failed, or whose arrays stop before its duration")
     p.set_defaults(func=run)
 
     v = sub.add_parser("validate", help="score policies against impedance and their base on library plans",
@@ -75,13 +77,15 @@ def run(args: argparse.Namespace) -> int:
         if args.controller not in ("rl", "rl-base", "rl-paper"):
             raise SpacecrawlError(f"--policy applies to --controller rl, rl-base or rl-paper, not '{args.controller}'")
         options["policy"] = args.policy
-    ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail first
-    plan = load_track_plan(args.plan_dir)
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise SpacecrawlError(f"cannot create output directory {out}: {e.strerror}") from None
+    from spacecrawl.paths import prepare_out_dir
+
+    plan = load_track_plan(args.plan_dir)  # a malformed plan file fails first, in one line
+    if plan.not_trackable and not args.force:
+        raise SpacecrawlError(f"not tracking {args.plan_dir}: {plan.not_trackable}; --force tracks it anyway")
+    ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail next
+    out = prepare_out_dir(args.out)
+    if plan.not_trackable:
+        print(f"warning: tracking anyway (--force): {plan.not_trackable}")
     print(f"tracking {plan.name} ({plan.robot.name}, {plan.t[-1]:.1f} s) with {args.controller}"
           f"{' (randomized)' if args.randomize else ''}, seed {args.seed}")
     res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
 
@@ -62,10 +61,12 @@ def cmd_plan(args) -> int:
     from spacecrawl.planner.plots import plan_figures
     from spacecrawl.planner.solve import solve
 
+    from spacecrawl.paths import prepare_out_dir
+
+    out = prepare_out_dir(args.out)  # before the solve: a bad --out fails at once
     sc = _scenario(args)
     if not args.verbose:
         sc = sc.with_changes(print_level=0)
-    out = Path(args.out)
     r = solve(sc, progress=not args.quiet and not args.verbose)
     save_plan(r.plan, out)
     plans = {"thrusters on" if sc.thrusters.enabled else "thrusters off": r.plan}
@@ -103,6 +104,9 @@ def cmd_check(args) -> int:
 def cmd_study(args) -> int:
     from spacecrawl.planner.studies import run_study
 
+    from spacecrawl.paths import prepare_out_dir
+
+    prepare_out_dir(args.out)
     sc = _scenario(args)
     if not args.verbose:
         sc = sc.with_changes(print_level=0)

@@ -17,6 +17,8 @@ max_constraint_violation, thrusters, final_base_pos_error_m, peak_contact_force_
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -79,24 +81,71 @@ def save_plan(plan: Plan, out_dir: str | Path) -> Path:
     return d
 
 
+def check_arrays(name: str, arrays: dict[str, np.ndarray], n_arms: int) -> None:
+    """Shapes, finiteness and uniform increasing time of a plan's sampled arrays: one-line errors
+    (a truncated, edited or hand-made plan file must not reach the controllers or the checker)."""
+    t = np.asarray(arrays["t"])
+    if t.ndim != 1 or len(t) < 2:
+        raise SpacecrawlError(f"plan '{name}' has {t.size if t.ndim else 0} time samples; need at least 2")
+    K = len(t)
+    if n_arms < 1:
+        raise SpacecrawlError(f"plan '{name}' names no arms")
+    shapes = {"base_pos": (K, 3), "base_euler": (K, 3), "base_vel": (K, 3), "base_acc": (K, 3), "base_omega": (K, 3),
+              "thrust_body": (K, 3), "thrusters": (K, 6), "ee_pos": (K, n_arms, 3), "ee_force": (K, n_arms, 3),
+              "contact": (K, n_arms)}
+    for key, shape in shapes.items():
+        if key not in arrays or arrays[key] is None:
+            continue
+        a = np.asarray(arrays[key])
+        if a.shape != shape:
+            raise SpacecrawlError(f"plan '{name}': {key} has shape {a.shape}, expected {shape} "
+                                  f"({K} samples, {n_arms} arms)")
+        if a.dtype != bool and not np.all(np.isfinite(a)):
+            raise SpacecrawlError(f"plan '{name}': {key} contains NaN or infinity")
+    if not np.all(np.isfinite(t)):
+        raise SpacecrawlError(f"plan '{name}': t contains NaN or infinity")
+    steps = np.diff(t)
+    if np.any(steps <= 0) or np.ptp(steps) > 1e-6 * max(1.0, float(steps.mean())):
+        raise SpacecrawlError(f"plan '{name}': time samples are not uniform and increasing")
+
+
+def why_not_trackable(plan: Plan) -> str | None:
+    """Why a plan should not be tracked, or None: the planner marked it failed, or its arrays stop
+    before its duration (a plan cut short)."""
+    status = plan.summary.get("status")
+    if status is not None and status != "solved":
+        return f"the planner marked it '{status}' (plan.json)"
+    duration = plan.summary.get("duration_s")
+    if duration is not None and float(plan.t[-1]) < float(duration) - 1.0 / SAMPLE_HZ:
+        return f"its arrays end at {float(plan.t[-1]):.2f} s of its {float(duration):g} s duration"
+    return None
+
+
 def load_plan(plan_dir: str | Path) -> Plan:
     d = Path(plan_dir)
     f = d / "plan.npz" if d.is_dir() else d
     if not f.is_file():
         raise SpacecrawlError(f"no plan at {d} (expected {f})")
     try:
-        z = np.load(f, allow_pickle=False)
-        kw = {k: z[k] for k in ARRAYS}
-        plan = Plan(**kw, arm_names=tuple(str(a) for a in z["arm_names"]), robot=str(z["robot"]),
-                    surface=json.loads(str(z["surface"])),
-                    splines={k[7:]: z[k] for k in z.files if k.startswith("spline/")},
-                    switch={k[7:]: z[k] for k in z.files if k.startswith("switch/")},
-                    phase_contact={k[14:]: z[k] for k in z.files if k.startswith("phase_contact/")})
-    except (KeyError, ValueError, OSError) as e:
-        raise SpacecrawlError(f"{f} is not a spacecrawl plan ({e})") from None
+        with np.load(f, allow_pickle=False) as z:
+            kw = {k: z[k] for k in ARRAYS}
+            plan = Plan(**kw, arm_names=tuple(str(a) for a in np.atleast_1d(z["arm_names"])), robot=str(z["robot"]),
+                        surface=json.loads(str(z["surface"])),
+                        splines={k[7:]: z[k] for k in z.files if k.startswith("spline/")},
+                        switch={k[7:]: z[k] for k in z.files if k.startswith("switch/")},
+                        phase_contact={k[14:]: z[k] for k in z.files if k.startswith("phase_contact/")})
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        why = f"missing array {e}" if isinstance(e, KeyError) else (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise SpacecrawlError(f"{f} is not a readable spacecrawl plan ({why})") from None
+    check_arrays(str(f), {k: getattr(plan, k) for k in ARRAYS}, len(plan.arm_names))
     js = f.parent / "plan.json"
     if js.is_file():
-        plan.summary = json.loads(js.read_text())
+        try:
+            plan.summary = json.loads(js.read_text())
+        except (ValueError, OSError) as e:
+            raise SpacecrawlError(f"{js} is not readable JSON ({e})") from None
+        if not isinstance(plan.summary, dict):
+            raise SpacecrawlError(f"{js} is not a plan summary (a JSON object)")
     return plan
 
 

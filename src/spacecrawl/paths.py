@@ -1,0 +1,24 @@
+"""Output folders: checked before any work starts, so that a bad --out fails in a second, not after
+a solve or a simulation, and never replaces a file that is already there."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from spacecrawl.errors import SpacecrawlError
+
+
+def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
+    """Create the output directory (parents too) or fail with one line: the path is an existing
+    file, or the directory cannot be created or written."""
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise SpacecrawlError(f"{flag} {d} is an existing file, not a directory (nothing was written)")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SpacecrawlError(f"cannot create {flag} directory {d}: {e.strerror}") from None
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise SpacecrawlError(f"{flag} directory {d} is not writable")
+    return d
