@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--controllers", nargs="+", default=None,
                      help="tracking controllers (default: diffik impedance, plus rl-base and rl when a policy is shipped)")
     rep.add_argument("--no-studies", action="store_true", help="skip the polynomial and contact studies")
-    rep.add_argument("--video", action="store_true", help="also render a GIF of each tracking run")
+    rep.add_argument("--video", action="store_true", help="also render an MP4 of each tracking run")
     rep.add_argument("--reuse", action="store_true",
                      help="keep what an earlier run in --out already wrote (plans, studies, tracking runs) and "
                           "only do what is missing, e.g. after adding a controller or a trained policy")
@@ -44,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help="the main job on built-in defaults: plan case1-x and track it")
     demo.add_argument("--out", type=Path, default=Path("out/demo"))
     demo.add_argument("--controller", default="diffik")
+    demo.add_argument("--no-video", action="store_true", help="skip the MP4 of the run (about a minute to render)")
     demo.set_defaults(func=_demo)
 
 
@@ -72,9 +73,20 @@ def _demo(args: argparse.Namespace) -> int:
     out = args.out
     _run(["plan", "case1-x", "--out", str(out / "plan")])
     _run(["check", str(out / "plan")])
-    _run(["track", str(out / "plan"), "--controller", args.controller, "--out", str(out / "track")])
+    video = not args.no_video
+    if video:
+        from spacecrawl.robot.render import renderer_problem
+
+        problem = renderer_problem()
+        if problem:
+            print(f"note: no video of the run: {problem}")
+            video = False
+    _run(["track", str(out / "plan"), "--controller", args.controller, "--out", str(out / "track")]
+         + (["--video"] if video else []))
     tr = json.loads((out / "track" / "tracking.json").read_text())
     print(f"\ndemo done: plan and figures in {out / 'plan'}, tracking in {out / 'track'}")
+    if video:
+        print(f"watch the run: {out / 'track' / 'tracking.mp4'}")
     print("mean tracking error (m): " + ", ".join(f"{k} {v:.2e}" for k, v in tr["mean_error_m"].items()))
     return 0
 

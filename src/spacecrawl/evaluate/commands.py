@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 # runner.CONTROLLERS' names, written out so that building the CLI does not import torch and MuJoCo
 # (tests/test_evaluate_cli.py keeps the two equal)
 CONTROLLER_NAMES = ("diffik", "impedance", "rl", "rl-base", "rl-paper")
+VIDEO_FPS = 25.0  # frames per second of track --video
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="apply the paper's Appendix A.3 randomization and observation noise (off by default)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--video", action="store_true", help="also render the run to DIR/tracking.gif (25 fps)")
+    p.add_argument("--video", action="store_true",
+                   help="also render the run to DIR/tracking.mp4 (25 fps, the plan's body path and EE targets drawn)")
     p.add_argument("--force", action="store_true",
                    help="track a plan that plan.json marks failed, or whose arrays stop before its duration")
     p.set_defaults(func=run)
@@ -91,15 +93,25 @@ def run(args: argparse.Namespace) -> int:
     res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize)
     save_result(res, out, plots=not args.no_plots)
     if args.video:
-        from spacecrawl.robot.render import render_video
+        from spacecrawl.robot.render import PATH_EVERY_S, render_video
         from spacecrawl.robot.model_builder import build_model
 
-        stride = max(1, int(round(plan.robot.policy_hz / 25.0)))
+        import time
+
+        stride = max(1, int(round(plan.robot.policy_hz / VIDEO_FPS)))
         qpos = res.series["qpos"][::stride]
         ok = np.all(np.isfinite(qpos), axis=1)
-        path = render_video(build_model(plan.robot, plan.surface), qpos[ok], out / "tracking.gif",
-                            fps=plan.robot.policy_hz / stride, docked=res.series["docked"][::stride][ok])
-        print(f"wrote {path}")
+        t = (np.arange(len(res.series["qpos"])) / plan.robot.policy_hz)[::stride][ok]
+        body = np.stack([np.interp(t, plan.t, plan.base_pos[:, i]) for i in range(3)], -1)
+        ee = np.stack([np.stack([np.interp(t, plan.t, plan.ee_pos[:, a, i]) for i in range(3)], -1)
+                       for a in range(plan.ee_pos.shape[1])], 1)
+        every = max(1, int(round(PATH_EVERY_S / plan.dt)))
+        on_ground = lambda p: np.column_stack([p[:, :2], plan.surface.height(p[:, 0], p[:, 1]) + 0.005])  # noqa: E731
+        t0 = time.perf_counter()
+        path = render_video(build_model(plan.robot, plan.surface), qpos[ok], out / "tracking.mp4",
+                            fps=plan.robot.policy_hz / stride, docked=res.series["docked"][::stride][ok],
+                            plan_body=on_ground(body), plan_ee=ee, plan_path=on_ground(plan.base_pos[::every]))
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, rendered in {time.perf_counter() - t0:.0f} s)")
     s = res.summary
     print("mean error (m): " + ", ".join(f"{k} {v:.4f}" for k, v in s["mean_error_m"].items()))
     print("max error (m):  " + ", ".join(f"{k} {v:.4f}" for k, v in s["max_error_m"].items()))
