@@ -42,6 +42,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="track a plan that plan.json marks failed, or whose arrays stop before its duration")
     p.set_defaults(func=run)
 
+    f = sub.add_parser("faults", help="track a plan once per fault of the catalog and say which are survived",
+                       description="Run PLAN_DIR under each fault (evaluate/faults.py: thruster-dead, thruster-stuck, "
+                                   "impulse, dock-no-engage, dock-weak, mass-error, noise-2x, weak-arm, latency) and "
+                                   "write DIR/faults.json and DIR/faults.md.")
+    f.add_argument("plan_dir", metavar="PLAN_DIR")
+    f.add_argument("--controller", default="impedance", help=f"controller name ({', '.join(sorted(CONTROLLER_NAMES))})")
+    f.add_argument("--policy", default=None, help="exported policy for --controller rl, rl-base or rl-paper")
+    f.add_argument("--faults", nargs="+", default=None, help="a subset of the catalog (default: all)")
+    f.add_argument("--out", required=True, help="output directory")
+    f.set_defaults(func=_faults)
+
     v = sub.add_parser("validate", help="score policies against impedance and their base on library plans",
                        description="Track every plan of a (held-out) library with each policy, its base and "
                                    "impedance; print one JSON line per policy (evaluate/validate.py).")
@@ -51,6 +62,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--out", type=Path, help="also append the JSON lines to this file")
     v.add_argument("--cache", type=Path, help="keep the baselines' errors in this JSON file between calls")
     v.set_defaults(func=_validate)
+
+
+def _faults(args: argparse.Namespace) -> int:
+    from spacecrawl.control.track_plan import load_track_plan
+    from spacecrawl.evaluate import fault_catalog
+    from spacecrawl.evaluate.faults import FAULTS
+    from spacecrawl.evaluate.runner import make_controller
+    from spacecrawl.paths import prepare_out_dir
+
+    names = args.faults or list(FAULTS)
+    unknown = [n for n in names if n not in FAULTS]
+    if unknown:
+        raise SpacecrawlError(f"unknown fault '{unknown[0]}' (choose from {', '.join(FAULTS)})")
+    plan = load_track_plan(args.plan_dir)
+    if plan.not_trackable:
+        raise SpacecrawlError(f"not running faults on {args.plan_dir}: {plan.not_trackable}")
+    options = {"policy": args.policy} if args.policy else {}
+    make_controller(args.controller, **options)  # unknown names and missing policies fail before any run
+    out = prepare_out_dir(args.out)
+
+    def show(row: dict) -> None:
+        print(f"  {row['name']:15s} {'survived' if row['survived'] else 'FAILED  '}  final body error "
+              f"{row['final_base_error_m']:.3f} m, break-aways {row['dock_breakaways']} "
+              f"({row['unrecovered_breakaways']} unrecovered), peak dock force {row['peak_dock_force_N']:.0f} N",
+              flush=True)
+
+    print(f"faults on {plan.name} with {args.controller} ({len(names)} faults and a fault-free run)")
+    rows = fault_catalog.run_catalog(plan, args.controller, names, options, on_row=show)
+    fault_catalog.write(out, rows, args.controller, plan.name)
+    n_ok = sum(r["survived"] for r in rows if r["name"] != "none")
+    print(f"survived {n_ok} of {len(rows) - 1}; wrote {out}/faults.json, faults.md")
+    return 0
 
 
 def _validate(args: argparse.Namespace) -> int:

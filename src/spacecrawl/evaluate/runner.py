@@ -25,6 +25,7 @@ from spacecrawl.control.impedance import ImpedanceController
 from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.control import randomize as rnd
+from spacecrawl.evaluate.faults import Fault
 from spacecrawl.evaluate.metrics import tracking_errors
 from spacecrawl.control.track_plan import PlanBank, TrackPlan
 from spacecrawl.robot.kinematics import ArmKinematics
@@ -102,23 +103,35 @@ def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> t
 # ---------------------------------------------------------------------- the run
 def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed: int = 0,
                  randomize: bool | rnd.Randomization = False, n_threads: int = 1,
-                 sim_model: SimModel | None = None) -> TrackingResult:
+                 sim_model: SimModel | None = None, fault: Fault | None = None) -> TrackingResult:
     """Track `plan` with one simulated robot; returns the series and the tracking.json summary.
-    sim_model: how to step the physics (default: the evaluation model, the robot config's)."""
+    sim_model: how to step the physics (default: the evaluation model, the robot config's).
+    fault: one of evaluate/faults.py's faults, injected into the run (default: none)."""
     plan.validate()
     ctrl = make_controller(controller) if isinstance(controller, str) else controller
+    fault = fault or Fault()
     rng = np.random.default_rng(seed)
-    spec = rnd.PAPER_A3 if randomize is True else (randomize or None)
+    spec = fault.noise(rnd.PAPER_A3 if randomize is True else (randomize or None))
     desc0 = plan.robot
     pert = rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec,
                     np.tile(np.asarray(desc0.nominal_joints, float), desc0.n_arms))
-    desc = pert.robot(desc0)
+    known = pert.robot(desc0)  # what the controller is told, unless the fault hides a change
+    desc = fault.robot(known)
     sub = plan.subsampled(desc.policy_hz)
     K, zeta = sub.n_samples, desc.n_arms
+    fault.setup(sub)
 
-    sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads, model=sim_model)
+    sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads, model=sim_model,
+                   model_edit=lambda m: fault.edit_model(m, desc))
     qpos, docked0 = initial_pose(sim, sub, pert)
     sim.reset(qpos=qpos[None], docked=docked0[None])
+    told = fault.controller_robot(known)
+    ctrl_sim = sim
+    if told is not None:  # the controller's model of the robot is the nominal one
+        ctrl_sim = BatchSim(told, plan.surface, n_envs=1, n_threads=n_threads, model=sim_model)
+        ctrl_sim.reset(qpos=qpos[None], docked=docked0[None])
+    delay = fault.latency_steps(desc.policy_hz)
+    pending: list = []
     applied_offset = qpos[0:3] - sub.base_pos[0]
 
     rec = {k: np.full((K,) + s, np.nan) for k, s in (
@@ -143,13 +156,17 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
         return bool(np.all(np.isfinite(sim.qpos)))
 
     ok = record(0)
-    ctrl.reset(sim, sub)
+    ctrl.reset(ctrl_sim, sub)
     bank = PlanBank(sub)
     n_done = 0
     wall0 = time.perf_counter()
     for k in range(K - 1):
         state = pert.observe(RobotState.from_sim(sim, float(sub.t[k])), rng)
         cmd = ctrl.act(state, bank.targets(np.zeros(1, int), np.full(1, k)))
+        if delay:  # the command computed `delay` steps ago reaches the robot now (the first one is held)
+            pending.append(cmd)
+            cmd = pending.pop(0) if len(pending) > delay else pending[0]
+        fault.before_step(sim, float(sub.t[k]))
         ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
         cmd_q[k], cmd_thrust[k], cmd_dock[k] = cmd.joint_targets[0], cmd.thrust[0], cmd.dock[0]
         engaged[k], released[k], broken[k] = ev.dock_engaged[0], ev.dock_released[0], ev.dock_broken[0]
@@ -176,9 +193,12 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
     summary = {
         "controller": name, "plan": plan.name, **errs,
         "body_collision": bool(collision.any()), "dock_breakaways": int(broken.sum()),
+        "final_base_error_m": float(np.linalg.norm(rec["achieved_base_pos"][n - 1] - sub.base_pos[n - 1])),
         "peak_dock_force_N": float(sim.docks.peak_force.max()),
         "sim_time_s": float(n_done * sim.dt), "wall_time_s": float(wall),
     }
+    if fault.name != "none":
+        summary["fault"] = fault.name
     return TrackingResult(controller=name, plan=plan.name, seed=seed, randomized=spec is not None,
                           completed=n_done == K - 1 and ok, arm_names=desc.arm_names, series=series,
                           summary=summary)

@@ -14,7 +14,8 @@ import numpy as np
 class DockState:
     def __init__(self, n_envs: int, n_arms: int, capture_distance: float, break_force: float):
         self.capture_distance = capture_distance
-        self.break_force = break_force
+        self.break_force = np.full(n_arms, float(break_force))  # N per arm (a fault may weaken one)
+        self.blocked = np.zeros((n_envs, n_arms), bool)  # docks that cannot engage now (a failed mechanism)
         self.docked = np.zeros((n_envs, n_arms), bool)
         self.latched = np.zeros((n_envs, n_arms), bool)  # broke away, waiting for a release command
         self.peak_force = np.zeros((n_envs, n_arms))
@@ -31,7 +32,7 @@ class DockState:
         """Docks of envs `ids` that engage now: wanted, free, not latched, within capture. Returns (len(ids), zeta)."""
         self.latched[ids] &= want  # a release command clears the latch
         in_range = np.abs(gap) <= self.capture_distance
-        new = want & ~self.docked[ids] & ~self.latched[ids] & (in_range | force)
+        new = want & ~self.docked[ids] & ~self.latched[ids] & ~self.blocked[ids] & (in_range | force)
         self.docked[ids] |= new
         return new
 

@@ -9,6 +9,7 @@ or copies; nothing loops over environments in Python.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import mujoco
 import numpy as np
@@ -63,13 +64,17 @@ class BatchSim:
     """N robots of one description on one surface, stepped together on `n_threads` threads."""
 
     def __init__(self, desc: RobotDescription, surface: Surface | None = None, n_envs: int = 1,
-                 n_threads: int = 2, orbit: bool | None = None, model: SimModel | None = None):
-        """model: how to step the physics (default: the robot config's, the evaluation model)."""
+                 n_threads: int = 2, orbit: bool | None = None, model: SimModel | None = None,
+                 model_edit: Callable[[mujoco.MjModel], None] | None = None):
+        """model: how to step the physics (default: the robot config's, the evaluation model).
+        model_edit: changes the built MjModel before the batch is made (a fault, e.g. a weak arm)."""
         self.sim_model = model or SimModel()
         desc = self.sim_model.robot(desc)
         self.desc = desc
         self.surface = surface or FlatSurface()
         self.model = build_model(desc, self.surface, self.sim_model.contacts)
+        if model_edit is not None:
+            model_edit(self.model)
         if not self.sim_model.multiccd:
             self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD.value
         self.n = n_envs
@@ -81,6 +86,10 @@ class BatchSim:
         self.substeps = desc.substeps
         self.dt = self.substeps * m.opt.timestep
         self.thrust_max = np.array(desc.thrust_max)
+        # what the thrusters deliver: scale * commanded + bias, clipped to [0, limit] (faults set them)
+        self.thruster_scale = np.ones((n_envs, 6))
+        self.thruster_bias = np.zeros((n_envs, 6))  # N
+        self.external_wrench = np.zeros((n_envs, 6))  # N, N m on the body in the target frame, held over a step
 
         b = self.batch
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
@@ -96,6 +105,10 @@ class BatchSim:
         self.arm_vadr = np.array([m.jnt_dofadr[m.joint(f"{a}_{j.name}").id]
                                   for a in desc.arm_names for j in desc.joints])
         self.eq_ids = np.array([m.equality(f"{a}_dock").id for a in desc.arm_names])
+        # each joint motor's torque limit (the servo's actuator range): the feed-forward torque of
+        # impedance control is held within it too, so a weak arm is weak for every controller
+        self.torque_limit = np.array([m.actuator_forcerange[m.actuator(f"{a}_{j.name}").id, 1]
+                                      for a in desc.arm_names for j in desc.joints])
         self.mocap_ids = np.array([m.body_mocapid[m.body(f"{a}_dock").id] for a in desc.arm_names])
         self.pad_offset = desc.pad_length  # pad body origin lies this far behind the EE site, along its z
 
@@ -161,10 +174,12 @@ class BatchSim:
         joint_torque: (N, zeta*n) N m, feed-forward torque added to the PD servos (impedance control);
             held over the step. None: zero.
         """
-        self._qfrc[:, self.arm_vadr] = 0.0 if joint_torque is None else joint_torque
+        self._qfrc[:, self.arm_vadr] = 0.0 if joint_torque is None else np.clip(joint_torque, -self.torque_limit,
+                                                                                  self.torque_limit)
         ctrl = self._ctrl
         ctrl[:, : self.n_arm_dof] = joint_targets
-        ctrl[:, self.n_arm_dof:] = split_thrust(thrust_cmd, self.thrust_max)
+        six = split_thrust(thrust_cmd, self.thrust_max) * self.thruster_scale + self.thruster_bias
+        ctrl[:, self.n_arm_dof:] = np.clip(six, 0.0, self.thrust_max)
         engaged = np.zeros((self.n, self.zeta), bool)
         released = np.zeros((self.n, self.zeta), bool)
         if dock_cmd is not None:
@@ -173,6 +188,7 @@ class BatchSim:
             self.docks.release(released)
             engaged = self._engage(dock_cmd)
         self._eq_active[:, self.eq_ids] = self.docks.docked
+        self._xfrc[:, self.body_id] = self.external_wrench
         if self.orbit:
             self._apply_orbit()
         # VEL stage: positions, velocities and their sensors are current after the step; force
@@ -215,8 +231,8 @@ class BatchSim:
         R = self.base_rotation
         f = perturbations.cw_force(mass, self.base_pos, self.base_lin_vel, self._n_orbit)
         tau = perturbations.gravity_gradient_torque(self._inertia_body, R, self._n_orbit)
-        self._xfrc[:, self.body_id, :3] = f
-        self._xfrc[:, self.body_id, 3:] = tau
+        self._xfrc[:, self.body_id, :3] = f + self.external_wrench[:, :3]
+        self._xfrc[:, self.body_id, 3:] = tau + self.external_wrench[:, 3:]
 
     # ---------------------------------------------------------------- state
     @property
@@ -280,6 +296,11 @@ class BatchSim:
     def dock_force(self) -> np.ndarray:
         """(N, zeta, 3) force between wrist and pad, pad frame: the dock hold plus pad contact."""
         return self._sens[:, self._s_dock_f]
+
+    @property
+    def thruster_forces(self) -> np.ndarray:
+        """(N, 6) N: what each thruster applies over the current step (+x, -x, +y, -y, +z, -z)."""
+        return self._ctrl[:, self.n_arm_dof:].copy()
 
     def dock_force_norm(self) -> np.ndarray:
         return np.linalg.norm(self.dock_force, axis=-1)

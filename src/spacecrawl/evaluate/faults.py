@@ -1,0 +1,193 @@
+"""The fault catalog: one small named object per fault, each changing the simulation the way its
+name says, for `spacecrawl faults` (and run_tracking(fault=...)).
+
+A fault may change the simulated robot (`robot`, `edit_model`), hide that change from the controller
+(`controller_robot`), add observation noise (`noise`), act on the simulator before every step
+(`before_step`: thrusters, external force, docks) and delay commands (`latency_steps`). Adding a
+fault is one class here and one entry in FAULTS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from spacecrawl.control.randomize import NoiseConfig, Randomization
+from spacecrawl.robot.description import RobotDescription
+
+IMPULSE_STEP_S = 0.1  # s over which the impulse's force acts (the 30 N s arrive as 300 N for 0.1 s)
+
+
+@dataclass
+class Fault:
+    name: str = "none"
+    description: str = "no fault"
+
+    def robot(self, desc: RobotDescription) -> RobotDescription:
+        """The simulated robot."""
+        return desc
+
+    def controller_robot(self, nominal: RobotDescription) -> RobotDescription | None:
+        """The robot the controller is told about, when it differs from the simulated one."""
+        return None
+
+    def edit_model(self, model, desc: RobotDescription) -> None:
+        """Changes to the built MjModel (before the simulator's batch is made)."""
+
+    def noise(self, spec: Randomization | None) -> Randomization | None:
+        """The run's randomization and observation noise."""
+        return spec
+
+    def latency_steps(self, policy_hz: float) -> int:
+        return 0
+
+    def setup(self, plan) -> None:
+        """Read what the fault needs from the (subsampled) plan, e.g. when a touchdown happens."""
+
+    def before_step(self, sim, t: float) -> None:
+        """Act on the simulator before the step that starts at time t."""
+
+
+@dataclass
+class ThrusterDead(Fault):
+    name: str = "thruster-dead"
+    description: str = "the +x thruster delivers nothing for the whole run"
+    thruster: int = 0  # +x
+
+    def before_step(self, sim, t: float) -> None:
+        sim.thruster_scale[:, self.thruster] = 0.0
+
+
+@dataclass
+class ThrusterStuck(Fault):
+    name: str = "thruster-stuck"
+    description: str = "the +x thruster stuck on at 20 % of its limit for 2 s"
+    thruster: int = 0
+    share: float = 0.2
+    start_s: float = 5.0
+    duration_s: float = 2.0
+
+    def before_step(self, sim, t: float) -> None:
+        on = self.start_s <= t < self.start_s + self.duration_s
+        sim.thruster_bias[:, self.thruster] = self.share * sim.thrust_max[self.thruster] if on else 0.0
+
+
+@dataclass
+class Impulse(Fault):
+    name: str = "impulse"
+    description: str = "a 30 N s impulse on the body (along +y) in the middle of a swing"
+    impulse_Ns: float = 30.0
+    direction: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    at_s: float = -1.0  # set from the plan: the middle of the first swing
+
+    def setup(self, plan) -> None:
+        swinging = ~plan.contact.all(axis=1)
+        idx = np.flatnonzero(swinging)
+        if len(idx):
+            first_run_end = idx[0] + int(np.argmax(~swinging[idx[0]:])) if not swinging[idx[0]:].all() else len(swinging)
+            self.at_s = float(plan.t[(idx[0] + first_run_end) // 2])
+
+    def before_step(self, sim, t: float) -> None:
+        on = self.at_s >= 0 and self.at_s <= t < self.at_s + IMPULSE_STEP_S
+        force = self.impulse_Ns / IMPULSE_STEP_S * np.asarray(self.direction) if on else np.zeros(3)
+        sim.external_wrench[:, :3] = force
+
+
+@dataclass
+class DockNoEngage(Fault):
+    name: str = "dock-no-engage"
+    description: str = "the LF dock fails to engage at its first touchdown (blocked for 1.5 s)"
+    arm: str = "LF"
+    window_s: tuple[float, float] = (-0.5, 1.0)  # about the planned touchdown
+    touchdown_s: float = -1.0
+
+    def setup(self, plan) -> None:
+        a = plan.arm_names.index(self.arm)
+        c = plan.contact[:, a]
+        td = np.flatnonzero(~c[:-1] & c[1:])
+        self.touchdown_s = float(plan.t[td[0] + 1]) if len(td) else -1.0
+
+    def before_step(self, sim, t: float) -> None:
+        a = sim.desc.arm_names.index(self.arm)
+        lo, hi = self.touchdown_s + self.window_s[0], self.touchdown_s + self.window_s[1]
+        sim.docks.blocked[:, a] = self.touchdown_s >= 0 and lo <= t < hi
+
+
+@dataclass
+class DockWeak(Fault):
+    name: str = "dock-weak"
+    description: str = "the LF dock breaks away at 50 N"
+    arm: str = "LF"
+    break_force_N: float = 50.0
+
+    def before_step(self, sim, t: float) -> None:
+        sim.docks.break_force[sim.desc.arm_names.index(self.arm)] = self.break_force_N
+
+
+@dataclass
+class MassError(Fault):
+    name: str = "mass-error"
+    description: str = "+20 % system mass (on the body) that the controller does not know"
+    scale: float = 1.2
+
+    def robot(self, desc: RobotDescription) -> RobotDescription:
+        return desc.with_changes(total_mass=desc.total_mass * self.scale)
+
+    def controller_robot(self, nominal: RobotDescription) -> RobotDescription | None:
+        return nominal
+
+
+@dataclass
+class Noise2x(Fault):
+    name: str = "noise-2x"
+    description: str = "twice the Appendix A.3 sensor noise on everything the controller observes"
+    factor: float = 2.0
+
+    def noise(self, spec: Randomization | None) -> Randomization | None:
+        n = NoiseConfig()
+        doubled = NoiseConfig(**{k: self.factor * getattr(n, k) for k in n.__dataclass_fields__})
+        if spec is None:  # noise only, no other randomization
+            return Randomization(base_pos=(0.0, 0.0, 0.0), joint_pos=0.0, mass_frac=0.0, noise=doubled)
+        return replace(spec, noise=doubled)
+
+
+@dataclass
+class WeakArm(Fault):
+    name: str = "weak-arm"
+    description: str = "the LF arm's joints at half their torque limits"
+    arm: str = "LF"
+    factor: float = 0.5
+
+    def edit_model(self, model, desc: RobotDescription) -> None:
+        for j in desc.joints:
+            a = model.actuator(f"{self.arm}_{j.name}").id
+            model.actuator_forcerange[a] *= self.factor
+
+
+@dataclass
+class Latency(Fault):
+    name: str = "latency"
+    description: str = "40 ms between a measurement and its command reaching the robot"
+    latency_s: float = 0.04
+
+    def latency_steps(self, policy_hz: float) -> int:
+        return int(round(self.latency_s * policy_hz))
+
+
+FAULTS: dict[str, type[Fault]] = {f.name: f for f in (ThrusterDead, ThrusterStuck, Impulse, DockNoEngage, DockWeak,
+                                                        MassError, Noise2x, WeakArm, Latency)}
+
+
+def make_fault(name: str) -> Fault:
+    from spacecrawl.errors import SpacecrawlError
+
+    if name not in FAULTS:
+        raise SpacecrawlError(f"unknown fault '{name}' (choose from {', '.join(FAULTS)})")
+    return FAULTS[name]()
+
+
+def survived(summary: dict, unrecovered_breaks: int, final_error_limit: float = 0.05) -> bool:
+    """No body collision, every broken dock docked again, final body error within the limit."""
+    return (not summary["body_collision"] and unrecovered_breaks == 0
+            and summary["final_error_m"]["base"] <= final_error_limit)
