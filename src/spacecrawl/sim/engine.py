@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from spacecrawl.errors import SpacecrawlError
 from spacecrawl.frames import quat_to_matrix
 from spacecrawl.robot.description import RobotDescription
 from spacecrawl.robot.model_builder import build_model, nominal_qpos
@@ -65,9 +66,12 @@ class BatchSim:
 
     def __init__(self, desc: RobotDescription, surface: Surface | None = None, n_envs: int = 1,
                  n_threads: int = 2, orbit: bool | None = None, model: SimModel | None = None,
-                 model_edit: Callable[[mujoco.MjModel], None] | None = None):
+                 model_edit: Callable[[mujoco.MjModel], None] | None = None, backend: str = "mujoco",
+                 device: str = "cpu"):
         """model: how to step the physics (default: the robot config's, the evaluation model).
-        model_edit: changes the built MjModel before the batch is made (a fault, e.g. a weak arm)."""
+        model_edit: changes the built MjModel before the batch is made (a fault, e.g. a weak arm).
+        backend: "mujoco" (MuJoCo's C library, mujoco.batch) or "warp" (MuJoCo Warp on `device`,
+        sim/warp_batch.py; the same model and step contract)."""
         self.sim_model = model or SimModel()
         desc = self.sim_model.robot(desc)
         self.desc = desc
@@ -79,7 +83,14 @@ class BatchSim:
             self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD.value
         self.n = n_envs
         self.n_threads = n_threads
-        self.batch = mjbatch.Batch(self.model, nsim=n_envs, nthread=n_threads)
+        if backend == "mujoco":
+            self.batch = mjbatch.Batch(self.model, nsim=n_envs, nthread=n_threads)
+        elif backend == "warp":
+            from spacecrawl.sim.warp_batch import WarpBatch
+            self.batch = WarpBatch(self.model, n_envs, device)
+        else:
+            raise SpacecrawlError(f"unknown simulator backend '{backend}' (mujoco or warp)")
+        self.backend = backend
         m = self.model
         self.zeta, self.nj = desc.n_arms, desc.n_joints
         self.n_arm_dof = self.zeta * self.nj

@@ -1,0 +1,79 @@
+"""The MuJoCo Warp backend (sim/warp_batch.py) against the C backend on the warp CPU device: the
+same commands give the same motion (within float32), the same dock events, and the same momentum
+conservation free-floating. Two worlds, 1 s simulated (about 30 s here, most of it the kernels'
+first compilation, cached afterwards in ~/.cache/warp)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco_warp")
+
+from spacecrawl.sim.engine import BatchSim  # noqa: E402
+
+N, STEPS = 2, 50  # worlds; policy steps (1 s at 50 Hz)
+BODY_TOL_M, JOINT_TOL_RAD = 1e-3, 1e-2  # the issue's bounds (measured: about 1e-4 m and 1e-3 rad)
+
+
+def _swing(q0, k, dt, amplitude=0.15):
+    return q0 + amplitude * np.sin(2 * np.pi * 0.5 * k * dt + np.arange(q0.shape[1]))
+
+
+def _run(robot, backend: str, hover: float | None = None, offset: float = 0.0):
+    """Arms swinging. hover: start that high above the docking height, undocked, dock all arms at
+    step 5 and release RF at step 30; None: start docked, release LF at step 10."""
+    sim = BatchSim(robot, n_envs=N, n_threads=1, backend=backend)
+    q = np.tile(sim.q_nominal, (N, 1))
+    if hover is None:
+        sim.reset(qpos=q, docked=np.ones((N, robot.n_arms), bool))
+    else:
+        q[:, 2] += hover
+        sim.reset(qpos=q)
+    q0 = sim.joint_pos.copy()
+    q0[:, 0] += offset
+    dock = np.ones((N, robot.n_arms), bool) if hover is None else np.zeros((N, robot.n_arms), bool)
+    events, com = [], []
+    for k in range(STEPS):
+        if hover is None and k == 10:
+            dock[:, 0] = False
+        if hover is not None and k == 5:
+            dock[:] = True
+        if hover is not None and k == 30:
+            dock[:, robot.arm_names.index("RF")] = False
+        amplitude = 0.15 if hover is None or hover >= 1.0 else 0.02  # near the surface: keep the pads in reach
+        ev = sim.step(_swing(q0, k, sim.dt, amplitude), np.zeros((N, 3)),
+                      dock if hover is None or hover < 1.0 else None)
+        events.append(np.stack([ev.dock_engaged, ev.dock_released, ev.dock_broken]))
+        com.append(sim.com.copy())
+    return sim, np.array(events), np.array(com)
+
+
+@pytest.fixture(scope="module")
+def docked_runs(robot):
+    return {b: _run(robot, b) for b in ("mujoco", "warp")}
+
+
+def test_same_motion_with_a_dock_releasing(docked_runs):
+    (a, ev_a, _), (b, ev_b, _) = docked_runs["mujoco"], docked_runs["warp"]
+    assert np.abs(a.base_pos - b.base_pos).max() < BODY_TOL_M
+    assert np.abs(a.joint_pos - b.joint_pos).max() < JOINT_TOL_RAD
+    assert np.array_equal(ev_a, ev_b) and ev_a[:, 1].any()  # the same release, at the same step
+    assert np.array_equal(a.docked, b.docked)
+
+
+def test_same_dock_engagement_and_release(robot):
+    runs = {bk: _run(robot, bk, hover=0.5 * robot.capture_distance) for bk in ("mujoco", "warp")}
+    (a, ev_a, _), (b, ev_b, _) = runs["mujoco"], runs["warp"]
+    assert ev_a[:, 0].any() and ev_a[:, 1].any()  # docks engaged, then one released
+    assert np.array_equal(ev_a, ev_b)
+    assert np.abs(a.base_pos - b.base_pos).max() < BODY_TOL_M
+
+
+def test_same_momentum_conservation_free_floating(robot):
+    drift = {}
+    for bk in ("mujoco", "warp"):
+        sim, _, com = _run(robot, bk, hover=1.5)
+        drift[bk] = np.abs(com - com[0]).max()
+    assert drift["mujoco"] < 1e-6  # arm motion cannot move the centre of mass
+    assert drift["warp"] < 1e-4  # float32
