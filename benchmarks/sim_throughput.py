@@ -4,7 +4,8 @@ env_steps_per_s: policy steps (20 ms simulated each) per second over N robots on
 including what a controller needs each step: writing joint targets, thrust and dock commands,
 and reading base state, joints, EE poses, dock forces and events.
 raw_steps_per_s: bare mujoco.batch stepping of the same model over the same simulated time
-(same N, same substeps), at its best thread count, measured in the same run.
+(same N, same substeps), at its best thread count, measured in the same run (the C backend, also
+when --backend warp measures env_steps_per_s on MuJoCo Warp on --device).
 Prints one JSON line; medians over repeats.
 """
 
@@ -60,9 +61,11 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=25)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true", help="print only the JSON line")
+    ap.add_argument("--backend", default="mujoco", choices=("mujoco", "warp"))
+    ap.add_argument("--device", default="cpu", help="Warp device for --backend warp (cpu, cuda:0)")
     args = ap.parse_args()
     desc = load_robot()
-    sim = BatchSim(desc, n_envs=args.envs, n_threads=2)
+    sim = BatchSim(desc, n_envs=args.envs, n_threads=2, backend=args.backend, device=args.device)
     sim.reset(docked=np.ones((args.envs, desc.n_arms), bool))
     refs = {}
     for nthread in sorted({1, 2, os.cpu_count() or 2}):
@@ -79,7 +82,8 @@ def main() -> None:
     env = float(np.median(envs))
     best_thread = max(raws, key=lambda k: np.median(raws[k]))
     raw = float(np.median(raws[best_thread]))
-    out = {"benchmark": "sim_throughput", "envs": args.envs, "threads": 2, "sim_seconds_per_step": sim.dt,
+    out = {"benchmark": "sim_throughput", "backend": args.backend, "device": args.device, "envs": args.envs,
+           "threads": 2, "sim_seconds_per_step": sim.dt,
            "substeps": sim.substeps, "env_steps_per_s": round(env, 1), "raw_steps_per_s": round(raw, 1),
            "raw_best_threads": best_thread, "ratio": round(env / raw, 3),
            "realtime_factor": round(env * sim.dt, 1)}

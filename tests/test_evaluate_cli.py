@@ -11,7 +11,7 @@ from spacecrawl.robot import load_robot
 from synthetic_plans import crawl_plan
 
 ISSUE_KEYS = {"controller", "plan", "mean_error_m", "max_error_m", "mean_orientation_error_rad", "body_collision",
-              "dock_breakaways", "peak_dock_force_N", "sim_time_s", "wall_time_s"}
+              "dock_breakaways", "peak_dock_force_N", "final_base_error_m", "sim_time_s", "wall_time_s"}
 
 
 def _save(robot: str, path):
@@ -52,6 +52,7 @@ def test_track_writes_json_npz_and_figures(plan_dir, tmp_path, capsys):
     assert z["planned_ee_pos"].shape == z["achieved_ee_pos"].shape == (151, 4, 3)
     d = np.linalg.norm(z["achieved_base_pos"] - z["planned_base_pos"], axis=-1)
     assert summary["mean_error_m"]["base"] == pytest.approx(d.mean())
+    assert summary["final_base_error_m"] == pytest.approx(d[-1])
     for f in ("tracking_base.png", "tracking_ee.png"):
         assert (out / f).stat().st_size > 10_000
     assert "mean error" in capsys.readouterr().out

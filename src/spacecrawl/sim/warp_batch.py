@@ -24,12 +24,12 @@ NCONMAX = 64  # contacts per world
 
 def _import():
     try:
-        import mujoco_warp as mjw
         import warp as wp
+        wp.config.log_level = wp.LOG_WARNING  # before MJWarp loads its kernels: no line per kernel module
+        import mujoco_warp as mjw
     except ImportError:
         raise SpacecrawlError("the warp backend needs MuJoCo Warp: pip install -e '.[warp]' "
                               "(mujoco-warp 4.0.0, matching mujoco 4.0.0)") from None
-    wp.config.quiet = True
     return mjw, wp
 
 
