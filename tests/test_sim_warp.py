@@ -77,3 +77,28 @@ def test_same_momentum_conservation_free_floating(robot):
         drift[bk] = np.abs(com - com[0]).max()
     assert drift["mujoco"] < 1e-6  # arm motion cannot move the centre of mass
     assert drift["warp"] < 1e-4  # float32
+
+
+def test_two_iterations_train_on_warp_checkpoint_and_resume(tmp_path):
+    """`train --backend warp --device cpu`: the same training path on the Warp simulator."""
+    pytest.importorskip("rsl_rl")
+    import json
+    from dataclasses import replace
+
+    import torch
+
+    from spacecrawl.learn.train import train
+    from test_learn_train import synthetic_plans, tiny
+
+    def warp(iterations):
+        cfg = tiny(iterations)
+        return replace(cfg, sim=replace(cfg.sim, backend="warp", device="cpu"))
+
+    out, plans = tmp_path / "run", synthetic_plans()
+    m = train(warp(2), out, log=lambda s: None, plans=plans)
+    assert m["iteration"] == 1 and m["samples"] == 2 * 4 * 8
+    m = train(warp(3), out, resume=True, log=lambda s: None, plans=plans)
+    assert m["iteration"] == 2
+    assert torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["iteration"] == 2
+    rows = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [0, 1, 2] and all(np.isfinite(r["track/body_err"]) for r in rows)

@@ -17,6 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int)
     p.add_argument("--threads", type=int, help="simulation and torch threads")
     p.add_argument("--max-minutes", type=float, help="stop (checkpoint, export) after this wall time")
+    p.add_argument("--backend", choices=("mujoco", "warp"),
+                   help="simulator backend (default: the config's [sim] backend, mujoco)")
+    p.add_argument("--device", help="Warp device of --backend warp: cpu or cuda:0 (default: the config's)")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/latest.pt")
     p.add_argument("--export-only", action="store_true",
@@ -45,6 +48,15 @@ def _train(args: argparse.Namespace) -> int:
             raise SpacecrawlError(f"--{name} must be >= 1 (got {v})")
     cfg = with_overrides(load_train_config(args.config), envs=args.envs, iterations=args.iterations,
                          seed=args.seed, n_threads=args.threads)
+    if args.backend or args.device:
+        from dataclasses import replace
+
+        cfg = replace(cfg, sim=replace(cfg.sim, backend=args.backend or cfg.sim.backend,
+                                       device=args.device or cfg.sim.device))
+    if cfg.sim.backend == "warp":
+        from spacecrawl.sim.warp_batch import _import as need_warp
+
+        need_warp()  # a one-line error naming the extra, before any work
     if args.export_only:
         export_latest(cfg, args.out, dest=args.export_dir, checkpoint=args.checkpoint)
         return 0

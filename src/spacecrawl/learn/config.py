@@ -134,6 +134,8 @@ class SimConfig:
     timestep: float = 0.0  # s, 0 = the robot config's (5 ms)
     contacts: str = "all"  # "all", "surface" or "body" (robot/model_builder.py build_model)
     multiccd: bool = True  # MuJoCo's multi-point convex collision (sim/engine.py SimModel)
+    backend: str = "mujoco"  # "mujoco" (C, mujoco.batch) or "warp" (MuJoCo Warp, sim/warp_batch.py)
+    device: str = "cpu"  # Warp device of the warp backend ("cpu", "cuda:0")
 
     def model(self):
         from spacecrawl.sim.engine import SimModel
@@ -226,6 +228,8 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
 
     if cfg.sim.integrator not in ("", "RK4", "implicitfast", "Euler", "implicit"):
         root.fail("sim.integrator", f"must be RK4, implicitfast, Euler or implicit (got {cfg.sim.integrator!r})")
+    if cfg.sim.backend not in ("mujoco", "warp"):
+        root.fail("sim.backend", f"must be mujoco or warp (got {cfg.sim.backend!r})")
     if cfg.sim.contacts not in CONTACTS:
         root.fail("sim.contacts", f"must be one of {', '.join(CONTACTS)} (got {cfg.sim.contacts!r})")
     if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:

@@ -46,10 +46,11 @@ class SpaceCrawlEnv:
     """N robots tracking crawl targets; see the module docstring for the contract."""
 
     def __init__(self, cfg: EnvConfig, n_envs: int, desc: RobotDescription | None = None,
-                 surface: Surface | None = None, n_threads: int = 1, seed: int = 0, device: str = "cpu"):
+                 surface: Surface | None = None, n_threads: int = 1, seed: int = 0, device: str = "cpu",
+                 backend: str = "mujoco", sim_device: str = "cpu"):
         self.cfg, self.device = cfg, device
         self.desc = desc or load_robot("reference")
-        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads)
+        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads, backend=backend, device=sim_device)
         self.surface = self.sim.surface
         self.num_envs, self.n = n_envs, n_envs
         self.zeta, self.n_dof = self.sim.zeta, self.sim.n_arm_dof

@@ -48,12 +48,14 @@ class PlanTrackingEnv:
     """N robots, each tracking a plan window with the residual controller."""
 
     def __init__(self, cfg: EnvConfig, n_envs: int, plans: list[TrackPlan], n_threads: int = 1, seed: int = 0,
-                 device: str = "cpu", sim_model: SimModel | None = None):
+                 device: str = "cpu", sim_model: SimModel | None = None, backend: str = "mujoco",
+                 sim_device: str = "cpu"):
         if not plans:
             raise SpacecrawlError("training on plans needs at least one plan")
         self.cfg, self.device, self.plans = cfg, device, plans
         self.desc, surface = plans[0].robot, plans[0].surface
-        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads, model=sim_model)
+        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads, model=sim_model, backend=backend,
+                            device=sim_device)
         self.surface = self.sim.surface
         self.num_envs = self.n = n_envs
         self.zeta, self.n_dof = self.sim.zeta, self.sim.n_arm_dof

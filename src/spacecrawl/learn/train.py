@@ -185,8 +185,9 @@ def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, pl
             log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
                 "of motion)")
         return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,
-                               sim_model=cfg.sim.model())
-    return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed)
+                               sim_model=cfg.sim.model(), backend=cfg.sim.backend, sim_device=cfg.sim.device)
+    return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed, backend=cfg.sim.backend,
+                         sim_device=cfg.sim.device)
 
 
 def _range_text(env) -> str:

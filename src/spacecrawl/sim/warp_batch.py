@@ -48,6 +48,7 @@ class WarpBatch:
             self.d = self.mjw.put_data(model, data, nworld=nsim, nconmax=NCONMAX, njmax=NJMAX)
         self._host: dict[str, np.ndarray] = {}
         self._dtype: dict[str, np.dtype] = {}
+        self._model_host: dict[str, np.ndarray] = {}  # per-world model fields (expand)
 
     def _device_array(self, name: str):
         return getattr(self.d, name)
@@ -86,6 +87,24 @@ class WarpBatch:
         with self.wp.ScopedDevice(self.device):
             self.mjw.forward(self.m, self.d)
         self._download()
+
+    def expand(self, name: str) -> np.ndarray:
+        """A model field made per-world (e.g. body_mass for mass randomization): a host array
+        (nsim, ...) that set_const sends to the device."""
+        if name not in self._model_host:
+            base = np.asarray(getattr(self.model, name), float)
+            self._model_host[name] = np.tile(base[None], (self.nsim,) + (1,) * base.ndim)
+            dev = getattr(self.m, name)
+            setattr(self.m, name, self.wp.array(self._model_host[name].astype(np.float32), dtype=dev.dtype,
+                                                device=self.device))
+        return self._model_host[name]
+
+    def set_const(self, ids=None) -> None:
+        """Send the per-world model fields to the device and recompute the constants derived from them."""
+        for name, host in self._model_host.items():
+            getattr(self.m, name).assign(host.astype(np.float32))
+        with self.wp.ScopedDevice(self.device):
+            self.mjw.set_const(self.m, self.d)
 
     def get_data(self, env: int = 0):
         import mujoco
