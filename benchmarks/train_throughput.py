@@ -53,8 +53,16 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print only the JSON line")
     ap.add_argument("--library", help="plan library directory (configs with targets = 'plans'); missing plans "
                                       "are solved there first (default: the config's, else a temporary one)")
+    ap.add_argument("--backend", choices=("mujoco", "warp"), help="simulator backend (default: the config's)")
+    ap.add_argument("--device", help="Warp device of --backend warp (cpu, cuda:0)")
+    ap.add_argument("--steps", type=int, help="policy steps per environment and iteration (default: the config's)")
     args = ap.parse_args()
     cfg = with_overrides(load_train_config(args.config), envs=args.envs, n_threads=args.threads)
+    if args.backend or args.device:
+        cfg = replace(cfg, sim=replace(cfg.sim, backend=args.backend or cfg.sim.backend,
+                                       device=args.device or cfg.sim.device))
+    if args.steps:
+        cfg = replace(cfg, steps_per_env=args.steps)
     # One torch thread: the update is ~10x faster than collection already, and torch threads that
     # spin-wait for a core lose badly on a shared machine (measured 14k vs 0.5k samples/s).
     torch.set_num_threads(1)
@@ -89,7 +97,7 @@ def main() -> None:
             reset_share.append((getattr(env, "reset_seconds", 0.0) - reset0) / (t1 - t0))
     c, u = float(np.median(coll)), float(np.median(upd))
     r = float(np.median(raw[1:]))
-    out = {"benchmark": "train_throughput", "config": cfg.name, "targets": cfg.env.targets, "envs": cfg.envs, "steps_per_env": cfg.steps_per_env,
+    out = {"benchmark": "train_throughput", "config": cfg.name, "backend": cfg.sim.backend, "device": cfg.sim.device, "targets": cfg.env.targets, "envs": cfg.envs, "steps_per_env": cfg.steps_per_env,
            "sim_threads": cfg.n_threads, "torch_threads": 1, "epochs": cfg.ppo.epochs, "mini_batches": cfg.ppo.mini_batches,
            "actor_hidden": list(cfg.policy.actor_hidden), "critic_hidden": list(cfg.policy.critic_hidden),
            "collect_samples_per_s": round(n / c, 1), "update_samples_per_s": round(n / u, 1),
