@@ -62,9 +62,11 @@ def cmd_plan(args) -> int:
     from spacecrawl.planner.solve import solve
 
     from spacecrawl.paths import prepare_out_dir
+    from spacecrawl.planner.formulation import robot_model, validate
 
-    out = prepare_out_dir(args.out)  # before the solve: a bad --out fails at once
     sc = _scenario(args)
+    validate(sc, robot_model(sc.robot))  # an impossible scenario fails before anything is written
+    out = prepare_out_dir(args.out)  # and a bad --out before the solve
     if not args.verbose:
         sc = sc.with_changes(print_level=0)
     r = solve(sc, progress=not args.quiet and not args.verbose)

@@ -130,6 +130,8 @@ def arrays_for(comp: Compiled, sc: Scenario) -> dict[str, np.ndarray]:
         return arr
     lay = build(sc, layout_only=True).prob.arrays()
     n = len(lay["x0"])
+    first_lifted = min((comp.form.prob.blocks[name].offset for name, _ in comp.form.prob.lifted), default=n)
+    assert first_lifted == n, "lifted blocks must follow every other variable (formulation.build)"
     for k in ("x0", "lbx", "ubx"):  # the lifted blocks come last; their bounds are free
         arr[k][:n] = lay[k]
     arr["x0"][n:] = np.array(comp.lift_fn(arr["x0"])).ravel()
