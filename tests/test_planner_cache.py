@@ -95,3 +95,16 @@ def test_key_follows_robot_numbers():
     assert solver_cache.entry_key("s", m) == solver_cache.entry_key("s", m)
     assert solver_cache.entry_key("s", m) != solver_cache.entry_key("s", heavier)
     assert solver_cache.entry_key("s", m) != solver_cache.entry_key("t", m)
+
+
+def test_a_start_in_motion_is_a_new_bound_not_a_new_structure(cache):
+    """A replan starts where the robot is, moving: the start velocity is a bound on the first node,
+    on the same compiled structure, and the plan leaves with that velocity."""
+    sc = small_scenario()
+    solve_mod.solve(sc)
+    moving = dataclasses.replace(sc, start_vel=(0.01, 0.0, 0.0), start_euler_rate=(0.0, 0.0, 0.005))
+    r = solve_mod.solve(moving)
+    assert r.status == "solved" and r.plan.summary["solver_source"] == "memory"
+    assert np.allclose(r.plan.base_vel[0], [0.01, 0.0, 0.0], atol=1e-9)
+    d = np.gradient(r.plan.base_euler[:, 2], r.plan.t)
+    assert abs(d[0] - 0.005) < 5e-4  # the yaw rate at t = 0 (finite difference of the samples)

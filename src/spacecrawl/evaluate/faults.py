@@ -85,8 +85,9 @@ class Impulse(Fault):
         swinging = ~plan.contact.all(axis=1)
         idx = np.flatnonzero(swinging)
         if len(idx):
-            first_run_end = idx[0] + int(np.argmax(~swinging[idx[0]:])) if not swinging[idx[0]:].all() else len(swinging)
-            self.at_s = float(plan.t[(idx[0] + first_run_end) // 2])
+            rest = swinging[idx[0]:]
+            end = idx[0] + (int(np.argmax(~rest)) if not rest.all() else len(rest))  # the first swing's end
+            self.at_s = float(plan.t[(idx[0] + end) // 2])
 
     def before_step(self, sim, t: float) -> None:
         on = self.at_s >= 0 and self.at_s <= t < self.at_s + IMPULSE_STEP_S

@@ -100,9 +100,10 @@ def build(sc: Scenario, families: tuple | None = None, layout_only: bool = False
     # body splines with a smooth initial guess (descent first when starting free)
     tk = knots(T, sc.disc.dynamics_dt)
     p_guess, v_guess, e_guess, ed_guess = body_guess(sc, tk)
-    base_pos = body_spline(prob, "base_pos", tk, p_guess, v_guess, np.array(sc.start_pos), np.array(sc.goal_pos))
+    base_pos = body_spline(prob, "base_pos", tk, p_guess, v_guess, np.array(sc.start_pos), np.array(sc.goal_pos),
+                           np.array(sc.start_vel))
     base_eul = body_spline(prob, "base_euler", tk, e_guess, ed_guess, np.array(sc.start_euler),
-                           np.array(sc.goal_euler))
+                           np.array(sc.goal_euler), np.array(sc.start_euler_rate))
 
     lo, hi = thrusters.axis_bounds(model.thrust_max)
     th_switch = switch_times(prob, "thrust.switch", ttl, fixed=not sc.thrusters.enabled)

@@ -94,6 +94,8 @@ class Scenario:
     costs: Costs = field(default_factory=Costs)
     disc: Discretization = field(default_factory=Discretization)
     solver: SolverOptions = field(default_factory=SolverOptions)
+    start_vel: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s, body velocity at t = 0 (a replan's start)
+    start_euler_rate: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s, Euler-angle rates at t = 0
 
     def with_changes(self, *, thrusters: bool | None = None, polys_per_phase: int | None = None,
                      contacts: int | None = None, duration: float | None = None,
@@ -136,6 +138,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
     start_pos = start.vector("base_pos", 3)
     start_euler = start.vector("base_euler", 3, (0.0, 0.0, 0.0))
     docked = start.boolean("docked", True)
+    start_vel = start.vector("base_vel", 3, (0.0, 0.0, 0.0))
+    start_rate = start.vector("euler_rate", 3, (0.0, 0.0, 0.0))
     start.done()
     goal = top.section("goal")
     goal_pos = goal.vector("base_pos", 3)
@@ -199,7 +203,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
     return Scenario(name=name, source=source, robot=robot, surface=surface, surface_table=dict(data.get("surface", {})),
                     duration=duration, start_pos=start_pos, start_euler=start_euler, docked=docked,
                     goal_pos=goal_pos, goal_euler=goal_euler, clearance=clearance, gait=gait,
-                    thrusters=thrusters, costs=costs, disc=disc, solver=solver)
+                    thrusters=thrusters, costs=costs, disc=disc, solver=solver, start_vel=start_vel,
+                    start_euler_rate=start_rate)
 
 
 def _strings(sec: Section, key: str) -> list[str]:

@@ -65,9 +65,10 @@ _CACHE: dict[str, Compiled] = {}
 
 
 def structure_key(sc: Scenario) -> str:
-    """Everything that shapes the symbolic problem; start and goal poses only enter as bounds."""
+    """Everything that shapes the symbolic problem; start and goal poses (and the start velocity)
+    only enter as bounds."""
     s = dataclasses.replace(sc, start_pos=(0, 0, 0), start_euler=(0, 0, 0), goal_pos=(0, 0, 0),
-                            goal_euler=(0, 0, 0), name="", source="",
+                            goal_euler=(0, 0, 0), start_vel=(0, 0, 0), start_euler_rate=(0, 0, 0), name="", source="",
                             solver=dataclasses.replace(sc.solver, print_level=0))
     return repr(s)
 
@@ -280,8 +281,9 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
 
 
 def _poses_differ(a: Scenario, b: Scenario) -> bool:
-    return (a.start_pos, a.start_euler, a.goal_pos, a.goal_euler) != (b.start_pos, b.start_euler, b.goal_pos,
-                                                                     b.goal_euler)
+    def numbers(s: Scenario) -> tuple:
+        return s.start_pos, s.start_euler, s.goal_pos, s.goal_euler, s.start_vel, s.start_euler_rate
+    return numbers(a) != numbers(b)
 
 
 def sample_plan(form: Formulation, comp: Compiled, x: np.ndarray) -> Plan:

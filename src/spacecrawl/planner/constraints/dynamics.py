@@ -8,8 +8,9 @@ thrust acting at the body origin. The whole-robot CoM offset enters the lever ar
 equation uses the body origin's acceleration (the offset is 2.7 cm, its rotation-induced
 acceleration is below 1e-4 m/s^2 here). Each knot is sampled once, from the piece that starts there
 (the last knot from the piece that ends there); body_continuity makes the splines C2, so the
-acceleration from the other side equals the same force and the residual stays small between knots. Linear rows are divided by m and angular rows by the largest
-principal inertia, so both read as accelerations (better IPOPT scaling).
+acceleration from the other side equals the same force and the residual stays small between knots.
+Linear rows are divided by m and angular rows by the largest principal inertia, so both read as
+accelerations (better IPOPT scaling).
 """
 
 from __future__ import annotations

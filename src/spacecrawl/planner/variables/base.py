@@ -1,7 +1,8 @@
 """Body position d_b and Euler angles phi_b: cubic Hermite splines on fixed knots.
 
-Node values and derivatives are the variables. Start and goal pose, and rest (zero velocity)
-at both ends, are bounds on the first and last nodes (the paper's initial and target pose).
+Node values and derivatives are the variables. Start and goal pose, the start velocity (zero,
+the paper's initial rest, unless a replan starts in motion) and rest at the goal are bounds on the
+first and last nodes.
 """
 
 from __future__ import annotations
@@ -24,19 +25,21 @@ def knots(T: float, dt: float) -> np.ndarray:
 
 
 def body_spline(prob: Problem, name: str, tk: np.ndarray, guess: np.ndarray, guess_d: np.ndarray,
-                start: np.ndarray, goal: np.ndarray) -> Spline:
-    """A 3-D spline with knots tk; guess (K+1, 3) values and derivatives at the knots."""
+                start: np.ndarray, goal: np.ndarray, start_d: np.ndarray | None = None) -> Spline:
+    """A 3-D spline with knots tk; guess (K+1, 3) values and derivatives at the knots; start_d the
+    derivative at t = 0 (default 0: at rest)."""
+    start_d = np.zeros(3) if start_d is None else np.asarray(start_d, float)
     K = len(tk)
     lb_p, ub_p = np.full((K, 3), -np.inf), np.full((K, 3), np.inf)
     lb_p[0] = ub_p[0] = start
     lb_p[-1] = ub_p[-1] = goal
     lb_v, ub_v = np.full((K, 3), -np.inf), np.full((K, 3), np.inf)
-    lb_v[0] = ub_v[0] = 0.0
+    lb_v[0] = ub_v[0] = start_d
     lb_v[-1] = ub_v[-1] = 0.0
     gp = guess.copy()
     gp[0], gp[-1] = start, goal
     gv = guess_d.copy()
-    gv[0] = gv[-1] = 0.0
+    gv[0], gv[-1] = start_d, 0.0
     P = prob.variable(f"{name}.value", (K, 3), gp, lb_p, ub_p)
     V = prob.variable(f"{name}.deriv", (K, 3), gv, lb_v, ub_v)
     pieces = [Piece(float(tk[k]), float(tk[k + 1] - tk[k]), P[k, :].T, V[k, :].T, P[k + 1, :].T, V[k + 1, :].T,
