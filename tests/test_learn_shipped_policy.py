@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("torch")
 
-from spacecrawl.learn.controller import SHIPPED_POLICY  # noqa: E402
+from spacecrawl.learn.controller import SHIPPED_PAPER_POLICY, SHIPPED_POLICY  # noqa: E402
 from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
@@ -29,4 +29,19 @@ def test_shipped_policy_tracks_case1x_under_its_regression_threshold():
     s = res.summary
     assert res.completed and not s["body_collision"] and s["dock_breakaways"] == 0
     for body, err in MEASURED.items():
+        assert s["mean_error_m"][body] < 1.15 * err, (body, s["mean_error_m"][body], err)
+
+
+# m, `spacecrawl track tests/data/case1-x --controller rl-paper` (learn/policy_paper/README.md). The
+# policy does not crawl yet (its errors are tens of cm): the threshold guards the simulator and the
+# observation against changes that make it worse, as the one above does for rl.
+MEASURED_PAPER = {"base": 0.4446, "LF": 0.3825, "LH": 0.3783, "RF": 0.3518, "RH": 0.3741}
+
+
+def test_shipped_paper_policy_tracks_case1x_under_its_regression_threshold():
+    assert (SHIPPED_PAPER_POLICY / "policy.pt").is_file(), "no policy shipped in src/spacecrawl/learn/policy_paper/"
+    res = run_tracking(load_track_plan(PLAN), "rl-paper")
+    s = res.summary
+    assert res.completed and not s["body_collision"] and s["dock_breakaways"] == 0
+    for body, err in MEASURED_PAPER.items():
         assert s["mean_error_m"][body] < 1.15 * err, (body, s["mean_error_m"][body], err)
