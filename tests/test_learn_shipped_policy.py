@@ -21,27 +21,18 @@ from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 PLAN = Path(__file__).parent / "data" / "case1-x"
 # m, `spacecrawl track tests/data/case1-x --controller rl` with the shipped policy (learn/policy/README.md)
 MEASURED = {"base": 2.12e-3, "LF": 3.39e-3, "LH": 4.23e-3, "RF": 3.01e-3, "RH": 3.14e-3}
-
-
-def test_shipped_policy_tracks_case1x_under_its_regression_threshold():
-    assert (SHIPPED_POLICY / "policy.pt").is_file(), "no policy shipped in src/spacecrawl/learn/policy/"
-    res = run_tracking(load_track_plan(PLAN), "rl")
-    s = res.summary
-    assert res.completed and not s["body_collision"] and s["dock_breakaways"] == 0
-    for body, err in MEASURED.items():
-        assert s["mean_error_m"][body] < 1.15 * err, (body, s["mean_error_m"][body], err)
-
-
-# m, `spacecrawl track tests/data/case1-x --controller rl-paper` (learn/policy_paper/README.md). The
-# policy does not crawl yet (its errors are tens of cm): the threshold guards the simulator and the
-# observation against changes that make it worse, as the one above does for rl.
+# m, the same with --controller rl-paper (learn/policy_paper/README.md). That policy does not crawl
+# yet (its errors are tens of cm): the threshold guards the simulator and the observation against
+# changes that make it worse, as the one above does for rl.
 MEASURED_PAPER = {"base": 0.4446, "LF": 0.3825, "LH": 0.3783, "RF": 0.3518, "RH": 0.3741}
 
 
-def test_shipped_paper_policy_tracks_case1x_under_its_regression_threshold():
-    assert (SHIPPED_PAPER_POLICY / "policy.pt").is_file(), "no policy shipped in src/spacecrawl/learn/policy_paper/"
-    res = run_tracking(load_track_plan(PLAN), "rl-paper")
+@pytest.mark.parametrize("controller, shipped, measured", [("rl", SHIPPED_POLICY, MEASURED),
+                                                           ("rl-paper", SHIPPED_PAPER_POLICY, MEASURED_PAPER)])
+def test_shipped_policy_tracks_case1x_under_its_regression_threshold(controller, shipped, measured):
+    assert (shipped / "policy.pt").is_file(), f"no policy shipped in {shipped}"
+    res = run_tracking(load_track_plan(PLAN), controller)
     s = res.summary
     assert res.completed and not s["body_collision"] and s["dock_breakaways"] == 0
-    for body, err in MEASURED_PAPER.items():
+    for body, err in measured.items():
         assert s["mean_error_m"][body] < 1.15 * err, (body, s["mean_error_m"][body], err)
