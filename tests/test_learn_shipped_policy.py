@@ -1,5 +1,6 @@
-"""The shipped policies (src/spacecrawl/learn/policy/ and policy_paper/) on case1-x: each tracks to the end with no body
-collision and no dock break-away, and its mean errors stay under a regression threshold.
+"""The shipped policies (src/spacecrawl/learn/policy/ and policy_paper/) on case1-x: each tracks to
+the end with no body collision and no dock break-away, and its mean errors stay under a regression
+threshold.
 
 The plan is the case1-x plan of the planner (tests/data/case1-x, as `spacecrawl plan case1-x`
 wrote it), so that the test does not need the planner's 40 s set-up. The thresholds are the
