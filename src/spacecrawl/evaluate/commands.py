@@ -67,14 +67,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _faults(args: argparse.Namespace) -> int:
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate import fault_catalog
-    from spacecrawl.evaluate.faults import FAULTS
+    from spacecrawl.evaluate.faults import FAULTS, make_fault
     from spacecrawl.evaluate.runner import make_controller
     from spacecrawl.paths import prepare_out_dir
 
     names = args.faults or list(FAULTS)
-    unknown = [n for n in names if n not in FAULTS]
-    if unknown:
-        raise SpacecrawlError(f"unknown fault '{unknown[0]}' (choose from {', '.join(FAULTS)})")
+    for name in names:
+        make_fault(name)  # an unknown name fails before any run
     plan = load_track_plan(args.plan_dir)
     if plan.not_trackable:
         raise SpacecrawlError(f"not running faults on {args.plan_dir}: {plan.not_trackable}")

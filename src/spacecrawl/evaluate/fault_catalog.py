@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spacecrawl.evaluate.faults import FAULTS, Fault, make_fault
+from spacecrawl.evaluate.faults import Fault, make_fault
 from spacecrawl.evaluate.runner import make_controller, run_tracking
 
 FINAL_ERROR_LIMIT_M = 0.05  # final body error a survived run stays within
@@ -68,5 +68,3 @@ def write(out: Path, rows: list[dict], controller: str, plan: str) -> None:
                                      + "\n")
     (out / "faults.md").write_text(markdown(rows, controller, plan))
 
-
-__all__ = ["FAULTS", "run_catalog", "write", "markdown", "unrecovered_breaks"]

@@ -187,8 +187,3 @@ def make_fault(name: str) -> Fault:
         raise SpacecrawlError(f"unknown fault '{name}' (choose from {', '.join(FAULTS)})")
     return FAULTS[name]()
 
-
-def survived(summary: dict, unrecovered_breaks: int, final_error_limit: float = 0.05) -> bool:
-    """No body collision, every broken dock docked again, final body error within the limit."""
-    return (not summary["body_collision"] and unrecovered_breaks == 0
-            and summary["final_error_m"]["base"] <= final_error_limit)

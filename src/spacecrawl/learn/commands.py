@@ -54,9 +54,9 @@ def _train(args: argparse.Namespace) -> int:
         cfg = replace(cfg, sim=replace(cfg.sim, backend=args.backend or cfg.sim.backend,
                                        device=args.device or cfg.sim.device))
     if cfg.sim.backend == "warp":
-        from spacecrawl.sim.warp_batch import _import as need_warp
+        from spacecrawl.sim.warp_batch import require_warp
 
-        need_warp()  # a one-line error naming the extra, before any work
+        require_warp()  # a one-line error naming the extra, before any work
     if args.export_only:
         export_latest(cfg, args.out, dest=args.export_dir, checkpoint=args.checkpoint)
         return 0

@@ -58,22 +58,22 @@ def _scenario(args, thrusters: bool | None = None):
 
 def cmd_plan(args) -> int:
     from spacecrawl.planner.plan_io import save_plan
-    from spacecrawl.planner.plots import plan_figures
-    from spacecrawl.planner.solve import solve
-
     from spacecrawl.paths import prepare_out_dir
     from spacecrawl.planner.formulation import robot_model, validate
+    from spacecrawl.planner.plots import plan_figures
+    from spacecrawl.planner.solve import solve
 
     sc = _scenario(args)
     validate(sc, robot_model(sc.robot))  # an impossible scenario fails before anything is written
     out = prepare_out_dir(args.out)  # and a bad --out before the solve
     if not args.verbose:
         sc = sc.with_changes(print_level=0)
-    r = solve(sc, progress=not args.quiet and not args.verbose)
+    progress = not args.quiet and not args.verbose
+    r = solve(sc, progress=progress)
     save_plan(r.plan, out)
     plans = {"thrusters on" if sc.thrusters.enabled else "thrusters off": r.plan}
     if args.compare and sc.thrusters.enabled:
-        r_off = solve(sc.with_changes(thrusters=False), progress=not args.quiet and not args.verbose)
+        r_off = solve(sc.with_changes(thrusters=False), progress=progress)
         save_plan(r_off.plan, out / "no_thrusters")
         plans["thrusters off"] = r_off.plan
         print(f"thrusters off: status {r_off.status}, peak contact force {r_off.plan.summary['peak_contact_force_N']:.3g} N, "
@@ -104,9 +104,8 @@ def cmd_check(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from spacecrawl.planner.studies import run_study
-
     from spacecrawl.paths import prepare_out_dir
+    from spacecrawl.planner.studies import run_study
 
     prepare_out_dir(args.out)
     sc = _scenario(args)

@@ -70,13 +70,18 @@ class Problem:
         self.lifted.append((name, expr))
         return V
 
+    def lifted_function(self) -> Any:
+        """x -> the values of every lifted block, concatenated in block order (they are the last
+        blocks of x: formulation.build lifts after every other variable)."""
+        vals = [ca.vec(ca.SX(expr).T) for _, expr in self.lifted]
+        return ca.Function("lift", [self.xvec()], [ca.vertcat(*vals) if vals else ca.SX(0, 1)])
+
     def complete(self, x: np.ndarray) -> np.ndarray:
         """x with every lifted block recomputed from the other variables (a consistent point)."""
         x = np.array(x, float).copy()
-        for name, expr in self.lifted:
-            b = self.blocks[name]
-            n = int(np.prod(b.shape))
-            x[b.offset:b.offset + n] = np.array(ca.Function("lift", [self.xvec()], [ca.vec(expr.T)])(x)).ravel()
+        if self.lifted:
+            first = self.blocks[self.lifted[0][0]].offset
+            x[first:] = np.array(self.lifted_function()(x)).ravel()
         return x
 
     def cost(self, name: str, weight: float, expr: Any) -> None:

@@ -68,7 +68,8 @@ def structure_key(sc: Scenario) -> str:
     """Everything that shapes the symbolic problem; start and goal poses (and the start velocity)
     only enter as bounds."""
     s = dataclasses.replace(sc, start_pos=(0, 0, 0), start_euler=(0, 0, 0), goal_pos=(0, 0, 0),
-                            goal_euler=(0, 0, 0), start_vel=(0, 0, 0), start_euler_rate=(0, 0, 0), name="", source="",
+                            goal_euler=(0, 0, 0), start_vel=(0, 0, 0), start_euler_rate=(0, 0, 0), name="",
+                            source="",
                             solver=dataclasses.replace(sc.solver, print_level=0))
     return repr(s)
 
@@ -115,8 +116,7 @@ def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     g_fn = ca.Function("g", [x], [g])
-    lifted = [ca.vec(e.T) for _, e in form.prob.lifted]
-    lift_fn = ca.Function("lift", [x], [ca.vertcat(*lifted) if lifted else ca.SX(0, 1)])
+    lift_fn = form.prob.lifted_function()
     c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0, derivs or {}, source, lift_fn, progress)
     _CACHE[key] = c
     return c, False

@@ -242,8 +242,8 @@ class BatchSim:
         R = self.base_rotation
         f = perturbations.cw_force(mass, self.base_pos, self.base_lin_vel, self._n_orbit)
         tau = perturbations.gravity_gradient_torque(self._inertia_body, R, self._n_orbit)
-        self._xfrc[:, self.body_id, :3] = f + self.external_wrench[:, :3]
-        self._xfrc[:, self.body_id, 3:] = tau + self.external_wrench[:, 3:]
+        self._xfrc[:, self.body_id, :3] += f  # on top of the external wrench step() wrote
+        self._xfrc[:, self.body_id, 3:] += tau
 
     # ---------------------------------------------------------------- state
     @property

@@ -22,7 +22,8 @@ NJMAX = 512  # constraint rows per world: 4 welds (24) and the pad and link cont
 NCONMAX = 64  # contacts per world
 
 
-def _import():
+def require_warp():
+    """MuJoCo Warp's modules (mujoco_warp, warp), or a one-line error naming the extra."""
     try:
         import warp as wp
         wp.config.log_level = wp.LOG_WARNING  # before MJWarp loads its kernels: no line per kernel module
@@ -39,7 +40,7 @@ class WarpBatch:
     def __init__(self, model, nsim: int, device: str = "cpu"):
         import mujoco
 
-        self.mjw, self.wp = _import()
+        self.mjw, self.wp = require_warp()
         self.model, self.nsim, self.device = model, nsim, device
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
@@ -50,15 +51,12 @@ class WarpBatch:
         self._dtype: dict[str, np.dtype] = {}
         self._model_host: dict[str, np.ndarray] = {}  # per-world model fields (expand)
 
-    def _device_array(self, name: str):
-        return getattr(self.d, name)
-
     def bind(self, name: str) -> np.ndarray:
         """A host array (nsim, ...) of a data field, kept in step with the device at step and forward."""
         if name not in self._host:
             if name not in INPUTS and name not in OUTPUTS:
                 raise SpacecrawlError(f"the warp backend does not expose '{name}' yet")
-            dev = self._device_array(name).numpy()
+            dev = getattr(self.d, name).numpy()
             self._dtype[name] = dev.dtype
             self._host[name] = dev.astype(bool if dev.dtype == bool else float)
         return self._host[name]
@@ -66,12 +64,12 @@ class WarpBatch:
     def _upload(self) -> None:
         for name in INPUTS:
             if name in self._host:
-                self._device_array(name).assign(self._host[name].astype(self._dtype[name]))
+                getattr(self.d, name).assign(self._host[name].astype(self._dtype[name]))
 
     def _download(self) -> None:
         for name in OUTPUTS:
             if name in self._host:
-                self._host[name][...] = self._device_array(name).numpy()
+                self._host[name][...] = getattr(self.d, name).numpy()
 
     def step(self, nstep: int = 1, stage: int | None = None) -> None:
         self._upload()
@@ -111,6 +109,6 @@ class WarpBatch:
 
         data = mujoco.MjData(self.model)
         for name in ("qpos", "qvel", "ctrl", "eq_active", "mocap_pos", "mocap_quat"):
-            getattr(data, name)[...] = self._device_array(name).numpy()[env]
+            getattr(data, name)[...] = getattr(self.d, name).numpy()[env]
         mujoco.mj_forward(self.model, data)
         return data
