@@ -120,6 +120,9 @@ class DiffIKController:
                      else DockGate(self.n, self.zeta, self.gains.dock_gate, self.device))
         self.reset_envs(np.arange(self.n), sim.joint_pos)
 
+    def switch_plan(self, plan) -> None:
+        self.bank = PlanBank.of(plan)
+
     def reset_envs(self, ids: np.ndarray, joint_pos: np.ndarray) -> None:
         """Environments `ids` start a new run from joints `joint_pos` (len(ids), zeta*n)."""
         ids = torch.as_tensor(np.asarray(ids), device=self.device)

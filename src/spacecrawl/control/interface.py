@@ -72,3 +72,7 @@ class Controller(Protocol):
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         """One control decision at the policy rate."""
+
+    def switch_plan(self, plan) -> None:
+        """Track `plan` from the next step on, keeping every internal state (a replan: the new plan
+        runs on the same clock and at the same rate as the one given to reset)."""

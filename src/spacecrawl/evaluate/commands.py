@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 # (tests/test_evaluate_cli.py keeps the two equal)
 CONTROLLER_NAMES = ("diffik", "impedance", "rl", "rl-base", "rl-paper")
 VIDEO_FPS = 25.0  # frames per second of track --video
+MAX_REPLAN_HZ = 10.0  # a replan starts at a body-spline knot (every 0.1 s by default)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also render the run to DIR/tracking.mp4 (25 fps, the plan's body path and EE targets drawn)")
     p.add_argument("--force", action="store_true",
                    help="track a plan that plan.json marks failed, or whose arrays stop before its duration")
+    _replan_arguments(p)
     p.set_defaults(func=run)
 
     f = sub.add_parser("faults", help="track a plan once per fault of the catalog and say which are survived",
@@ -51,6 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--policy", default=None, help="exported policy for --controller rl, rl-base or rl-paper")
     f.add_argument("--faults", nargs="+", default=None, help="a subset of the catalog (default: all)")
     f.add_argument("--out", required=True, help="output directory")
+    _replan_arguments(f)
     f.set_defaults(func=_faults)
 
     v = sub.add_parser("validate", help="score policies against impedance and their base on library plans",
@@ -64,6 +67,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(func=_validate)
 
 
+def _replan_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--replan", type=float, default=None, metavar="HZ",
+                   help="check the robot against its plan HZ times a second and re-solve the rest of the maneuver "
+                        "from the observed state when it is off the plan (evaluate/replanning.py; the solve's "
+                        "wall time is simulated as latency)")
+    p.add_argument("--replan-always", action="store_true",
+                   help="with --replan: re-solve at every check, even on the plan (no dead band)")
+
+
+def _check_replan(args: argparse.Namespace) -> None:
+    """The --replan flags' one-line errors, before anything is read or written."""
+    if args.replan is None and args.replan_always:
+        raise SpacecrawlError("--replan-always needs --replan HZ")
+    if args.replan is not None and (not np.isfinite(args.replan) or not 0 < args.replan <= MAX_REPLAN_HZ):
+        raise SpacecrawlError(f"--replan must be a rate in (0, {MAX_REPLAN_HZ:g}] Hz (got {args.replan:g}); "
+                              f"a replan starts at a body knot, every 0.1 s at most")
+
+
+def _replanner(args: argparse.Namespace):
+    """(replanner, trigger) for --replan, or (None, None)."""
+    if args.replan is None:
+        return None, None
+    from spacecrawl.evaluate.replanning import ReplanTrigger
+    from spacecrawl.planner import plan_io
+    from spacecrawl.planner.replan import replanner_for
+
+    plan = plan_io.load_plan(args.plan_dir)
+    if not plan.solution:
+        print(f"{args.plan_dir} stores no solver state (written before replanning existed): solving "
+              f"{plan.summary.get('scenario', 'its scenario')} again to replan from it")
+    return replanner_for(plan, progress=True), ReplanTrigger(always=args.replan_always)
+
+
+def _replan_line(summary: dict) -> str:
+    r = summary["replanning"]
+    med = "-" if r["solve_time_median_s"] is None else f"{r['solve_time_median_s']:.2f} s"
+    return (f"replanning at {r['rate_hz']:g} Hz: {r['count']} replans in {r['checks']} checks, {r['failures']} failed "
+            f"(last good plan kept), median solve {med}, {r['late']} longer than the period")
+
+
 def _faults(args: argparse.Namespace) -> int:
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate import fault_catalog
@@ -71,6 +114,7 @@ def _faults(args: argparse.Namespace) -> int:
     from spacecrawl.evaluate.runner import make_controller
     from spacecrawl.paths import prepare_out_dir
 
+    _check_replan(args)
     names = args.faults or list(FAULTS)
     for name in names:
         make_fault(name)  # an unknown name fails before any run
@@ -80,16 +124,20 @@ def _faults(args: argparse.Namespace) -> int:
     options = {"policy": args.policy} if args.policy else {}
     make_controller(args.controller, **options)  # unknown names and missing policies fail before any run
     out = prepare_out_dir(args.out)
+    replanner, trigger = _replanner(args)
 
     def show(row: dict) -> None:
         print(f"  {row['name']:15s} {'survived' if row['survived'] else 'FAILED  '}  final body error "
               f"{row['final_base_error_m']:.3f} m, break-aways {row['dock_breakaways']} "
-              f"({row['unrecovered_breakaways']} unrecovered), peak dock force {row['peak_dock_force_N']:.0f} N",
+              f"({row['unrecovered_breakaways']} unrecovered), peak dock force {row['peak_dock_force_N']:.0f} N"
+              + (f", {row['replans']} replans ({row['replan_failures']} failed)" if "replans" in row else ""),
               flush=True)
 
-    print(f"faults on {plan.name} with {args.controller} ({len(names)} faults and a fault-free run)")
-    rows = fault_catalog.run_catalog(plan, args.controller, names, options, on_row=show)
-    fault_catalog.write(out, rows, args.controller, plan.name)
+    how = f", replanning at {args.replan:g} Hz" if replanner is not None else ""
+    print(f"faults on {plan.name} with {args.controller}{how} ({len(names)} faults and a fault-free run)")
+    rows = fault_catalog.run_catalog(plan, args.controller, names, options, on_row=show, replanner=replanner,
+                                     replan_hz=args.replan or 0.0, trigger=trigger)
+    fault_catalog.write(out, rows, args.controller, plan.name, replan_hz=args.replan)
     n_ok = sum(r["survived"] for r in rows if r["name"] != "none")
     print(f"survived {n_ok} of {len(rows) - 1}; wrote {out}/faults.json, faults.md")
     return 0
@@ -116,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate.runner import make_controller, run_tracking
 
+    _check_replan(args)
     options = {}
     if args.policy is not None:
         if args.controller not in ("rl", "rl-base", "rl-paper"):
@@ -128,11 +177,13 @@ def run(args: argparse.Namespace) -> int:
         raise SpacecrawlError(f"not tracking {args.plan_dir}: {plan.not_trackable}; --force tracks it anyway")
     ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail next
     out = prepare_out_dir(args.out)
+    replanner, trigger = _replanner(args)
     if plan.not_trackable:
         print(f"warning: tracking anyway (--force): {plan.not_trackable}")
     print(f"tracking {plan.name} ({plan.robot.name}, {plan.t[-1]:.1f} s) with {args.controller}"
           f"{' (randomized)' if args.randomize else ''}, seed {args.seed}")
-    res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize)
+    res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize, replanner=replanner,
+                       replan_hz=args.replan or 0.0, replan_trigger=trigger)
     save_result(res, out, plots=not args.no_plots)
     if args.video:
         from spacecrawl.robot.render import PATH_EVERY_S, render_video
@@ -160,6 +211,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"orientation {s['mean_orientation_error_rad']:.4f} rad, body collision {s['body_collision']}, "
           f"dock break-aways {s['dock_breakaways']}, peak dock force {s['peak_dock_force_N']:.1f} N, "
           f"{s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s")
+    if "replanning" in s:
+        print(_replan_line(s))
     if not res.completed:
         print("warning: the simulation became non-finite; the run stopped early (see sim_time_s)")
     print(f"wrote {out}/tracking.json, tracking.npz")

@@ -28,6 +28,11 @@ def unrecovered_breaks(series: dict) -> int:
 
 def fault_row(fault: Fault, res) -> dict:
     s = res.summary
+    extra = {}
+    if "replanning" in s:
+        r = s["replanning"]
+        extra = {"replans": r["count"], "replan_failures": r["failures"],
+                 "replan_solve_median_s": r["solve_time_median_s"], "replan_solve_max_s": r["solve_time_max_s"]}
     lost = unrecovered_breaks(res.series)
     ok = (res.completed and not s["body_collision"] and lost == 0
           and s["final_base_error_m"] <= FINAL_ERROR_LIMIT_M)
@@ -35,36 +40,45 @@ def fault_row(fault: Fault, res) -> dict:
             "completed": res.completed, "body_collision": s["body_collision"],
             "dock_breakaways": s["dock_breakaways"], "unrecovered_breakaways": lost,
             "final_base_error_m": s["final_base_error_m"], "mean_error_m": s["mean_error_m"],
-            "max_error_m": s["max_error_m"], "peak_dock_force_N": s["peak_dock_force_N"]}
+            "max_error_m": s["max_error_m"], "peak_dock_force_N": s["peak_dock_force_N"], **extra}
 
 
 def run_catalog(plan, controller: str, names: list[str], options: dict | None = None,
-                on_row=None) -> list[dict]:
+                on_row=None, replanner=None, replan_hz: float = 0.0, trigger=None) -> list[dict]:
+    """One run per fault (and a fault-free one first); replanner: replan at replan_hz in each."""
     rows = []
     for name in ["none"] + [n for n in names if n != "none"]:
         fault = Fault() if name == "none" else make_fault(name)
         ctrl = make_controller(controller, **(options or {}))
-        row = fault_row(fault, run_tracking(plan, ctrl, fault=fault))
+        row = fault_row(fault, run_tracking(plan, ctrl, fault=fault, replanner=replanner, replan_hz=replan_hz,
+                                            replan_trigger=trigger))
         rows.append(row)
         if on_row is not None:
             on_row(row)
     return rows
 
 
-def markdown(rows: list[dict], controller: str, plan: str) -> str:
-    lines = [f"Faults on {plan}, controller {controller} (survived: no body collision, no unrecovered "
+def markdown(rows: list[dict], controller: str, plan: str, replan_hz: float | None = None) -> str:
+    how = f", replanning at {replan_hz:g} Hz" if replan_hz else ", no replanning"
+    replans = replan_hz is not None and replan_hz > 0
+    lines = [f"Faults on {plan}, controller {controller}{how} (survived: no body collision, no unrecovered "
              f"break-away, final body error <= {FINAL_ERROR_LIMIT_M * 100:.0f} cm)", "",
              "| fault | survived | final body error (m) | mean body error (m) | break-aways (unrecovered) | "
-             "peak dock force (N) |", "|---|---|---|---|---|---|"]
+             "peak dock force (N) |" + (" replans (failed) | median solve (s) |" if replans else ""),
+             "|---|---|---|---|---|---|" + ("---|---|" if replans else "")]
     for r in rows:
-        lines.append(f"| {r['name']} | {'yes' if r['survived'] else 'NO'} | {r['final_base_error_m']:.3g} | "
-                     f"{r['mean_error_m']['base']:.3g} | {r['dock_breakaways']} ({r['unrecovered_breakaways']}) | "
-                     f"{r['peak_dock_force_N']:.1f} |")
+        line = (f"| {r['name']} | {'yes' if r['survived'] else 'NO'} | {r['final_base_error_m']:.3g} | "
+                f"{r['mean_error_m']['base']:.3g} | {r['dock_breakaways']} ({r['unrecovered_breakaways']}) | "
+                f"{r['peak_dock_force_N']:.1f} |")
+        if replans:
+            med = r.get("replan_solve_median_s")
+            line += f" {r['replans']} ({r['replan_failures']}) | {'-' if med is None else f'{med:.2f}'} |"
+        lines.append(line)
     return "\n".join(lines) + "\n"
 
 
-def write(out: Path, rows: list[dict], controller: str, plan: str) -> None:
-    (out / "faults.json").write_text(json.dumps({"plan": plan, "controller": controller, "faults": rows}, indent=2)
-                                     + "\n")
-    (out / "faults.md").write_text(markdown(rows, controller, plan))
+def write(out: Path, rows: list[dict], controller: str, plan: str, replan_hz: float | None = None) -> None:
+    (out / "faults.json").write_text(json.dumps({"plan": plan, "controller": controller, "replan_hz": replan_hz,
+                                                 "faults": rows}, indent=2) + "\n")
+    (out / "faults.md").write_text(markdown(rows, controller, plan, replan_hz))
 

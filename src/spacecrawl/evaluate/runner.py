@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -30,6 +30,13 @@ from spacecrawl.evaluate.metrics import tracking_errors
 from spacecrawl.control.track_plan import PlanBank, TrackPlan
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim, SimModel
+
+if TYPE_CHECKING:
+    from spacecrawl.evaluate.replanning import ReplanTrigger
+    from spacecrawl.planner.replan import Replanner
+
+# the plan series the harness records as "planned_*" (those of the plan in force, under replanning)
+ACTIVE = ("base_pos", "base_euler", "ee_pos", "contact", "thrust_body")
 
 def _learned_policy(**options) -> Controller:
     # imported on use: torch is an optional dependency (the 'learn' extra)
@@ -103,10 +110,14 @@ def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> t
 # ---------------------------------------------------------------------- the run
 def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed: int = 0,
                  randomize: bool | rnd.Randomization = False, n_threads: int = 1,
-                 sim_model: SimModel | None = None, fault: Fault | None = None) -> TrackingResult:
+                 sim_model: SimModel | None = None, fault: Fault | None = None,
+                 replanner: "Replanner | None" = None, replan_hz: float = 2.0,
+                 replan_trigger: "ReplanTrigger | None" = None) -> TrackingResult:
     """Track `plan` with one simulated robot; returns the series and the tracking.json summary.
     sim_model: how to step the physics (default: the evaluation model, the robot config's).
-    fault: one of evaluate/faults.py's faults, injected into the run (default: none)."""
+    fault: one of evaluate/faults.py's faults, injected into the run (default: none).
+    replanner: re-solve the rest of the maneuver at replan_hz from the observed state
+    (evaluate/replanning.py); the errors are then measured against the plan in force at each step."""
     plan.validate()
     ctrl = make_controller(controller) if isinstance(controller, str) else controller
     fault = fault or Fault()
@@ -158,10 +169,22 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
     ok = record(0)
     ctrl.reset(ctrl_sim, sub)
     bank = PlanBank(sub)
+    loop = None
+    if replanner is not None:  # imported on use: the planner (CasADi) is needed only to replan
+        from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
+
+        loop = ReplanLoop(replanner, replan_hz, plan, desc.policy_hz, replan_trigger or ReplanTrigger())
+    active = {key: np.array(getattr(sub, key)) for key in ACTIVE}  # the plan in force at each step
     n_done = 0
     wall0 = time.perf_counter()
     for k in range(K - 1):
         state = pert.observe(RobotState.from_sim(sim, float(sub.t[k])), rng)
+        new = loop.step(k, float(sub.t[k]), state) if loop is not None else None
+        if new is not None:  # a replan takes effect: the rest of the run tracks it
+            bank = PlanBank(new)
+            ctrl.switch_plan(new)
+            for key in ACTIVE:
+                active[key][k:] = getattr(new, key)[k:]
         cmd = ctrl.act(state, bank.targets(np.zeros(1, int), np.full(1, k)))
         if delay:  # the command computed `delay` steps ago reaches the robot now (the first one is held)
             pending.append(cmd)
@@ -181,24 +204,26 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
     name = getattr(ctrl, "name", type(ctrl).__name__)
     ach_R = quat_to_matrix(rec["achieved_base_quat"][:n])
     series = {
-        "t": sub.t, "planned_base_pos": sub.base_pos, "planned_base_euler": sub.base_euler,
-        "planned_ee_pos": sub.ee_pos, "planned_contact": sub.contact, "planned_thrust_body": sub.thrust_body,
+        "t": sub.t, **{f"planned_{key}": a for key, a in active.items()},
         **rec, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
         "docked": docked, "cmd_joint_targets": cmd_q, "cmd_thrust": cmd_thrust, "cmd_dock": cmd_dock,
         "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
         "dock_engaged": engaged, "dock_released": released, "dock_broken": broken, "body_collision": collision,
     }
-    errs = tracking_errors(desc.arm_names, sub.base_pos[:n], rec["achieved_base_pos"][:n], sub.ee_pos[:n],
-                           rec["achieved_ee_pos"][:n], sub.base_euler[:n], rec["achieved_base_quat"][:n])
+    errs = tracking_errors(desc.arm_names, active["base_pos"][:n], rec["achieved_base_pos"][:n],
+                           active["ee_pos"][:n], rec["achieved_ee_pos"][:n], active["base_euler"][:n],
+                           rec["achieved_base_quat"][:n])
     summary = {
         "controller": name, "plan": plan.name, **errs,
         "body_collision": bool(collision.any()), "dock_breakaways": int(broken.sum()),
-        "final_base_error_m": float(np.linalg.norm(rec["achieved_base_pos"][n - 1] - sub.base_pos[n - 1])),
+        "final_base_error_m": float(np.linalg.norm(rec["achieved_base_pos"][n - 1] - active["base_pos"][n - 1])),
         "peak_dock_force_N": float(sim.docks.peak_force.max()),
         "sim_time_s": float(n_done * sim.dt), "wall_time_s": float(wall),
     }
     if fault.name != "none":
         summary["fault"] = fault.name
+    if loop is not None:
+        summary["replanning"] = loop.summary()
     return TrackingResult(controller=name, plan=plan.name, seed=seed, randomized=spec is not None,
                           completed=n_done == K - 1 and ok, arm_names=desc.arm_names, series=series,
                           summary=summary)

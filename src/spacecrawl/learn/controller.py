@@ -135,6 +135,9 @@ class PolicyController:
         self.dock_gate = DockGate(self.n, self.zeta)
         self.dock_gate.reset(np.arange(self.n), sim.docked)
 
+    def switch_plan(self, plan) -> None:
+        self.plan = PlanTargets.from_plan(plan)
+
     def _sample(self, t: float, targets: Targets) -> TargetSample:
         if self.plan is not None:
             return self.plan.sample(np.full(self.n, t))
@@ -202,6 +205,12 @@ class ResidualPolicyController:
         self.q_nominal, self.lower, self.upper = joint_vectors(desc)
         self.prev_action = np.zeros((self.n, desc.action_size))
         self.base.reset(sim, plan)
+
+    def switch_plan(self, plan) -> None:
+        from spacecrawl.learn.residual import PlanBank
+
+        self.bank = PlanBank([plan])
+        self.base.switch_plan(plan)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         from spacecrawl.learn.residual import compose, obs_state, observation

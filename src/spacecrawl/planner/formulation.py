@@ -27,7 +27,8 @@ from spacecrawl.errors import ConfigError
 from spacecrawl.planner import constraints as _c  # noqa: F401
 from spacecrawl.planner.constraints import (body_continuity, contact_surface, dynamics, gait_order, kinematic_box,
                                              surface_extent, swing_clearance, thrusters)
-from spacecrawl.planner.costs import base_rate, base_velocity, contact_force, force_rate, swing_velocity, thrust
+from spacecrawl.planner.costs import (base_rate, base_velocity, body_reference, contact_force, force_rate,
+                                      swing_velocity, thrust)
 from spacecrawl.planner.kinematics import rotation_np
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.scenario import Costs, Discretization, Scenario
@@ -36,6 +37,7 @@ from spacecrawl.planner.timing import Timeline, gait_timelines, thrust_timeline
 from spacecrawl.planner.variables.base import body_spline, knots, smoothstep
 from spacecrawl.planner.variables.durations import switch_times
 from spacecrawl.planner.variables.ee import ArmSplines, arm_splines
+from spacecrawl.planner.variables.reference import Reference, body_reference as reference_variables
 from spacecrawl.planner.variables.thrust import thrust_spline
 from spacecrawl.robot import load_robot
 from spacecrawl.robot.centroidal import CentroidalModel, centroidal_model
@@ -43,8 +45,9 @@ from spacecrawl.surface import Surface
 
 CONSTRAINTS = (dynamics, body_continuity, kinematic_box, contact_surface, surface_extent, swing_clearance, thrusters,
                gait_order)
+# (term, Costs field holding its weight); None: the weight is a variable of its own (body_reference)
 COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"),
-         (swing_velocity, "swing_vel"), (force_rate, "force_rate"))
+         (swing_velocity, "swing_vel"), (force_rate, "force_rate"), (body_reference, None))
 
 
 @lru_cache(maxsize=8)
@@ -72,6 +75,7 @@ class Parts:
     thrust_times: np.ndarray
     timelines: dict[str, Timeline] = field(default_factory=dict)
     thrust_timeline: Timeline | None = None
+    reference: Reference | None = None
 
 
 @dataclass
@@ -104,6 +108,7 @@ def build(sc: Scenario, families: tuple | None = None, layout_only: bool = False
                            np.array(sc.start_vel))
     base_eul = body_spline(prob, "base_euler", tk, e_guess, ed_guess, np.array(sc.start_euler),
                            np.array(sc.goal_euler), np.array(sc.start_euler_rate))
+    ref = reference_variables(prob, p_guess, e_guess)
 
     lo, hi = thrusters.axis_bounds(model.thrust_max)
     th_switch = switch_times(prob, "thrust.switch", ttl, fixed=not sc.thrusters.enabled)
@@ -130,7 +135,7 @@ def build(sc: Scenario, families: tuple | None = None, layout_only: bool = False
     box_t = np.linspace(0.0, T, max(1, int(np.ceil(T / sc.disc.box_dt - 1e-9))) + 1)
     n_th = max(1, int(np.ceil(T / sc.disc.thrust_dt - 1e-9)))
     parts = Parts(model, sc.surface, sc.costs, sc.disc, sc.clearance, sc.thrusters.enabled, base_pos, base_eul,
-                  th, arms, th_switch, tk, box_t, np.linspace(0.0, T, n_th + 1), tls, ttl)
+                  th, arms, th_switch, tk, box_t, np.linspace(0.0, T, n_th + 1), tls, ttl, ref)
     if layout_only:
         return Formulation(sc, prob, parts, time.perf_counter() - t0)
     if sc.disc.lift:
@@ -139,7 +144,7 @@ def build(sc: Scenario, families: tuple | None = None, layout_only: bool = False
     for fam in (families if families is not None else CONSTRAINTS):
         fam.add(prob, parts)
     for mod, key in COSTS:
-        w = getattr(sc.costs, key)
+        w = getattr(sc.costs, key) if key is not None else 1.0
         w = 1.0 if isinstance(w, tuple) and any(w) else w  # per-axis weights live inside the term
         if key == "thrust" and not sc.thrusters.enabled:
             continue

@@ -31,6 +31,7 @@ class Problem:
     lbg: list[np.ndarray] = field(default_factory=list)
     ubg: list[np.ndarray] = field(default_factory=list)
     g_names: list[tuple[str, int, int]] = field(default_factory=list)  # (family, first row, rows)
+    g_times: list[Any] = field(default_factory=list)  # per row: the time it samples (SX or number; NaN: none)
     costs: list[tuple[str, float, Any]] = field(default_factory=list)
     lifted: list[tuple[str, Any]] = field(default_factory=list)  # (block, defining expression)
     n_x: int = 0
@@ -51,22 +52,35 @@ class Problem:
         # row-major matrix view: row r is sym[r*cols:(r+1)*cols]
         return ca.reshape(sym, shape[1], shape[0]).T
 
-    def constrain(self, family: str, expr: Any, lb: Any, ub: Any) -> None:
+    def constrain(self, family: str, expr: Any, lb: Any, ub: Any, times: Any = None) -> None:
+        """Rows lb <= expr <= ub. times: the time each row samples (numbers, or expressions of the
+        switch times for phase-local samples), which a replan reads to drop the rows of the past
+        (planner/replan.py); None for rows that sample no time."""
         expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
         n = expr.numel()
         if n == 0:
             return
+        if times is None:
+            times = np.full(n, np.nan)
+        if isinstance(times, list):
+            times = ca.vertcat(*[ca.SX(v) for v in times])
+        times = ca.vec(times) if isinstance(times, ca.SX) else ca.SX(ca.DM(np.asarray(times, float).reshape(-1)))
+        if times.numel() != n:
+            raise ValueError(f"{family}: {times.numel()} row times for {n} rows")
+        self.g_times.append(times)
         self.g.append(expr)
         self.lbg.append(np.broadcast_to(np.asarray(lb, float).reshape(-1) if np.ndim(lb) else lb, (n,)).astype(float))
         self.ubg.append(np.broadcast_to(np.asarray(ub, float).reshape(-1) if np.ndim(ub) else ub, (n,)).astype(float))
         self.g_names.append((family, self.n_g, n))
         self.n_g += n
 
-    def lifted_variable(self, name: str, expr: Any, x0: np.ndarray) -> Any:
+    def lifted_variable(self, name: str, expr: Any, x0: np.ndarray, times: np.ndarray) -> Any:
         """A (K, 3) block equal to expr (K*3 rows, family "lifted_samples"): a value sampled once
-        and shared by every family that reads it, instead of its whole expression in each."""
+        and shared by every family that reads it, instead of its whole expression in each.
+        times (K,): when each sample is taken."""
         V = self.variable(name, x0.shape, x0)
-        self.constrain("lifted_samples", ca.vec(V.T) - ca.vec(expr.T), 0.0, 0.0)  # row-major, as V
+        self.constrain("lifted_samples", ca.vec(V.T) - ca.vec(expr.T), 0.0, 0.0,  # row-major, as V
+                       times=np.repeat(np.asarray(times, float), x0.shape[1]))
         self.lifted.append((name, expr))
         return V
 
@@ -83,6 +97,12 @@ class Problem:
             first = self.blocks[self.lifted[0][0]].offset
             x[first:] = np.array(self.lifted_function()(x)).ravel()
         return x
+
+    def row_time_function(self) -> Any:
+        """x -> the time each constraint row samples (NaN: none); phase-local samples move with
+        the switch times, so their time depends on x."""
+        t = ca.vertcat(*self.g_times) if self.g_times else ca.SX(0, 1)
+        return ca.Function("row_times", [self.xvec()], [t])
 
     def cost(self, name: str, weight: float, expr: Any) -> None:
         if weight:

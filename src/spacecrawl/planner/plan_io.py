@@ -9,7 +9,9 @@ origin, thrusters non-negative in the order +x,-x,+y,-y,+z,-z, ee_force the surf
 the robot. Plus `robot` (config name or path), `surface` (its config table as JSON), and the
 spline parameters: `spline/<name>` (P,14) tables [start, dur, p0, v0, p1, v1] (see
 splines.eval_packed) and `switch/<name>` switch times (phase j of an arm spans switch[j..j+1];
-`phase_contact/<arm>` says which phases are contacts).
+`phase_contact/<arm>` says which phases are contacts), and `solution/x`, `solution/lam_x`,
+`solution/lam_g`: the NLP's primal and dual solution, from which a replan warm-starts
+(planner/replan.py; plans written before session 9 have none).
 DIR/plan.json holds the summary: scenario, status, solve_time_s, iterations, cost,
 max_constraint_violation, thrusters, final_base_pos_error_m, peak_contact_force_N, rms_base_acc.
 """
@@ -54,6 +56,7 @@ class Plan:
     switch: dict[str, np.ndarray] = field(default_factory=dict)
     phase_contact: dict[str, np.ndarray] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
+    solution: dict[str, np.ndarray] = field(default_factory=dict)  # the NLP's x, lam_x, lam_g (a replan's warm start)
 
     def copy(self) -> "Plan":
         kw = {k: np.array(getattr(self, k), copy=True) for k in ARRAYS}
@@ -61,7 +64,7 @@ class Plan:
                     splines={k: v.copy() for k, v in self.splines.items()},
                     switch={k: v.copy() for k, v in self.switch.items()},
                     phase_contact={k: v.copy() for k, v in self.phase_contact.items()},
-                    summary=dict(self.summary))
+                    summary=dict(self.summary), solution={k: v.copy() for k, v in self.solution.items()})
 
 
 def save_plan(plan: Plan, out_dir: str | Path) -> Path:
@@ -74,6 +77,7 @@ def save_plan(plan: Plan, out_dir: str | Path) -> Path:
     arrays.update({f"spline/{k}": v for k, v in plan.splines.items()})
     arrays.update({f"switch/{k}": v for k, v in plan.switch.items()})
     arrays.update({f"phase_contact/{k}": v for k, v in plan.phase_contact.items()})
+    arrays.update({f"solution/{k}": v for k, v in plan.solution.items()})
     np.savez_compressed(d / "plan.npz", **arrays)
     summary = {k: plan.summary.get(k) for k in SUMMARY_KEYS}
     summary.update({k: v for k, v in plan.summary.items() if k not in summary})
@@ -133,7 +137,8 @@ def load_plan(plan_dir: str | Path) -> Plan:
                         surface=json.loads(str(z["surface"])),
                         splines={k[7:]: z[k] for k in z.files if k.startswith("spline/")},
                         switch={k[7:]: z[k] for k in z.files if k.startswith("switch/")},
-                        phase_contact={k[14:]: z[k] for k in z.files if k.startswith("phase_contact/")})
+                        phase_contact={k[14:]: z[k] for k in z.files if k.startswith("phase_contact/")},
+                        solution={k[9:]: z[k] for k in z.files if k.startswith("solution/")})
     except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
         why = f"missing array {e}" if isinstance(e, KeyError) else (str(e).strip().splitlines() or [type(e).__name__])[0]
         raise SpacecrawlError(f"{f} is not a readable spacecrawl plan ({why})") from None

@@ -271,10 +271,11 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
                     "solver_source": "memory" if cached else comp.source,
                     "variables": form.prob.n_x, "constraints": form.prob.n_g,
                     "polys_per_phase": sc.gait.polys_per_phase, "contacts": sc.gait.contacts,
-                    "duration_s": sc.duration, "goal_base_pos": list(sc.goal_pos),
+                    "duration_s": sc.duration, "goal_base_pos": list(sc.goal_pos), "scenario_source": sc.source,
                     "clearance_m": sc.clearance, "gait_origin": "initial guess: crawl in gait.order, one arm "
                     "swinging at a time (kept by the gait_order constraint); switch times optimized "
                     "within +-gait.window", "durations_optimized": bool(sc.gait.window > 0)}
+    plan.solution = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
     return Result(plan, status, bool(st.get("success")), int(st.get("iter_count", -1)), float(sol["f"]), mv, worst,
                   solve_s, build_s, setup_s, timings, x, np.array(sol["lam_x"]).ravel(),
                   np.array(sol["lam_g"]).ravel(), form.prob.n_x, form.prob.n_g, form)

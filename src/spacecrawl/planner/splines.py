@@ -113,7 +113,7 @@ class Spline:
             return
         exprs = ca.horzcat(*[e for _, e in keep]).T  # (K, 3)
         guess = np.array(ca.Function("guess", [prob.xvec()], [exprs])(np.concatenate(prob.x0)))
-        V = prob.lifted_variable(f"{self.name}.samples", exprs, guess)
+        V = prob.lifted_variable(f"{self.name}.samples", exprs, guess, np.array([t for t, _ in keep]))
         for k, (t, _) in enumerate(keep):
             self._memo[(t, 0)] = V[k, :].T
 

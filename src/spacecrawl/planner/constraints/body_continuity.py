@@ -8,6 +8,7 @@ act on both sides, so the two-sided samples the formulation used before asked ex
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from spacecrawl.planner.nlp import Problem
 
@@ -20,4 +21,5 @@ def add(prob: Problem, parts) -> None:
         for left, right in zip(sp.pieces, sp.pieces[1:]):
             rows.append(left.local(1.0, 2) - right.local(0.0, 2))
     if rows:
-        prob.constrain(NAME, ca.vertcat(*rows), 0.0, 0.0)
+        inner = np.repeat(parts.knots[1:-1], 3)
+        prob.constrain(NAME, ca.vertcat(*rows), 0.0, 0.0, times=np.tile(inner, 2))

@@ -53,4 +53,4 @@ def add(prob: Problem, parts) -> None:
     for k in range(n):
         rows += list(residual(parts, k, 0.0))
     rows += list(residual(parts, n - 1, 1.0))
-    prob.constrain(NAME, ca.vertcat(*rows), 0.0, 0.0)
+    prob.constrain(NAME, ca.vertcat(*rows), 0.0, 0.0, times=np.repeat(parts.knots, 6))

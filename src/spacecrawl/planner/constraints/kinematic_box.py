@@ -24,4 +24,5 @@ def add(prob: Problem, parts) -> None:
             pn, xi = parts.model.nominal_ee[i], parts.model.box_half_size[i]
             lb.append(pn - xi + MARGIN)
             ub.append(pn + xi - MARGIN)
-    prob.constrain(NAME, ca.vertcat(*rows), np.concatenate(lb), np.concatenate(ub))
+    prob.constrain(NAME, ca.vertcat(*rows), np.concatenate(lb), np.concatenate(ub),
+                   times=np.repeat(parts.box_times, 3 * len(parts.arms)))

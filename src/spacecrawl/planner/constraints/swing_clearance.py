@@ -21,7 +21,7 @@ def clearance_bound(sigma: np.ndarray, delta: float) -> np.ndarray:
 
 
 def add(prob: Problem, parts) -> None:
-    rows, lb = [], []
+    rows, lb, times = [], [], []
     ns = parts.disc.swing_samples
     for arm in parts.arms:
         for idx in arm.swing_pieces:
@@ -36,5 +36,6 @@ def add(prob: Problem, parts) -> None:
                     p = piece.local(s)
                     rows.append(p[2] - parts.surface.height_casadi(p[0], p[1]))
                     lb.append(float(clearance_bound(sigma, parts.clearance)))
+                    times.append(piece.start + s * piece.dur)
     if rows:
-        prob.constrain(NAME, ca.vertcat(*rows), np.array(lb), np.inf)
+        prob.constrain(NAME, ca.vertcat(*rows), np.array(lb), np.inf, times=times)

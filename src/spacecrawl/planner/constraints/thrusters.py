@@ -22,4 +22,5 @@ def add(prob: Problem, parts) -> None:
         return
     lo, hi = axis_bounds(parts.model.thrust_max)
     rows = [parts.thrust.at(float(t), 0) for t in parts.thrust_times]
-    prob.constrain(NAME, ca.vertcat(*rows), np.tile(lo, len(rows)), np.tile(hi, len(rows)))
+    prob.constrain(NAME, ca.vertcat(*rows), np.tile(lo, len(rows)), np.tile(hi, len(rows)),
+                   times=np.repeat(parts.thrust_times, 3))

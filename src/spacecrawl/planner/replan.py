@@ -1,0 +1,306 @@
+"""Receding-horizon replanning: re-solve the rest of a maneuver from a measured state, on the
+running plan's own compiled problem.
+
+A replan at body knot t_k keeps the running plan's problem structure, so it needs no symbolic
+build and no new solver (set-up costs seconds; a replan must take well under its period). Only
+bounds change:
+  - the gait timing is held: every switch time is pinned at the running plan's value (the gait
+    phase a replan starts in is the one the robot is in);
+  - the body's node at t_k is pinned to the measured pose and velocity;
+  - an arm docked at t_k more than FOOTHOLD_TOL_M from its planned foothold has the foothold
+    pinned where its dock holds (closer, the plan's stays); an arm that should
+    be in contact but is not (a dock that failed to engage or broke away) pulls no force for the
+    rest of that contact phase;
+  - every constraint row that samples a time before t_k is dropped (lbg = -inf, ubg = inf), and so
+    is the C2 body join at t_k itself: the past is not re-planned;
+  - every variable that no remaining row reads is pinned at the running plan's value, so IPOPT
+    removes it (fixed_variable_treatment make_parameter) and the factorization shrinks as the
+    maneuver advances; rows left with no free variable are dropped too.
+The solve is warm-started from the running plan's primal and dual solution. The new plan keeps
+the original clock (t = 0 at the maneuver's start), so a controller switches to it by index.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.planner import solve as _solve
+from spacecrawl.planner.constraints import body_continuity
+from spacecrawl.planner.plan_io import Plan
+from spacecrawl.planner.scenario import Scenario
+
+# IPOPT options of a replan, on top of the warm-start ones (solve.ipopt_options(warm=True)):
+# A dock holds within a few mm of its planned foothold (the gate's tolerance); such a foothold stays
+# where the plan has it, since pinning it to the measured point can leave the kinematic box at the
+# goal infeasible by those mm (measured on case1-x: the replan at 19.1 s). Beyond this it is moved.
+FOOTHOLD_TOL_M = 0.01
+# An arm that should be docked but is not pulls no force at its contact phase's force nodes in the
+# next UNDOCKED_HOLD_S (the force spline ramps there from its value now; zeroing every sample
+# instead over-determines the cubic pieces: infeasible, measured): long enough to carry the robot
+# to the next replan, short enough that a dock that engages late is used again.
+UNDOCKED_HOLD_S = 1.0
+REPLAN_MAX_ITER = 60  # a replan that needs more is late anyway; the last good plan stays in force
+# A replan starts near the running optimum: a small barrier parameter and a looser optimality
+# tolerance than a plan's (1e-6). Measured on case1-x (docs/experiments.md, "Replanning"): with
+# mu_init 1e-5 and tol 1e-4 a replan 5 mm off the plan takes 4 iterations (0.3 s), against 15 with
+# mu_init 1e-4 and tol 1e-6, and its cost is within 0.1 % of the tight solve's.
+REPLAN_MU_INIT = 1e-5
+REPLAN_TOL = 1e-4
+REPLAN_WARM_DUALS = False
+
+
+@dataclass(frozen=True)
+class MeasuredState:
+    """What a replan starts from, in the plan's frame and on its clock."""
+    t: float  # s; replans run at body-spline knots (scenario.disc.dynamics_dt), t is snapped to the nearest
+    base_pos: np.ndarray  # (3,)
+    base_euler: np.ndarray  # (3,) roll, pitch, yaw
+    base_vel: np.ndarray  # (3,)
+    base_omega: np.ndarray  # (3,) angular velocity in the plan frame
+    docked: np.ndarray  # (Z,) bool
+    ee_pos: np.ndarray  # (Z, 3) EE positions (a docked EE's is its foothold)
+
+
+@dataclass
+class ReplanResult:
+    plan: Plan
+    success: bool
+    status: str
+    solve_s: float  # wall time of the replan, bounds included (what the harness counts as latency)
+    iterations: int
+    t_knot: float  # the knot the replan starts at
+    predicted_goal_error_m: float  # |planned final body position - goal|
+    free_variables: int
+    active_rows: int
+
+
+def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Euler-angle rates whose angular velocity (planner.kinematics.omega_np) is omega."""
+    from spacecrawl.planner.kinematics import omega_np
+
+    E = np.stack([omega_np(np.asarray(euler, float), np.eye(3)[j])[0] for j in range(3)], -1)
+    return np.linalg.solve(E, np.asarray(omega, float))
+
+
+class Replanner:
+    """Replans scenario `sc` from measured states, starting from the running solution (x, lam_x,
+    lam_g) of the NLP that planned it (Result.x and friends, or a plan file's `solution/*`)."""
+
+    def __init__(self, sc: Scenario, x: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray,
+                 horizon: float = 3.0, reference_weight: float = 1e3):
+        self.sc = sc
+        self.comp, _ = _solve.compile_problem(sc)
+        prob = self.comp.form.prob
+        if len(x) != prob.n_x or len(lam_g) != prob.n_g:
+            raise SpacecrawlError(f"the plan's solver state does not match scenario {sc.name} ({len(x)} variables "
+                                  f"and {len(lam_g)} rows; the scenario builds {prob.n_x} and {prob.n_g})")
+        self.initial = tuple(np.array(v, float).copy() for v in (x, lam_x, lam_g))
+        self.restart()
+        self.base = _solve.arrays_for(self.comp, sc)
+        sp = ca.jacobian_sparsity(prob.gvec(), prob.xvec())
+        rows, cols = sp.get_triplet()
+        self.jac_rows, self.jac_cols = np.asarray(rows, int), np.asarray(cols, int)
+        self.row_times = prob.row_time_function()
+        family = np.empty(prob.n_g, object)
+        for fam, first, n in prob.g_names:
+            family[first:first + n] = fam
+        self.join_rows = family == body_continuity.NAME
+        self.knots = self.comp.form.parts.knots
+        self.knot_dt = float(self.knots[1] - self.knots[0])
+        self.horizon = horizon
+        self.reference_weight = reference_weight
+        self._replan_solver = None
+        self._solver()  # built now (~1 s), so that no replan counts it as latency
+
+    def restart(self) -> None:
+        """Replan from the plan this replanner was made for again (a new run of the same plan)."""
+        self.x, self.lam_x, self.lam_g = (v.copy() for v in self.initial)
+
+    @classmethod
+    def from_result(cls, sc: Scenario, r: _solve.Result) -> "Replanner":
+        return cls(sc, r.x, r.lam_x, r.lam_g)
+
+    # ---------------------------------------------------------------------------------------
+    def replan(self, state: MeasuredState) -> ReplanResult:
+        """Re-solve the rest of the maneuver from `state`; on success the result becomes the running
+        plan of the next replan."""
+        t0 = time.perf_counter()
+        form, prob, parts = self.comp.form, self.comp.form.prob, self.comp.form.parts
+        k = int(np.argmin(np.abs(self.knots - state.t)))
+        if k >= len(self.knots) - 1:
+            raise SpacecrawlError(f"nothing left to replan at t = {state.t:.2f} s (the maneuver ends at "
+                                  f"{self.knots[-1]:.2f} s)")
+        tk = float(self.knots[k])
+        x = self.x.copy()
+        lbx, ubx = self.base["lbx"].copy(), self.base["ubx"].copy()
+        pin = np.zeros(prob.n_x, bool)
+
+        def set_block(name: str, row: int | slice, value) -> None:
+            b = prob.blocks[name]
+            idx = np.arange(b.offset, b.offset + int(np.prod(b.shape))).reshape(b.shape)[row]
+            x[idx] = value
+            pin[idx] = True
+
+        for name, node in (("reference.pos", "base_pos.value"), ("reference.euler", "base_euler.value")):
+            set_block(name, slice(None), prob.block_values(self.initial[0], node))  # pulled back to the first plan
+        set_block("reference.weight", slice(None), self.reference_weight)
+        for name in _solve.switch_blocks(form):  # the gait timing of the running plan
+            b = prob.blocks[name]
+            pin[b.offset:b.offset + int(np.prod(b.shape))] = True
+        kh = min(k + int(round(self.horizon / self.knot_dt)), len(self.knots) - 1)  # the rejoin knot
+        th = float(self.knots[kh])
+        for name, value, rate in (("base_pos", state.base_pos, state.base_vel),
+                                  ("base_euler", state.base_euler, euler_rates(state.base_euler, state.base_omega))):
+            self._blend(x, name, k, kh, np.asarray(value, float), np.asarray(rate, float))
+            set_block(f"{name}.value", k, value)
+            set_block(f"{name}.deriv", k, rate)
+
+        x = self._complete(x, pin)  # the future's lifted samples from the new start
+        for i, arm in enumerate(parts.arms):
+            sw = prob.block_values(x, f"ee.{arm.arm}.switch") if f"ee.{arm.arm}.switch" in prob.blocks else []
+            switch = np.concatenate([[0.0], np.ravel(sw), [self.sc.duration]])
+            j = int(np.clip(np.searchsorted(switch, tk, side="right") - 1, 0, len(arm.timeline.contact) - 1))
+            if not arm.timeline.contact[j]:
+                continue
+            ci = sum(arm.timeline.contact[:j])
+            if state.docked[i]:
+                foot = np.array(state.ee_pos[i], float)
+                foot[2] = float(parts.surface.height(foot[0], foot[1]))
+                planned = prob.block_values(x, f"ee.{arm.arm}.contact_pos")[ci]
+                if not arm.contact_pos_fixed[ci] and np.linalg.norm(foot - planned) > FOOTHOLD_TOL_M:
+                    set_block(f"ee.{arm.arm}.contact_pos", ci, foot)
+            else:  # planned contact, no dock: the arm's force falls to zero at its next force nodes
+                n = self.sc.gait.polys_per_phase
+                s0, s1 = switch[j], switch[j + 1]
+                until = min(s1, tk + UNDOCKED_HOLD_S)
+                node_t = s0 + (s1 - s0) * np.arange(1, n) / n
+                rows = np.nonzero((node_t > tk + 1e-9) & (node_t <= until + 1e-9))[0]
+                if len(rows):
+                    set_block(f"ee.{arm.arm}.force[{ci}].value", rows, 0.0)
+                    set_block(f"ee.{arm.arm}.force[{ci}].deriv", rows, 0.0)
+
+        for name in ("base_pos", "base_euler"):  # rejoin the running plan there (its value and rate)
+            set_block(f"{name}.value", kh, prob.block_values(x, f"{name}.value")[kh])
+            set_block(f"{name}.deriv", kh, prob.block_values(x, f"{name}.deriv")[kh])
+        times = np.array(self.row_times(x)).ravel()
+        drop = (times < tk - 1e-9) | (self.join_rows & (times <= tk + 1e-9)) | (times > th + 1e-9)
+        used = np.zeros(prob.n_x, bool)
+        used[self.jac_cols[~drop[self.jac_rows]]] = True
+        beyond = np.zeros(prob.n_x, bool)  # read after the rejoin: kept, so that the plan there stays consistent
+        beyond[self.jac_cols[(times > th + 1e-9)[self.jac_rows]]] = True
+        pin |= ~used | beyond
+        lbx[pin] = ubx[pin] = x[pin]
+        free = lbx < ubx
+        has_free = np.zeros(prob.n_g, bool)
+        has_free[self.jac_rows[free[self.jac_cols]]] = True
+        drop |= ~has_free
+        lbg, ubg = self.base["lbg"].copy(), self.base["ubg"].copy()
+        lbg[drop], ubg[drop] = -np.inf, np.inf
+        lam_g = np.where(drop, 0.0, self.lam_g)
+        lam_x = np.where(free, self.lam_x, 0.0)
+
+        solver = self._solver()
+        self.comp.progress.start(f"replan at {tk:.1f} s", lbg, ubg, False)
+        try:
+            sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g)
+        except RuntimeError as e:
+            raise SpacecrawlError(f"IPOPT could not run the replan at {tk:.1f} s: "
+                                  f"{str(e).strip().splitlines()[-1]}") from None
+        finally:
+            self.comp.progress.finish()
+        st = solver.stats()
+        xs = np.array(sol["x"]).ravel()
+        success = bool(st.get("success"))
+        plan = _solve.sample_plan(form, self.comp, xs)
+        solve_s = time.perf_counter() - t0
+        status = "solved" if success else str(st.get("return_status"))
+        err = float(np.linalg.norm(plan.base_pos[-1] - np.array(self.sc.goal_pos)))
+        plan.summary = {"scenario": self.sc.name, "status": status, "replanned_at_s": tk, "solve_time_s": solve_s,
+                        "iterations": int(st.get("iter_count", -1)), "cost": float(sol["f"]),
+                        "final_base_pos_error_m": err, "duration_s": self.sc.duration}
+        if success:
+            self.x, self.lam_x = xs, np.array(sol["lam_x"]).ravel()
+            self.lam_g = np.where(drop, self.lam_g, np.array(sol["lam_g"]).ravel())
+        return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err,
+                            int(free.sum()), int((~drop).sum()))
+
+    # ---------------------------------------------------------------------------------------
+    def _blend(self, x: np.ndarray, name: str, k: int, kh: int, value: np.ndarray, rate: np.ndarray) -> None:
+        """Shift the running plan's body nodes k..kh by the measured deviation, fading to zero at
+        the rejoin knot kh (a cubic with the deviation's value and rate at t_k): an initial point
+        whose accelerations stay small, instead of a jump at one knot (measured on case1-x: a 2 cm
+        offset gave an initial infeasibility of 12 m/s^2 without it)."""
+        prob = self.comp.form.prob
+        P = prob.block_values(x, f"{name}.value").copy()
+        V = prob.block_values(x, f"{name}.deriv").copy()
+        tau = float(self.knots[kh] - self.knots[k])
+        s = np.clip((self.knots[k:] - self.knots[k]) / tau, 0.0, 1.0)[:, None]
+        dp, dv = value - P[k], rate - V[k]
+        h0, h1 = 2 * s ** 3 - 3 * s ** 2 + 1, (s ** 3 - 2 * s ** 2 + s) * tau  # Hermite basis: value, rate at 0
+        d0, d1 = (6 * s ** 2 - 6 * s) / tau, 3 * s ** 2 - 4 * s + 1
+        P[k:] += h0 * dp + h1 * dv
+        V[k:] += d0 * dp + d1 * dv
+        for block, vals in ((f"{name}.value", P), (f"{name}.deriv", V)):
+            b = prob.blocks[block]
+            x[b.offset:b.offset + vals.size] = vals.reshape(-1)
+
+    def _complete(self, x: np.ndarray, pin: np.ndarray) -> np.ndarray:
+        """x with the lifted samples recomputed from the other variables (pinned entries kept)."""
+        prob = self.comp.form.prob
+        done = x.copy()
+        if prob.lifted:
+            first = prob.blocks[prob.lifted[0][0]].offset
+            done[first:] = np.array(self.comp.lift_fn(x)).ravel()
+        done[pin] = x[pin]
+        return done
+
+    def _solver(self):
+        if self._replan_solver is None:
+            form = self.comp.form
+            prob = form.prob
+            opts = {**_solve.ipopt_options(form.scenario, True), **self.comp.derivatives,
+                    "ipopt.max_iter": REPLAN_MAX_ITER, "ipopt.mu_init": REPLAN_MU_INIT, "ipopt.tol": REPLAN_TOL,
+                    "ipopt.print_level": 0, "iteration_callback": self.comp.progress}
+            if not REPLAN_WARM_DUALS:
+                opts.update({"ipopt.warm_start_init_point": "no", "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+            self._replan_solver = ca.nlpsol("spacecrawl_replan", "ipopt",
+                                            {"x": prob.xvec(), "f": prob.objective(), "g": prob.gvec()}, opts)
+        return self._replan_solver
+
+
+def scenario_of(plan: Plan) -> Scenario:
+    """The scenario a plan file was solved from, with the variant its summary records (thrusters,
+    pieces per phase, contacts, duration): what a replan re-solves."""
+    from spacecrawl.planner.scenario import load_scenario
+
+    s = plan.summary
+    if not s.get("scenario"):
+        raise SpacecrawlError("the plan's plan.json names no scenario; it cannot be replanned")
+    sc = load_scenario(s.get("scenario_source") or s["scenario"])
+    sc = sc.with_changes(thrusters=s.get("thrusters"), polys_per_phase=s.get("polys_per_phase"),
+                         contacts=s.get("contacts"), duration=s.get("duration_s"), print_level=0)
+    goal = s.get("goal_base_pos")
+    if goal is not None and not np.allclose(goal, sc.goal_pos, atol=1e-9):
+        raise SpacecrawlError(f"scenario {sc.source} has changed since the plan was solved (goal {list(sc.goal_pos)}, "
+                              f"the plan's {goal})")
+    return sc
+
+
+def replanner_for(plan: Plan, progress: bool = False) -> Replanner:
+    """A Replanner for a plan file: its scenario, warm-started from its stored solution; a plan
+    written without one (before session 9) is solved again first, and must reproduce its cost."""
+    sc = scenario_of(plan)
+    sol = plan.solution
+    if {"x", "lam_x", "lam_g"} <= set(sol):
+        return Replanner(sc, sol["x"], sol["lam_x"], sol["lam_g"])
+    r = _solve.solve(sc, progress=progress)
+    want = plan.summary.get("cost")
+    if not r.success or (want is not None and abs(r.cost - want) > 0.01 * abs(want)):
+        raise SpacecrawlError(f"re-solving {sc.name} for its solver state gave cost {r.cost:.5g} ({r.status}), "
+                              f"not the plan's {want}: re-plan it with `spacecrawl plan`")
+    return Replanner.from_result(sc, r)

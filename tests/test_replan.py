@@ -1,0 +1,115 @@
+"""Receding-horizon replanning (planner/replan.py, evaluate/replanning.py): a replan from a
+displaced state starts there, is physically valid, rejoins the plan and reaches the goal, without
+rebuilding the problem; in the tracking loop it answers a disturbance and leaves an undisturbed run alone."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from test_planner_common import small_scenario, solved
+
+from spacecrawl.planner import formulation
+from spacecrawl.planner.checker import check_plan
+from spacecrawl.planner.replan import MeasuredState, Replanner
+
+T_REPLAN = 4.0  # s: mid-maneuver of the small scenario (swings between 1.5 and 8.5 s)
+
+
+@pytest.fixture(scope="module")
+def running():
+    r = solved(True)
+    assert r.success
+    return r
+
+
+def displaced(plan, t: float, dp=(0.01, -0.005, 0.0), dv=(0.01, 0.0, 0.0), de=(0.0, 0.0, 0.01)) -> MeasuredState:
+    """The plan's state at t, off it by about the replan trigger's dead band (evaluate/replanning.py)."""
+    i = int(round(t * 100))
+    return MeasuredState(t, plan.base_pos[i] + dp, plan.base_euler[i] + de, plan.base_vel[i] + dv,
+                         plan.base_omega[i], plan.contact[i].copy(), plan.ee_pos[i].copy())
+
+
+def window(plan, t0: float):
+    """The plan from t0 on (the checker reads the replanned part only: the past is not replanned)."""
+    i = int(round(t0 * 100))
+    p = plan.copy()
+    for key in ("t", "base_pos", "base_euler", "base_vel", "base_acc", "base_omega", "thrust_body", "thrusters",
+                "ee_pos", "ee_force", "contact"):
+        setattr(p, key, getattr(plan, key)[i:])
+    return p
+
+
+def test_replan_from_displaced_state_reaches_the_goal(running, monkeypatch):
+    sc = small_scenario()
+    rp = Replanner.from_result(sc, running)
+    monkeypatch.setattr(formulation, "build", lambda *a, **k: pytest.fail("a replan must not rebuild the problem"))
+    st = displaced(running.plan, T_REPLAN)
+    r = rp.replan(st)
+    assert r.success, r.status
+    new, i = r.plan, int(round(T_REPLAN * 100))
+    assert np.allclose(new.base_pos[i], st.base_pos, atol=1e-6)  # starts where the robot is
+    assert np.allclose(new.base_vel[i], st.base_vel, atol=1e-6)
+    assert np.allclose(new.base_euler[i], st.base_euler, atol=1e-6)
+    assert np.allclose(new.base_pos[-1], sc.goal_pos, atol=1e-6) and r.predicted_goal_error_m < 1e-6
+    j = int(round((r.t_knot + rp.horizon) * 100))  # rejoins the running plan at the horizon
+    assert np.allclose(new.base_pos[j:], running.plan.base_pos[j:], atol=1e-6)
+    rep = check_plan(window(new, T_REPLAN), formulation.robot_model(sc.robot), clearance=sc.clearance,
+                     goal=np.array(sc.goal_pos))
+    # the window starts in LF's swing, whose middle the checker cannot place in a cut plan; the
+    # swing's height is still checked (swing_above_surface), and its clearance rows are kept
+    failed = [c.name for c in rep.checks if not c.passed and c.name != "swing_mid_clearance"]
+    assert not failed, rep.text()
+    assert r.free_variables < 0.5 * running.n_x  # only the horizon is re-solved
+
+
+def force_nodes(plan, arm: str, t: float, n: int, duration: float) -> np.ndarray:
+    """Times of the force nodes of `arm`'s phase at t that lie in (t, t + 1 s] (UNDOCKED_HOLD_S)."""
+    sw = np.concatenate([[0.0], plan.switch[arm], [duration]])
+    j = int(np.searchsorted(sw, t, side="right") - 1)
+    nodes = sw[j] + (sw[j + 1] - sw[j]) * np.arange(1, n) / n
+    return nodes[(nodes > t) & (nodes <= t + 1.0)]
+
+
+def test_an_undocked_arm_pulls_no_force_at_its_next_nodes(running):
+    sc = small_scenario()
+    rp = Replanner.from_result(sc, running)
+    n = sc.gait.polys_per_phase
+    # while RF swings (6.65-8.6 s) the other three are docked: one of them may fail and the robot still
+    # balances on two arms and the thrusters (with LF swinging and RF undocked it cannot: measured infeasible)
+    t = 7.0
+    i = int(round(t * 100))
+    a = next(a for a in np.flatnonzero(running.plan.contact[i])  # an arm docked now with a force node soon
+             if len(force_nodes(running.plan, running.plan.arm_names[a], t, n, sc.duration)))
+    st = displaced(running.plan, t, dp=(0, 0, 0), dv=(0, 0, 0), de=(0, 0, 0))
+    docked = st.docked.copy()
+    docked[a] = False
+    r = rp.replan(dataclasses.replace(st, docked=docked))
+    assert r.success, r.status
+    k = np.rint(force_nodes(r.plan, running.plan.arm_names[a], r.t_knot, n, sc.duration) * 100).astype(int)
+    assert np.abs(r.plan.ee_force[k, a]).max() < 1e-6
+    assert np.abs(running.plan.ee_force[k, a]).max() > 1e-2  # the running plan pulled on that arm there (microgravity: tens of mN)
+
+
+def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(running):
+    from spacecrawl.control.track_plan import from_planner_plan
+    from spacecrawl.evaluate.faults import make_fault
+    from spacecrawl.evaluate.runner import run_tracking
+
+    sc = small_scenario()
+    rp = Replanner.from_result(sc, running)
+    plan = from_planner_plan(running.plan, name="small")
+    clean = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0)
+    assert clean.summary["replanning"]["count"] == 0  # on the plan: inside the dead band, nothing to do
+    assert clean.summary["replanning"]["checks"] > 10
+    hit = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0, fault=make_fault("impulse"))
+    rec = hit.summary["replanning"]
+    switched = [r for r in rec["replans"] if r["switched_at_s"] is not None]
+    assert switched, rec
+    for r in switched:  # the latency is the solve: the switch comes after it
+        assert r["status"] == "solved" and r["switched_at_s"] >= r["t_s"] + r["solve_time_s"] - 1e-9
+    assert rec["solve_time_median_s"] > 0
+    assert hit.completed and not hit.summary["body_collision"]
+    assert hit.summary["final_base_error_m"] < 0.05
