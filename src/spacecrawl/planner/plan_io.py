@@ -9,9 +9,8 @@ origin, thrusters non-negative in the order +x,-x,+y,-y,+z,-z, ee_force the surf
 the robot. Plus `robot` (config name or path), `surface` (its config table as JSON), and the
 spline parameters: `spline/<name>` (P,14) tables [start, dur, p0, v0, p1, v1] (see
 splines.eval_packed) and `switch/<name>` switch times (phase j of an arm spans switch[j..j+1];
-`phase_contact/<arm>` says which phases are contacts), and `solution/x`, `solution/lam_x`,
-`solution/lam_g`: the NLP's primal and dual solution, from which a replan warm-starts
-(planner/replan.py; plans written before session 9 have none).
+`phase_contact/<arm>` says which phases are contacts), and `solution/x`: the NLP's solution, from
+which a replan starts (planner/replan.py; plans written before session 9 have none).
 DIR/plan.json holds the summary: scenario, status, solve_time_s, iterations, cost,
 max_constraint_violation, thrusters, final_base_pos_error_m, peak_contact_force_N, rms_base_acc.
 """
@@ -56,7 +55,7 @@ class Plan:
     switch: dict[str, np.ndarray] = field(default_factory=dict)
     phase_contact: dict[str, np.ndarray] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
-    solution: dict[str, np.ndarray] = field(default_factory=dict)  # the NLP's x, lam_x, lam_g (a replan's warm start)
+    solution: dict[str, np.ndarray] = field(default_factory=dict)  # the NLP's x (where a replan starts)
 
     def copy(self) -> "Plan":
         kw = {k: np.array(getattr(self, k), copy=True) for k in ARRAYS}

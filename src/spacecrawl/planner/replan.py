@@ -1,23 +1,28 @@
-"""Receding-horizon replanning: re-solve the rest of a maneuver from a measured state, on the
-running plan's own compiled problem.
+"""Receding-horizon replanning: re-solve a maneuver from a measured state, on the running plan's
+own compiled problem.
 
-A replan at body knot t_k keeps the running plan's problem structure, so it needs no symbolic
-build and no new solver (set-up costs seconds; a replan must take well under its period). Only
-bounds change:
-  - the gait timing is held: every switch time is pinned at the running plan's value (the gait
-    phase a replan starts in is the one the robot is in);
-  - the body's node at t_k is pinned to the measured pose and velocity;
-  - an arm docked at t_k more than FOOTHOLD_TOL_M from its planned foothold has the foothold
-    pinned where its dock holds (closer, the plan's stays); an arm that should
-    be in contact but is not (a dock that failed to engage or broke away) pulls no force for the
-    rest of that contact phase;
-  - every constraint row that samples a time before t_k is dropped (lbg = -inf, ubg = inf), and so
-    is the C2 body join at t_k itself: the past is not re-planned;
-  - every variable that no remaining row reads is pinned at the running plan's value, so IPOPT
-    removes it (fixed_variable_treatment make_parameter) and the factorization shrinks as the
-    maneuver advances; rows left with no free variable are dropped too.
-The solve is warm-started from the running plan's primal and dual solution. The new plan keeps
-the original clock (t = 0 at the maneuver's start), so a controller switches to it by index.
+A replan at body knot t_k keeps the problem structure of the plan it replans, so it needs no
+symbolic build and no new solver (a set-up costs seconds; a replan must take well under its
+period). Only bounds change:
+  - the gait timing is held: every switch time stays at the running plan's value, so the replan
+    starts in the gait phase the robot is in;
+  - the body's node at t_k is pinned to the measured pose and velocity, and its node at the rejoin
+    knot t_k + horizon to the running plan's: the replan re-plans [t_k, t_k + horizon] and rejoins
+    the running plan there (at the end of the maneuver, the goal);
+  - an arm docked more than FOOTHOLD_TOL_M from its planned foothold has the foothold moved to where
+    its dock holds; an arm that should be docked but is not pulls no force at its next force nodes;
+  - a body reference (variables/reference.py) pulls the replan back to the first plan with weight
+    reference_weight, as a tracking controller would: without it the replans carried each
+    disturbance on as a slow excursion that the controller could not follow (docs/experiments.md,
+    "Replanning");
+  - every constraint row that samples a time before t_k or after the rejoin is dropped
+    (lbg = -inf, ubg = inf), and so is the C2 body join at t_k; every variable that no remaining
+    row reads, or that a row after the rejoin reads, is pinned at the running plan's value, so that
+    IPOPT removes it (fixed_variable_treatment make_parameter) and the plan after the rejoin stays
+    the running plan, consistent; rows left with no free variable are dropped too.
+The initial point is the running plan with the measured deviation faded out over the horizon. The
+new plan keeps the original clock (t = 0 at the maneuver's start), so a controller switches to it
+by index.
 """
 
 from __future__ import annotations
@@ -34,7 +39,6 @@ from spacecrawl.planner.constraints import body_continuity
 from spacecrawl.planner.plan_io import Plan
 from spacecrawl.planner.scenario import Scenario
 
-# IPOPT options of a replan, on top of the warm-start ones (solve.ipopt_options(warm=True)):
 # A dock holds within a few mm of its planned foothold (the gate's tolerance); such a foothold stays
 # where the plan has it, since pinning it to the measured point can leave the kinematic box at the
 # goal infeasible by those mm (measured on case1-x: the replan at 19.1 s). Beyond this it is moved.
@@ -44,14 +48,17 @@ FOOTHOLD_TOL_M = 0.01
 # instead over-determines the cubic pieces: infeasible, measured): long enough to carry the robot
 # to the next replan, short enough that a dock that engages late is used again.
 UNDOCKED_HOLD_S = 1.0
+HORIZON_S = 3.0  # re-planned span before the rejoin (measured on case1-x: 2 s was no faster, 5 s slower)
+# weight of the pull back to the first plan (1/m^2 s, 1/rad^2 s): with 1e3 a replan after the 30 N s
+# impulse gave 6.3 mm mean body error on case1-x (no replanning: 6.2 mm; weight 0: 9.2 mm)
+REFERENCE_WEIGHT = 1e3
+# IPOPT for a replan: a small barrier parameter, a looser optimality tolerance than a plan's (1e-6),
+# and a primal-only warm start (IPOPT's own least-squares multipliers): the running plan's
+# multipliers belong to rows a replan drops, and starting from them took 17-60 iterations where
+# the primal-only start took 11-31 (the replans of one impulse run on case1-x).
 REPLAN_MAX_ITER = 60  # a replan that needs more is late anyway; the last good plan stays in force
-# A replan starts near the running optimum: a small barrier parameter and a looser optimality
-# tolerance than a plan's (1e-6). Measured on case1-x (docs/experiments.md, "Replanning"): with
-# mu_init 1e-5 and tol 1e-4 a replan 5 mm off the plan takes 4 iterations (0.3 s), against 15 with
-# mu_init 1e-4 and tol 1e-6, and its cost is within 0.1 % of the tight solve's.
-REPLAN_MU_INIT = 1e-5
-REPLAN_TOL = 1e-4
-REPLAN_WARM_DUALS = False
+REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
+                "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0}
 
 
 @dataclass(frozen=True)
@@ -88,18 +95,18 @@ def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
 
 
 class Replanner:
-    """Replans scenario `sc` from measured states, starting from the running solution (x, lam_x,
-    lam_g) of the NLP that planned it (Result.x and friends, or a plan file's `solution/*`)."""
+    """Replans scenario `sc` from measured states, starting from the solution x of the NLP that
+    planned it (Result.x, or a plan file's `solution/x`)."""
 
-    def __init__(self, sc: Scenario, x: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray,
-                 horizon: float = 3.0, reference_weight: float = 1e3):
+    def __init__(self, sc: Scenario, x: np.ndarray, horizon: float = HORIZON_S,
+                 reference_weight: float = REFERENCE_WEIGHT):
         self.sc = sc
         self.comp, _ = _solve.compile_problem(sc)
         prob = self.comp.form.prob
-        if len(x) != prob.n_x or len(lam_g) != prob.n_g:
-            raise SpacecrawlError(f"the plan's solver state does not match scenario {sc.name} ({len(x)} variables "
-                                  f"and {len(lam_g)} rows; the scenario builds {prob.n_x} and {prob.n_g})")
-        self.initial = tuple(np.array(v, float).copy() for v in (x, lam_x, lam_g))
+        if len(x) != prob.n_x:
+            raise SpacecrawlError(f"the plan's solver state does not match scenario {sc.name} ({len(x)} variables; "
+                                  f"the scenario builds {prob.n_x})")
+        self.initial = np.array(x, float).copy()
         self.restart()
         self.base = _solve.arrays_for(self.comp, sc)
         sp = ca.jacobian_sparsity(prob.gvec(), prob.xvec())
@@ -119,11 +126,11 @@ class Replanner:
 
     def restart(self) -> None:
         """Replan from the plan this replanner was made for again (a new run of the same plan)."""
-        self.x, self.lam_x, self.lam_g = (v.copy() for v in self.initial)
+        self.x = self.initial.copy()
 
     @classmethod
     def from_result(cls, sc: Scenario, r: _solve.Result) -> "Replanner":
-        return cls(sc, r.x, r.lam_x, r.lam_g)
+        return cls(sc, r.x)
 
     # ---------------------------------------------------------------------------------------
     def replan(self, state: MeasuredState) -> ReplanResult:
@@ -147,7 +154,7 @@ class Replanner:
             pin[idx] = True
 
         for name, node in (("reference.pos", "base_pos.value"), ("reference.euler", "base_euler.value")):
-            set_block(name, slice(None), prob.block_values(self.initial[0], node))  # pulled back to the first plan
+            set_block(name, slice(None), prob.block_values(self.initial, node))  # pulled back to the first plan
         set_block("reference.weight", slice(None), self.reference_weight)
         for name in _solve.switch_blocks(form):  # the gait timing of the running plan
             b = prob.blocks[name]
@@ -201,13 +208,11 @@ class Replanner:
         drop |= ~has_free
         lbg, ubg = self.base["lbg"].copy(), self.base["ubg"].copy()
         lbg[drop], ubg[drop] = -np.inf, np.inf
-        lam_g = np.where(drop, 0.0, self.lam_g)
-        lam_x = np.where(free, self.lam_x, 0.0)
 
         solver = self._solver()
         self.comp.progress.start(f"replan at {tk:.1f} s", lbg, ubg, False)
         try:
-            sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g)
+            sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         except RuntimeError as e:
             raise SpacecrawlError(f"IPOPT could not run the replan at {tk:.1f} s: "
                                   f"{str(e).strip().splitlines()[-1]}") from None
@@ -224,8 +229,7 @@ class Replanner:
                         "iterations": int(st.get("iter_count", -1)), "cost": float(sol["f"]),
                         "final_base_pos_error_m": err, "duration_s": self.sc.duration}
         if success:
-            self.x, self.lam_x = xs, np.array(sol["lam_x"]).ravel()
-            self.lam_g = np.where(drop, self.lam_g, np.array(sol["lam_g"]).ravel())
+            self.x = xs
         return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err,
                             int(free.sum()), int((~drop).sum()))
 
@@ -263,11 +267,8 @@ class Replanner:
         if self._replan_solver is None:
             form = self.comp.form
             prob = form.prob
-            opts = {**_solve.ipopt_options(form.scenario, True), **self.comp.derivatives,
-                    "ipopt.max_iter": REPLAN_MAX_ITER, "ipopt.mu_init": REPLAN_MU_INIT, "ipopt.tol": REPLAN_TOL,
-                    "ipopt.print_level": 0, "iteration_callback": self.comp.progress}
-            if not REPLAN_WARM_DUALS:
-                opts.update({"ipopt.warm_start_init_point": "no", "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+            opts = {**_solve.ipopt_options(form.scenario, False), **self.comp.derivatives, **REPLAN_IPOPT,
+                    "ipopt.max_iter": REPLAN_MAX_ITER, "iteration_callback": self.comp.progress}
             self._replan_solver = ca.nlpsol("spacecrawl_replan", "ipopt",
                                             {"x": prob.xvec(), "f": prob.objective(), "g": prob.gvec()}, opts)
         return self._replan_solver
@@ -296,8 +297,8 @@ def replanner_for(plan: Plan, progress: bool = False) -> Replanner:
     written without one (before session 9) is solved again first, and must reproduce its cost."""
     sc = scenario_of(plan)
     sol = plan.solution
-    if {"x", "lam_x", "lam_g"} <= set(sol):
-        return Replanner(sc, sol["x"], sol["lam_x"], sol["lam_g"])
+    if "x" in sol:
+        return Replanner(sc, sol["x"])
     r = _solve.solve(sc, progress=progress)
     want = plan.summary.get("cost")
     if not r.success or (want is not None and abs(r.cost - want) > 0.01 * abs(want)):

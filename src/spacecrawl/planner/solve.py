@@ -275,7 +275,7 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
                     "clearance_m": sc.clearance, "gait_origin": "initial guess: crawl in gait.order, one arm "
                     "swinging at a time (kept by the gait_order constraint); switch times optimized "
                     "within +-gait.window", "durations_optimized": bool(sc.gait.window > 0)}
-    plan.solution = {"x": x, "lam_x": np.array(sol["lam_x"]).ravel(), "lam_g": np.array(sol["lam_g"]).ravel()}
+    plan.solution = {"x": x}  # where a replan starts from (planner/replan.py)
     return Result(plan, status, bool(st.get("success")), int(st.get("iter_count", -1)), float(sol["f"]), mv, worst,
                   solve_s, build_s, setup_s, timings, x, np.array(sol["lam_x"]).ravel(),
                   np.array(sol["lam_g"]).ravel(), form.prob.n_x, form.prob.n_g, form)
