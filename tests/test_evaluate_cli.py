@@ -73,6 +73,10 @@ def test_track_randomized_seeded(plan_dir, tmp_path):
     (["track", "{plan}", "--controller", "nosuch"], "unknown controller 'nosuch'"),
     (["track", "{empty}", "--controller", "diffik"], "no plan at"),
     (["track", "{plan}", "--controller", "diffik", "--policy", "p.pt"], "--policy applies to --controller rl"),
+    (["track", "{plan}", "--replan", "0"], "--replan must be a rate in (0, 10] Hz"),
+    (["track", "{plan}", "--replan", "nan"], "--replan must be a rate"),
+    (["faults", "{plan}", "--replan", "50"], "--replan must be a rate"),
+    (["track", "{plan}", "--replan-always"], "--replan-always needs --replan HZ"),
 ])
 def test_track_bad_input_is_one_line_error(plan_dir, tmp_path, capsys, argv, message):
     empty = tmp_path / "empty"
@@ -82,6 +86,7 @@ def test_track_bad_input_is_one_line_error(plan_dir, tmp_path, capsys, argv, mes
     assert main(argv) == 1
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()  # refused before anything is written
 
 
 def test_track_requires_out(plan_dir):

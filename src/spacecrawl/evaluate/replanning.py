@@ -1,12 +1,14 @@
 """Receding-horizon replanning inside the tracking harness (`track --replan HZ`).
 
 Every 1/HZ s (rounded up to the planner's body knots, where a replan can start) the harness
-compares the state the controller observes with the plan in force. When the robot is off the plan
-by more than the trigger's dead band, or an arm that should be docked is not, the planner
-(planner/replan.py) re-solves from that state. The solve's wall time is simulated as latency: the
-robot runs on the old plan for as many control steps as the solve took, then the controller
-switches to the new plan (same clock, so no jump in time). A solve longer than the period delays
-the next check. A failed replan leaves the last good plan in force, and the record says so.
+compares the robot with the plan in force: the deviation of the observed body state from the plan,
+averaged over the last check period (a simple estimate: the observation noise of `noise-2x` is up
+to 5 cm, five times the dead band). When that deviation is beyond the trigger's dead band, or an
+arm that should be docked is not, the planner (planner/replan.py) re-solves from the plan's state
+plus the averaged deviation. The solve's wall time is simulated as latency: the robot runs on the
+old plan for as many control steps as the solve took, then the controller switches to the new plan
+(same clock, so no jump in time). A solve longer than the period delays the next check. A failed
+replan leaves the last good plan in force, and the record says so.
 
 Why a dead band: re-anchoring the plan at the measured state every period, whatever the
 deviation, hands each small tracking error to the plan, and with the solve's latency the loop
@@ -19,6 +21,7 @@ plan around. `ReplanTrigger(always=True)` replans every period regardless.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -31,31 +34,41 @@ from spacecrawl.planner.replan import MeasuredState, Replanner, ReplanResult
 
 @dataclass(frozen=True)
 class ReplanTrigger:
-    """When a scheduled check replans: any deviation from the plan in force beyond these."""
+    """When a scheduled check replans: any averaged deviation from the plan in force beyond these."""
     position_m: float = 0.01  # the docking gate's reach; the impedance baseline's mean error is ~5 mm
     angle_rad: float = 0.03  # body orientation; nominal tracking stays within ~0.01 rad
     velocity_mps: float = 0.03  # body velocity (a 30 N s impulse on the ~60 kg robot is ~0.5 m/s)
     rate_radps: float = 0.05  # body angular velocity
     dock_grace_s: float = 0.3  # an arm counts as undocked this long after its planned touchdown (docking takes steps)
+    average_s: float = 0.2  # the deviation is averaged over this long before a check (observation noise)
     always: bool = False  # replan at every check regardless (the ablation)
 
-    def why(self, state: MeasuredState, plan: TrackPlan, k: int) -> str | None:
-        """The reason to replan at sample k of `plan`, or None when the robot is on it."""
+    def why(self, dev: "Deviation", err: "Deviation", lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
+        """The reason to replan, or None when the robot is on the plan. dev: the averaged deviation;
+        err: its standard error, so that observation noise alone does not count as a deviation."""
         if self.always:
             return "scheduled"
-        settled = plan.contact[max(0, k - int(round(self.dock_grace_s / plan.dt))):k + 1].all(0)
-        lost = settled & ~state.docked
         if lost.any():
-            return "undocked " + ",".join(a for a, m in zip(plan.arm_names, lost) if m)
-        dR = euler_to_matrix(plan.base_euler[k][None])[0].T @ euler_to_matrix(state.base_euler[None])[0]
-        angle = float(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0)))
-        for what, dev, limit in (("position", np.linalg.norm(state.base_pos - plan.base_pos[k]), self.position_m),
-                                 ("orientation", angle, self.angle_rad),
-                                 ("velocity", np.linalg.norm(state.base_vel - plan.base_vel[k]), self.velocity_mps),
-                                 ("angular rate", np.linalg.norm(state.base_omega - plan.base_omega[k]), self.rate_radps)):
-            if dev > limit:
-                return f"{what} off by {dev:.3g}"
+            return "undocked " + ",".join(a for a, m in zip(arm_names, lost) if m)
+        for what, f, limit in (("position", "pos", self.position_m), ("orientation", "rot", self.angle_rad),
+                               ("velocity", "vel", self.velocity_mps), ("angular rate", "omega", self.rate_radps)):
+            value, noise = np.linalg.norm(getattr(dev, f)), SIGNIFICANCE * np.linalg.norm(getattr(err, f))
+            if value > limit + noise:
+                return f"{what} off by {value:.3g}" + (f" (noise {noise:.2g})" if noise > 0.1 * limit else "")
         return None
+
+
+SIGNIFICANCE = 2.0  # standard errors of the averaged deviation added to the dead band
+BLEND_S = 0.5  # s over which the targets pass from the old plan to the new one after a switch
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Observed body state minus the plan's, in the plan frame (rot: a small rotation vector)."""
+    pos: np.ndarray
+    rot: np.ndarray
+    vel: np.ndarray
+    omega: np.ndarray
 
 
 @dataclass
@@ -85,6 +98,7 @@ class ReplanLoop:
         self.end = float(self.replanner.knots[-1])
         self.next_t = self._on_knot(self.period)
         self.current = self.plan.subsampled(self.control_hz)  # the plan in force
+        self.recent: deque[Deviation] = deque(maxlen=max(1, int(round(self.trigger.average_s * self.control_hz))))
         self.replanner.restart()
 
     def _on_knot(self, t: float) -> float:
@@ -97,16 +111,19 @@ class ReplanLoop:
             p, self.pending = self.pending, None
             if p.result.success:
                 p.record["switched_at_s"] = t
-                new = self.current = self._track_plan(p.result)
+                new = self.current = blended(self.current, self._track_plan(p.result), k,
+                                             int(round(BLEND_S * self.control_hz)))
+                self.recent.clear()  # deviations from the old plan
             else:
                 p.record["kept_last_good_plan"] = True
+        self.recent.append(deviation(state, self.current, k))
         if self.pending is None and t >= self.next_t - 1e-9 and t < self.end - self.knot_dt / 2:
             self.checks += 1
-            ms = measured(state, t)
-            why = self.trigger.why(ms, self.current, k)
+            dev, err = mean_deviation(self.recent)
+            why = self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)
             if why is not None:
-                r = self.replanner.replan(ms)
+                r = self.replanner.replan(anchored(self.current, k, t, dev, state))
                 rec = {"t_s": r.t_knot, "why": why, "solve_time_s": r.solve_s, "status": r.status,
                        "iterations": r.iterations, "predicted_goal_error_m": r.predicted_goal_error_m,
                        "free_variables": r.free_variables, "switched_at_s": None}
@@ -115,6 +132,12 @@ class ReplanLoop:
                 self.pending = Pending(k + delay, r, rec)
                 self.next_t = self._on_knot(max(t + self.period, t + delay / self.control_hz))
         return new
+
+    def _lost(self, k: int, state: RobotState) -> np.ndarray:
+        """Arms the plan has had docked for dock_grace_s that are not docked."""
+        c = self.current.contact
+        settled = c[max(0, k - int(round(self.trigger.dock_grace_s * self.control_hz))):k + 1].all(0)
+        return settled & ~np.asarray(state.docked[0], bool)
 
     def _track_plan(self, r: ReplanResult) -> TrackPlan:
         arrays = {key: np.asarray(getattr(r.plan, key)) for key in SERIES}
@@ -131,10 +154,51 @@ class ReplanLoop:
                 "late": int(np.sum(times > self.period)), "replans": self.records}
 
 
-def measured(state: RobotState, t: float) -> MeasuredState:
-    """The first environment of a RobotState as the planner's start state."""
-    R = quat_to_matrix(np.asarray(state.base_quat)[:1])
-    return MeasuredState(t=t, base_pos=np.asarray(state.base_pos[0], float),
-                         base_euler=matrix_to_euler(R)[0], base_vel=np.asarray(state.base_lin_vel[0], float),
-                         base_omega=np.asarray(state.base_ang_vel[0], float),
+def deviation(state: RobotState, plan: TrackPlan, k: int) -> Deviation:
+    """The first environment's observed body state minus plan sample k."""
+    R_plan = euler_to_matrix(plan.base_euler[k][None])[0]
+    dR = R_plan.T @ quat_to_matrix(np.asarray(state.base_quat)[:1])[0]
+    rot = R_plan @ (0.5 * np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]]))
+    return Deviation(np.asarray(state.base_pos[0]) - plan.base_pos[k], rot,
+                     np.asarray(state.base_lin_vel[0]) - plan.base_vel[k],
+                     np.asarray(state.base_ang_vel[0]) - plan.base_omega[k])
+
+
+def mean_deviation(devs) -> tuple[Deviation, Deviation]:
+    """The mean of deviations and its standard error (zero from fewer than two samples)."""
+    stack = {f: np.array([getattr(d, f) for d in devs]) for f in ("pos", "rot", "vel", "omega")}
+    n = len(devs)
+    mean = Deviation(*(a.mean(0) for a in stack.values()))
+    err = Deviation(*((a.std(0, ddof=1) / np.sqrt(n)) if n > 1 else np.zeros(3) for a in stack.values()))
+    return mean, err
+
+
+def anchored(plan: TrackPlan, k: int, t: float, dev: Deviation, state: RobotState) -> MeasuredState:
+    """The state a replan starts from: plan sample k plus the averaged deviation; docks as observed."""
+    angle = float(np.linalg.norm(dev.rot))
+    axis = dev.rot / angle if angle > 0 else np.zeros(3)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    dR = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K  # Rodrigues, world-frame rotation
+    R = dR @ euler_to_matrix(plan.base_euler[k][None])[0]
+    return MeasuredState(t=t, base_pos=plan.base_pos[k] + dev.pos, base_euler=matrix_to_euler(R[None])[0],
+                         base_vel=plan.base_vel[k] + dev.vel, base_omega=plan.base_omega[k] + dev.omega,
                          docked=np.asarray(state.docked[0], bool), ee_pos=np.asarray(state.ee_pos[0], float))
+
+
+def blended(old: TrackPlan, new: TrackPlan, k: int, steps: int) -> TrackPlan:
+    """`new` from sample k on, shifted at k onto `old` (no jump in any target) and fading to `new`
+    over `steps` samples (a quintic smoothstep); before k, `old`. The contact flags are new's."""
+    s = np.clip((np.arange(new.n_samples) - k) / max(steps, 1), 0.0, 1.0)
+    fade = 1.0 - s ** 3 * (10 - 15 * s + 6 * s * s)
+    out = {}
+    for key in SERIES[1:]:
+        a_old, a_new = np.asarray(getattr(old, key)), np.asarray(getattr(new, key))
+        if a_new.dtype == bool:
+            out[key] = np.concatenate([a_old[:k], a_new[k:]])
+            continue
+        w = fade.reshape((-1,) + (1,) * (a_new.ndim - 1))
+        mixed = a_new + (a_old[k] - a_new[k]) * w
+        out[key] = np.concatenate([a_old[:k], mixed[k:]])
+    acc_old, acc_new = old.body_acc, new.body_acc
+    out["base_acc"] = np.concatenate([acc_old[:k], acc_new[k:] + (acc_old[k] - acc_new[k]) * fade[k:, None]])
+    return replace(new, **out)
