@@ -108,8 +108,12 @@ def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(
     rec = hit.summary["replanning"]
     switched = [r for r in rec["replans"] if r["switched_at_s"] is not None]
     assert switched, rec
+    planned, dt = hit.series["planned_base_pos"], plan.robot.policy_hz ** -1
     for r in switched:  # the latency is the solve: the switch comes after it
         assert r["status"] == "solved" and r["switched_at_s"] >= r["t_s"] + r["solve_time_s"] - 1e-9
+        k = int(round(r["switched_at_s"] / dt))  # and the targets do not jump there
+        step_before = np.linalg.norm(planned[k - 1] - planned[k - 2])
+        assert np.linalg.norm(planned[k] - planned[k - 1]) <= step_before + 1e-4
     assert rec["solve_time_median_s"] > 0
     assert hit.completed and not hit.summary["body_collision"]
     assert hit.summary["final_base_error_m"] < 0.05
