@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -121,8 +122,14 @@ class Replanner:
         self.knot_dt = float(self.knots[1] - self.knots[0])
         self.horizon = horizon
         self.reference_weight = reference_weight
-        self._replan_solver = None
-        self._solver()  # built now (~1 s), so that no replan counts it as latency
+        # the replan NLP on MX symbols made once (see _solver); its first solver is built now,
+        # so that no replan counts it as latency
+        self._x, self._p, self._lam_f = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0), ca.MX.sym("lam_f")
+        self._f_fn = ca.Function("f", [prob.xvec()], [prob.objective()])  # kept: a build per replan reuses it
+        self._f = self._f_fn(self._x)
+        self._g = self.comp.g_fn(self._x)
+        self._warmed = False
+        self._first_solver = self._solver(np.arange(prob.n_g))  # kept alive: later builds reuse what it set up
 
     def restart(self) -> None:
         """Replan from the plan this replanner was made for again (a new run of the same plan)."""
@@ -206,18 +213,15 @@ class Replanner:
         has_free = np.zeros(prob.n_g, bool)
         has_free[self.jac_rows[free[self.jac_cols]]] = True
         drop |= ~has_free
-        lbg, ubg = self.base["lbg"].copy(), self.base["ubg"].copy()
-        lbg[drop], ubg[drop] = -np.inf, np.inf
+        rows = np.flatnonzero(~drop)
+        lbg, ubg = self.base["lbg"][rows], self.base["ubg"][rows]
 
-        solver = self._solver()
-        self.comp.progress.start(f"replan at {tk:.1f} s", lbg, ubg, False)
+        solver = self._solver(rows)
         try:
             sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         except RuntimeError as e:
             raise SpacecrawlError(f"IPOPT could not run the replan at {tk:.1f} s: "
                                   f"{str(e).strip().splitlines()[-1]}") from None
-        finally:
-            self.comp.progress.finish()
         st = solver.stats()
         xs = np.array(sol["x"]).ravel()
         success = bool(st.get("success"))
@@ -263,45 +267,30 @@ class Replanner:
         done[pin] = x[pin]
         return done
 
-    def _solver(self):
-        if self._replan_solver is None:
-            form = self.comp.form
-            prob = form.prob
-            opts = {**_solve.ipopt_options(form.scenario, False), **self.comp.derivatives, **REPLAN_IPOPT,
-                    "ipopt.max_iter": REPLAN_MAX_ITER, "iteration_callback": self.comp.progress}
-            self._replan_solver = ca.nlpsol("spacecrawl_replan", "ipopt",
-                                            {"x": prob.xvec(), "f": prob.objective(), "g": prob.gvec()}, opts)
-        return self._replan_solver
+    def _solver(self, rows: np.ndarray) -> Any:
+        """An IPOPT solver for the rows kept, on the compiled derivatives (no differentiation).
 
-
-def scenario_of(plan: Plan) -> Scenario:
-    """The scenario a plan file was solved from, with the variant its summary records (thrusters,
-    pieces per phase, contacts, duration): what a replan re-solves."""
-    from spacecrawl.planner.scenario import load_scenario
-
-    s = plan.summary
-    if not s.get("scenario"):
-        raise SpacecrawlError("the plan's plan.json names no scenario; it cannot be replanned")
-    sc = load_scenario(s.get("scenario_source") or s["scenario"])
-    sc = sc.with_changes(thrusters=s.get("thrusters"), polys_per_phase=s.get("polys_per_phase"),
-                         contacts=s.get("contacts"), duration=s.get("duration_s"), print_level=0)
-    goal = s.get("goal_base_pos")
-    if goal is not None and not np.allclose(goal, sc.goal_pos, atol=1e-9):
-        raise SpacecrawlError(f"scenario {sc.source} has changed since the plan was solved (goal {list(sc.goal_pos)}, "
-                              f"the plan's {goal})")
-    return sc
-
-
-def replanner_for(plan: Plan, progress: bool = False) -> Replanner:
-    """A Replanner for a plan file: its scenario, warm-started from its stored solution; a plan
-    written without one (before session 9) is solved again first, and must reproduce its cost."""
-    sc = scenario_of(plan)
-    sol = plan.solution
-    if "x" in sol:
-        return Replanner(sc, sol["x"])
-    r = _solve.solve(sc, progress=progress)
-    want = plan.summary.get("cost")
-    if not r.success or (want is not None and abs(r.cost - want) > 0.01 * abs(want)):
-        raise SpacecrawlError(f"re-solving {sc.name} for its solver state gave cost {r.cost:.5g} ({r.status}), "
-                              f"not the plan's {want}: re-plan it with `spacecrawl plan`")
-    return Replanner.from_result(sc, r)
+        The dropped rows are left out of the NLP, not given infinite bounds: IPOPT keeps a row
+        with infinite bounds as an inequality with a slack, and those made the KKT system three
+        times the size it needs (case1-x: 7,511 of 8,414 rows dropped; over the 21 replans of an
+        impulse, a noise-2x and a latency run, the median solve fell from 0.57 s to 0.28 s, the
+        same iterations). The kept rows' g, Jacobian and Hessian are row selections of the compiled
+        functions, on MX symbols made once. Built that way a solver takes ~18 ms, provided that the
+        first one (made in __init__, ~0.4 s) stays alive: without it every build took 0.4-0.7 s."""
+        d = self.comp.derivatives
+        n_g = self.comp.form.prob.n_g
+        x, p, lam_f = self._x, self._p, self._lam_f
+        idx = rows.tolist()
+        g, jac = d["jac_g"](x, p)
+        jac_g = ca.Function("replan_jac_g", [x, p], [g[idx], jac[idx, :]], ["x", "p"], ["g", "jac_g_x"])
+        lam = ca.MX.sym("lam_g", len(idx))
+        lam_all = ca.MX.zeros(n_g, 1)
+        lam_all[idx] = lam
+        hess = ca.Function("replan_hess_lag", [x, p, lam_f, lam], [d["hess_lag"](x, p, lam_f, lam_all)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        opts = {**_solve.ipopt_options(self.comp.form.scenario, False), **REPLAN_IPOPT, "grad_f": d["grad_f"],
+                "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": REPLAN_MAX_ITER}
+        if self._warmed:
+            opts["calc_lam_p"] = False  # no parameters; computing their multipliers is what made a build slow
+        self._warmed = True
+        return ca.nlpsol("spacecrawl_replan", "ipopt", {"x": x, "f": self._f, "g": self._g[idx]}, opts)
