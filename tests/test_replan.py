@@ -117,3 +117,37 @@ def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(
     assert rec["solve_time_median_s"] > 0
     assert hit.completed and not hit.summary["body_collision"]
     assert hit.summary["final_base_error_m"] < 0.05
+
+
+SMALL_TOML = """
+duration = 10.0
+[start]
+base_pos = [0.0, 0.0, 0.65]
+[goal]
+base_pos = [0.15, 0.0, 0.65]
+[gait]
+contacts = 2
+window = 0.1
+[thrusters]
+segments = 2
+"""
+
+
+def test_track_replan_from_a_plan_file(tmp_path, capsys):
+    """The CLI path: `plan` stores the NLP solution, `track --replan` rebuilds the scenario from
+    plan.json and replans from the stored solution (no second solve), and records it."""
+    import json
+
+    from spacecrawl.cli import main
+
+    (tmp_path / "small.toml").write_text(SMALL_TOML)
+    plan_dir, out = tmp_path / "plan", tmp_path / "track"
+    assert main(["plan", str(tmp_path / "small.toml"), "--out", str(plan_dir), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["track", str(plan_dir), "--controller", "impedance", "--replan", "2", "--no-plots",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "solving" not in text  # the stored solution was used
+    rec = json.loads((out / "tracking.json").read_text())["replanning"]
+    assert rec["rate_hz"] == 2.0 and rec["checks"] > 10 and rec["count"] == 0  # on the plan
+    assert "replanning at 2 Hz: 0 replans" in text

@@ -294,3 +294,36 @@ class Replanner:
             opts["calc_lam_p"] = False  # no parameters; computing their multipliers is what made a build slow
         self._warmed = True
         return ca.nlpsol("spacecrawl_replan", "ipopt", {"x": x, "f": self._f, "g": self._g[idx]}, opts)
+
+
+def scenario_of(plan: Plan) -> Scenario:
+    """The scenario a plan file was solved from, with the variant its summary records (thrusters,
+    pieces per phase, contacts, duration): what a replan re-solves."""
+    from spacecrawl.planner.scenario import load_scenario
+
+    s = plan.summary
+    if not s.get("scenario"):
+        raise SpacecrawlError("the plan's plan.json names no scenario; it cannot be replanned")
+    sc = load_scenario(s.get("scenario_source") or s["scenario"])
+    sc = sc.with_changes(thrusters=s.get("thrusters"), polys_per_phase=s.get("polys_per_phase"),
+                         contacts=s.get("contacts"), duration=s.get("duration_s"), print_level=0)
+    goal = s.get("goal_base_pos")
+    if goal is not None and not np.allclose(goal, sc.goal_pos, atol=1e-9):
+        raise SpacecrawlError(f"scenario {sc.source} has changed since the plan was solved (goal {list(sc.goal_pos)}, "
+                              f"the plan's {goal})")
+    return sc
+
+
+def replanner_for(plan: Plan, progress: bool = False) -> Replanner:
+    """A Replanner for a plan file: its scenario, warm-started from its stored solution; a plan
+    written without one (before session 9) is solved again first, and must reproduce its cost."""
+    sc = scenario_of(plan)
+    sol = plan.solution
+    if "x" in sol:
+        return Replanner(sc, sol["x"])
+    r = _solve.solve(sc, progress=progress)
+    want = plan.summary.get("cost")
+    if not r.success or (want is not None and abs(r.cost - want) > 0.01 * abs(want)):
+        raise SpacecrawlError(f"re-solving {sc.name} for its solver state gave cost {r.cost:.5g} ({r.status}), "
+                              f"not the plan's {want}: re-plan it with `spacecrawl plan`")
+    return Replanner.from_result(sc, r)
