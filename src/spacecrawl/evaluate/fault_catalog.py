@@ -32,7 +32,8 @@ def fault_row(fault: Fault, res) -> dict:
     if "replanning" in s:
         r = s["replanning"]
         extra = {"replans": r["count"], "replan_failures": r["failures"],
-                 "replan_solve_median_s": r["solve_time_median_s"], "replan_solve_max_s": r["solve_time_max_s"]}
+                 "replan_solve_median_s": r["solve_time_median_s"], "replan_solve_max_s": r["solve_time_max_s"],
+                 "replan_solve_times_s": [x["solve_time_s"] for x in r["replans"]]}
     lost = unrecovered_breaks(res.series)
     ok = (res.completed and not s["body_collision"] and lost == 0
           and s["final_base_error_m"] <= FINAL_ERROR_LIMIT_M)
