@@ -105,7 +105,8 @@ def main() -> None:
            "raw_eval_samples_per_s": round(r, 1), "ratio_vs_raw_eval": round(n / c / r, 3),
            "samples_per_iteration": n, "reset_share_of_collection": round(float(np.median(reset_share)), 4),
            "train_model": {"integrator": env.sim.desc.integrator, "timestep": env.sim.desc.timestep,
-                           "contacts": env.sim.sim_model.contacts, "multiccd": env.sim.sim_model.multiccd},
+                           "contacts": env.sim.sim_model.contacts, "multiccd": env.sim.sim_model.multiccd,
+                           "plane": env.sim.sim_model.plane},
            "eval_model": {"integrator": ref.desc.integrator, "timestep": ref.desc.timestep}}
     if not args.json:
         print(f"collection {out['collect_samples_per_s']:.0f} samples/s, update {out['update_samples_per_s']:.0f}, "

@@ -55,3 +55,27 @@ def test_no_nan_under_random_commands(robot):
     for _ in range(200):
         sim.step(q0 + rng.uniform(-0.5, 0.5, q0.shape), rng.uniform(-40, 40, (4, 3)), rng.random((4, 4)) > 0.3)
     assert np.isfinite(sim.qpos).all() and np.isfinite(sim.dock_force).all()
+
+
+def test_plane_surface_is_the_plates_top_face(robot):
+    """SimModel(plane=True): the flat plate collides as its top face's plane; a robot pushed onto it
+    lands on its pads and a docked stance holds as on the box (the `cpu` training model's option).
+    Unlike the 10 cm box, the plane is a half-space: nothing passes under it."""
+    import mujoco
+
+    from spacecrawl.sim.engine import SimModel
+
+    box = BatchSim(robot, n_envs=2, n_threads=1, model=SimModel(contacts="surface", multiccd=False))
+    flat = BatchSim(robot, n_envs=2, n_threads=1, model=SimModel(contacts="surface", multiccd=False, plane=True))
+    g_box, g_flat = box.model.geom("surface"), flat.model.geom("surface")
+    assert g_flat.type[0] == mujoco.mjtGeom.mjGEOM_PLANE and g_box.type[0] == mujoco.mjtGeom.mjGEOM_BOX
+    assert g_flat.pos[2] == g_box.pos[2] + g_box.size[2]  # the top face
+    for sim in (box, flat):
+        sim.reset(docked=np.array([[False] * 4, [True] * 4]))
+        q, pads = sim.joint_pos, np.zeros((2, 4), bool)
+        for _ in range(100):  # env 0 thrusts down onto its pads, env 1 holds its docked stance
+            ev = sim.step(q, np.array([[0, 0, -20.0], [0, 0, 0]]))
+            pads |= sim.pad_contact
+            assert not ev.body_collision.any()
+        assert pads[0].all()
+    np.testing.assert_allclose(flat.base_pos, box.base_pos, atol=1e-4)

@@ -134,13 +134,14 @@ class SimConfig:
     timestep: float = 0.0  # s, 0 = the robot config's (5 ms)
     contacts: str = "all"  # "all", "surface" or "body" (robot/model_builder.py build_model)
     multiccd: bool = True  # MuJoCo's multi-point convex collision (sim/engine.py SimModel)
+    plane: bool = False  # a flat plate collides as its top face's plane (sim/engine.py SimModel)
     backend: str = "mujoco"  # "mujoco" (C, mujoco.batch) or "warp" (MuJoCo Warp, sim/warp_batch.py)
     device: str = "cpu"  # Warp device of the warp backend ("cpu", "cuda:0")
 
     def model(self):
         from spacecrawl.sim.engine import SimModel
 
-        return SimModel(self.integrator or None, self.timestep or None, self.contacts, self.multiccd)
+        return SimModel(self.integrator or None, self.timestep or None, self.contacts, self.multiccd, self.plane)
 
 
 @dataclass(frozen=True)

@@ -180,15 +180,26 @@ def _add_sensors(spec: mujoco.MjSpec, desc: RobotDescription) -> None:
 CONTACTS = ("all", "surface", "body")
 
 
-def build_model(desc: RobotDescription, surface: Surface | None = None, contacts: str = "all") -> mujoco.MjModel:
+def build_model(desc: RobotDescription, surface: Surface | None = None, contacts: str = "all",
+                plane: bool = False) -> mujoco.MjModel:
     """The compiled model. contacts, for cheaper training models:
     - "all": every geom pair (the evaluation model);
     - "surface": robot geoms collide with the surface only, not with each other (the body-collision,
       pad and link-contact sensors keep working, except for link-link touches);
     - "body": only the body box and the arm bases fixed to it collide, with the surface: the
       body-collision event stays, pads and links pass through (the docks' capture and hold are
-      not contacts, so docking is unchanged; a pad pressed onto the surface is not pushed back)."""
-    model = build_spec(desc, surface).compile()
+      not contacts, so docking is unchanged; a pad pressed onto the surface is not pushed back).
+    plane: a flat plate collides as the plane of its top face instead of as a box (MuJoCo's
+    analytic plane-capsule and plane-cylinder tests instead of box-capsule and convex box-cylinder
+    ones; the same face, without the plate's edges and underside)."""
+    spec = build_spec(desc, surface)
+    if plane:
+        if not (surface or FlatSurface()).is_flat():
+            raise ValueError("plane = true needs a flat surface (a height field has no plane)")
+        g = spec.geom("surface")
+        g.pos = [g.pos[0], g.pos[1], g.pos[2] + g.size[2]]  # the box's top face
+        g.type = mujoco.mjtGeom.mjGEOM_PLANE
+    model = spec.compile()
     if contacts not in CONTACTS:
         raise ValueError(f"contacts must be one of {CONTACTS}, got {contacts!r}")
     if contacts in ("surface", "body"):

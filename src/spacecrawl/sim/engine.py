@@ -37,6 +37,8 @@ class SimModel:
     # MuJoCo's multi-point convex collision: off, a pad docked flat on the surface reports one
     # contact instead of several (measured: 1.3x faster, tracking errors within 0.5 % of with it)
     multiccd: bool = True
+    # a flat plate collides as its top face's plane (robot/model_builder.py build_model)
+    plane: bool = False
 
     def robot(self, desc: RobotDescription) -> RobotDescription:
         changes = {}
@@ -76,7 +78,7 @@ class BatchSim:
         desc = self.sim_model.robot(desc)
         self.desc = desc
         self.surface = surface or FlatSurface()
-        self.model = build_model(desc, self.surface, self.sim_model.contacts)
+        self.model = build_model(desc, self.surface, self.sim_model.contacts, self.sim_model.plane)
         if model_edit is not None:
             model_edit(self.model)
         if not self.sim_model.multiccd:
