@@ -2,8 +2,9 @@
 centrifugal torques (MuJoCo's `qfrc_bias`; no gravity in orbit) and the arms' blocks of the
 joint-space inertia matrix.
 
-The controller keeps its own `mujoco.batch` copy of the simulator's model (constraints disabled:
-they do not enter these terms), writes the measured state into it and runs MuJoCo's forward
+The controller keeps its own `mujoco.batch` copy of the simulator's model (constraints and sensors
+disabled: neither enters these terms; without the sensors a call costs 7.7 instead of 9.4 ms at
+1024 robots, bit-identical terms), writes the measured state into it and runs MuJoCo's forward
 kinematics and velocity stage on the C thread pool: no Python loop over environments, and the
 same numbers a per-robot `mj_fwdPosition` + `mj_fwdVelocity` + `mj_fullM` gives.
 """
@@ -59,5 +60,5 @@ class ModelTerms:
 
 def _copy_without_constraints(model: mujoco.MjModel) -> mujoco.MjModel:
     m = copy.deepcopy(model)
-    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT.value
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT.value | mujoco.mjtDisableBit.mjDSBL_SENSOR.value
     return m
