@@ -38,7 +38,7 @@ from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.observations import obs_groups, obs_size
 from spacecrawl.learn.residual import (ACTION_CLIP, make_base, PlanBank, ResidualSpec, compose, joint_vectors, obs_state,
-                                       observation)
+                                       observation, observation_targets)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim, SimModel
@@ -178,31 +178,30 @@ class PlanTrackingEnv:
         self.reset_seconds += time.perf_counter() - t0
 
     # ------------------------------------------------------------------ observation
-    def _state(self, noisy: bool) -> RobotState:
+    def _states(self) -> tuple[RobotState, RobotState]:
+        """The measured state and what the policy observes of it (noisy in randomized envs), read once."""
         s = RobotState.from_sim(self.sim, 0.0)
-        if not noisy:
-            return s
         noisy_ids = self.noisy
         if not noisy_ids.any():
-            return s
+            return s, s
         ns = rnd.RunPerturbation(np.zeros(3), np.zeros(self.n_dof), 1.0, self.rand_spec).observe(s, self.rng)
         m = noisy_ids[:, None]
-        return RobotState(0.0, np.where(m, ns.base_pos, s.base_pos), np.where(m, ns.base_quat, s.base_quat),
-                          np.where(m, ns.base_lin_vel, s.base_lin_vel), np.where(m, ns.base_ang_vel, s.base_ang_vel),
-                          np.where(m, ns.joint_pos, s.joint_pos), np.where(m, ns.joint_vel, s.joint_vel),
-                          s.ee_pos, s.ee_quat, s.docked)
+        return s, RobotState(0.0, np.where(m, ns.base_pos, s.base_pos), np.where(m, ns.base_quat, s.base_quat),
+                             np.where(m, ns.base_lin_vel, s.base_lin_vel), np.where(m, ns.base_ang_vel, s.base_ang_vel),
+                             np.where(m, ns.joint_pos, s.joint_pos), np.where(m, ns.joint_vel, s.joint_vel),
+                             s.ee_pos, s.ee_quat, s.docked)
 
     def _observe(self) -> TensorDict:
         """Baseline commands for every env (from the noisy state, as deployed) and the observations."""
-        noisy = self._state(True)
+        state, noisy = self._states()
         k_plan = self.k0 + self.k
         targets = self.bank.targets(self.plan_id, k_plan)
         noisy.t = targets.t
         self._base = self.ctrl.act(noisy, targets)
         args = (self.bank, self.plan_id, k_plan, self.spec, self._base, self.q_nominal, self.prev_action,
-                self.surface)
+                self.surface, observation_targets(self.bank, self.plan_id, k_plan, self.spec))  # sampled once for both
         actor = observation(obs_state(noisy), *args)
-        clean = observation(obs_state(self._state(False)), *args)
+        clean = observation(obs_state(state), *args)
         return obs_groups(actor, clean, self.mass_scale, self.sim.dock_force_norm())
 
     def get_observations(self) -> TensorDict:

@@ -99,11 +99,18 @@ def obs_state(s: RobotState) -> ObsState:
                     s.joint_vel, s.ee_pos, quat_to_matrix(s.ee_quat)[..., :, 2], s.docked)
 
 
+def observation_targets(bank: PlanBank, plan_id: np.ndarray, k: np.ndarray,
+                        spec: ResidualSpec) -> tuple[TargetSample, list[TargetSample]]:
+    """What the observation at plan sample k shows of the plan: the targets for k+1 and the previews."""
+    return bank.sample(plan_id, k + 1), [bank.sample(plan_id, k + 1 + d) for d in spec.preview_steps]
+
+
 def observation(s: ObsState, bank: PlanBank, plan_id: np.ndarray, k: np.ndarray, spec: ResidualSpec,
-                base: Command, q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface) -> np.ndarray:
-    """The policy observation at plan sample k (the current time): targets for k+1 and previews."""
-    target = bank.sample(plan_id, k + 1)
-    previews = [bank.sample(plan_id, k + 1 + d) for d in spec.preview_steps]
+                base: Command, q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface,
+                targets: tuple[TargetSample, list[TargetSample]] | None = None) -> np.ndarray:
+    """The policy observation at plan sample k (the current time): targets for k+1 and previews
+    (`targets`: observation_targets of the same arguments, when several observations share them)."""
+    target, previews = targets or observation_targets(bank, plan_id, k, spec)
     return build_obs(s, target, previews, base.joint_targets, q_nominal, prev_action, surface, base.thrust)
 
 
