@@ -104,6 +104,9 @@ class Replanner:
         self.sc = sc
         self.comp, _ = _solve.compile_problem(sc)
         prob = self.comp.form.prob
+        if not self.comp.derivatives:
+            raise SpacecrawlError(f"replanning needs the exact Hessian ({sc.source}: solver.hessian = "
+                                  f"'{sc.solver.hessian}')")
         if len(x) != prob.n_x:
             raise SpacecrawlError(f"the plan's solver state does not match scenario {sc.name} ({len(x)} variables; "
                                   f"the scenario builds {prob.n_x})")
@@ -122,14 +125,8 @@ class Replanner:
         self.knot_dt = float(self.knots[1] - self.knots[0])
         self.horizon = horizon
         self.reference_weight = reference_weight
-        # the replan NLP on MX symbols made once (see _solver); its first solver is built now,
-        # so that no replan counts it as latency
-        self._x, self._p, self._lam_f = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0), ca.MX.sym("lam_f")
-        self._f_fn = ca.Function("f", [prob.xvec()], [prob.objective()])  # kept: a build per replan reuses it
-        self._f = self._f_fn(self._x)
-        self._g = self.comp.g_fn(self._x)
-        self._warmed = False
-        self._first_solver = self._solver(np.arange(prob.n_g))  # kept alive: later builds reuse what it set up
+        if self.comp.mx.first is None:  # the first MX solver is slow to build (solve.MXProblem): now, not in a replan
+            self._solver(np.arange(prob.n_g))
 
     def restart(self) -> None:
         """Replan from the plan this replanner was made for again (a new run of the same plan)."""
@@ -275,25 +272,22 @@ class Replanner:
         times the size it needs (case1-x: 7,511 of 8,414 rows dropped; over the 21 replans of an
         impulse, a noise-2x and a latency run, the median solve fell from 0.57 s to 0.28 s, the
         same iterations). The kept rows' g, Jacobian and Hessian are row selections of the compiled
-        functions, on MX symbols made once. Built that way a solver takes ~18 ms, provided that the
-        first one (made in __init__, ~0.4 s) stays alive: without it every build took 0.4-0.7 s."""
+        functions, on the compiled problem's MX symbols (solve.MXProblem): a build takes ~18 ms."""
         d = self.comp.derivatives
         n_g = self.comp.form.prob.n_g
-        x, p, lam_f = self._x, self._p, self._lam_f
+        mx = self.comp.mx
+        x, p = mx.x, mx.p
         idx = rows.tolist()
         g, jac = d["jac_g"](x, p)
         jac_g = ca.Function("replan_jac_g", [x, p], [g[idx], jac[idx, :]], ["x", "p"], ["g", "jac_g_x"])
-        lam = ca.MX.sym("lam_g", len(idx))
+        lam_f, lam = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", len(idx))
         lam_all = ca.MX.zeros(n_g, 1)
         lam_all[idx] = lam
         hess = ca.Function("replan_hess_lag", [x, p, lam_f, lam], [d["hess_lag"](x, p, lam_f, lam_all)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         opts = {**_solve.ipopt_options(self.comp.form.scenario, False), **REPLAN_IPOPT, "grad_f": d["grad_f"],
                 "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": REPLAN_MAX_ITER}
-        if self._warmed:
-            opts["calc_lam_p"] = False  # no parameters; computing their multipliers is what made a build slow
-        self._warmed = True
-        return ca.nlpsol("spacecrawl_replan", "ipopt", {"x": x, "f": self._f, "g": self._g[idx]}, opts)
+        return mx.solver("spacecrawl_replan", opts, g=mx.g[idx])
 
 
 def scenario_of(plan: Plan) -> Scenario:

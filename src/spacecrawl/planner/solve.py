@@ -25,6 +25,30 @@ from spacecrawl.planner.scenario import Scenario
 from spacecrawl.planner.splines import eval_packed
 
 
+class MXProblem:
+    """The NLP as MX calls of compiled functions (objective, constraints), on symbols made once.
+
+    An IPOPT solver on it takes the derivatives ready-made (nlpsol's grad_f, jac_g, hess_lag
+    options), so building one costs no differentiation: ~0.4 s for the first, ~20 ms for every
+    later one while the first stays alive (measured on case1-x; over the SX expressions, 1.4 s
+    each). Used for a plan's solver when the derivatives come from the disk cache, for the warm
+    start solver of a staged solve, and for every replan (planner/replan.py)."""
+
+    def __init__(self, prob, g_fn):
+        self.x, self.p = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0)
+        self.f_fn = ca.Function("f", [prob.xvec()], [prob.objective()])  # kept alive with the solvers
+        self.f, self.g = self.f_fn(self.x), g_fn(self.x)
+        self.first = None
+
+    def solver(self, name: str, opts: dict, g: Any = None) -> Any:
+        if self.first is not None:
+            opts = {**opts, "calc_lam_p": False}  # no parameters; with the first alive this is the fast build
+        s = ca.nlpsol(name, "ipopt", {"x": self.x, "f": self.f, "g": self.g if g is None else g}, opts)
+        if self.first is None:
+            self.first = s
+        return s
+
+
 @dataclass
 class Compiled:
     form: Formulation
@@ -37,7 +61,8 @@ class Compiled:
     source: str  # where the derivatives came from: "built" or "disk cache" (solver_cache.py)
     lift_fn: Any  # x -> the lifted samples' values (a consistent initial guess for a new pose)
     progress: IterationProgress  # IPOPT's iteration callback, on for solves that show progress
-    warm_solver: Any = None  # built on first use from the same derivatives (about 1 s)
+    mx: MXProblem  # the same NLP on MX symbols, for solvers built from `derivatives`
+    warm_solver: Any = None  # built on first use from the same derivatives
 
 
 @dataclass
@@ -108,16 +133,21 @@ def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     derivs = solver_cache.load(disk_key) if exact else None
     source = "disk cache" if derivs else "built"
     progress = IterationProgress(form.prob.n_x, form.prob.n_g)
-    solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g},
-                       {**ipopt_options(sc, False), **(derivs or {}), "iteration_callback": progress})
-    if exact and not derivs:
-        derivs = {opt: solver.get_function(name) for opt, name in DERIVATIVES.items()}
-        solver_cache.store(disk_key, derivs)
+    g_fn = ca.Function("g", [x], [g])
+    mx = MXProblem(form.prob, g_fn)
+    opts = {**ipopt_options(sc, False), "iteration_callback": progress}
+    if derivs:
+        solver = mx.solver("spacecrawl", {**opts, **derivs})
+    else:  # nlpsol differentiates the SX expressions (what the disk cache saves)
+        solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g}, opts)
+        if exact:
+            derivs = {opt: solver.get_function(name) for opt, name in DERIVATIVES.items()}
+            solver_cache.store(disk_key, derivs)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
-    g_fn = ca.Function("g", [x], [g])
     lift_fn = form.prob.lifted_function()
-    c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0, derivs or {}, source, lift_fn, progress)
+    c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0, derivs or {}, source, lift_fn, progress,
+                 mx)
     _CACHE[key] = c
     return c, False
 
@@ -146,10 +176,12 @@ def solver_for(comp: Compiled, warm: bool) -> Any:
         return comp.solver
     if comp.warm_solver is None:
         form = comp.form
-        x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
-        comp.warm_solver = ca.nlpsol("spacecrawl_warm", "ipopt", {"x": x, "f": f, "g": g},
-                                     {**ipopt_options(form.scenario, True), **comp.derivatives,
-                                      "iteration_callback": comp.progress})
+        opts = {**ipopt_options(form.scenario, True), "iteration_callback": comp.progress}
+        if comp.derivatives:
+            comp.warm_solver = comp.mx.solver("spacecrawl_warm", {**opts, **comp.derivatives})
+        else:  # limited-memory Hessian: no derivative functions to share
+            comp.warm_solver = ca.nlpsol("spacecrawl_warm", "ipopt", {"x": form.prob.xvec(), "f": form.prob.objective(),
+                                                                      "g": form.prob.gvec()}, opts)
     return comp.warm_solver
 
 
