@@ -134,8 +134,8 @@ segments = 2
 
 
 def test_track_replan_from_a_plan_file(tmp_path, capsys):
-    """The CLI path: `plan` stores the NLP solution, `track --replan` rebuilds the scenario from
-    plan.json and replans from the stored solution (no second solve), and records it."""
+    """The CLI path: `plan` stores the NLP solution, `track --replan --video` rebuilds the scenario
+    from plan.json, replans from the stored solution (no second solve), records it and films it."""
     import json
 
     from spacecrawl.cli import main
@@ -144,10 +144,18 @@ def test_track_replan_from_a_plan_file(tmp_path, capsys):
     plan_dir, out = tmp_path / "plan", tmp_path / "track"
     assert main(["plan", str(tmp_path / "small.toml"), "--out", str(plan_dir), "--quiet"]) == 0
     capsys.readouterr()
-    assert main(["track", str(plan_dir), "--controller", "impedance", "--replan", "2", "--no-plots",
-                 "--out", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert "solving" not in text  # the stored solution was used
-    rec = json.loads((out / "tracking.json").read_text())["replanning"]
+    rc = main(["track", str(plan_dir), "--controller", "impedance", "--replan", "2", "--no-plots", "--video",
+               "--out", str(out)])
+    captured = capsys.readouterr()
+    assert "solving" not in captured.out  # the stored solution was used
+    rec = json.loads((out / "tracking.json").read_text())["replanning"]  # written before the video
     assert rec["rate_hz"] == 2.0 and rec["checks"] > 10 and rec["count"] == 0  # on the plan
-    assert "replanning at 2 Hz: 0 replans" in text
+    assert "replanning at 2 Hz: 0 replans" in captured.out or rc != 0
+    if rc != 0:  # no offscreen renderer on this machine: the one-line message names the fix
+        assert "renderer" in captured.err
+        pytest.skip("no offscreen renderer")
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(out / "tracking.mp4"))
+    next(reader)
+    assert abs(sum(1 for _ in reader) - 10.0 * 25) <= 2  # 10 s at 25 fps, drawn from the targets in force

@@ -195,15 +195,17 @@ def run(args: argparse.Namespace) -> int:
         qpos = res.series["qpos"][::stride]
         ok = np.all(np.isfinite(qpos), axis=1)
         t = (np.arange(len(res.series["qpos"])) / plan.robot.policy_hz)[::stride][ok]
-        body = np.stack([np.interp(t, plan.t, plan.base_pos[:, i]) for i in range(3)], -1)
-        ee = np.stack([np.stack([np.interp(t, plan.t, plan.ee_pos[:, a, i]) for i in range(3)], -1)
-                       for a in range(plan.ee_pos.shape[1])], 1)
-        every = max(1, int(round(PATH_EVERY_S / plan.dt)))
+        # the targets in force (under --replan, each replan's from its switch on)
+        ts, body_plan, ee_plan = res.series["t"], res.series["planned_base_pos"], res.series["planned_ee_pos"]
+        body = np.stack([np.interp(t, ts, body_plan[:, i]) for i in range(3)], -1)
+        ee = np.stack([np.stack([np.interp(t, ts, ee_plan[:, a, i]) for i in range(3)], -1)
+                       for a in range(ee_plan.shape[1])], 1)
+        every = max(1, int(round(PATH_EVERY_S * plan.robot.policy_hz)))
         on_ground = lambda p: np.column_stack([p[:, :2], plan.surface.height(p[:, 0], p[:, 1]) + 0.005])  # noqa: E731
         t0 = time.perf_counter()
         path = render_video(build_model(plan.robot, plan.surface), qpos[ok], out / "tracking.mp4",
                             fps=plan.robot.policy_hz / stride, docked=res.series["docked"][::stride][ok],
-                            plan_body=on_ground(body), plan_ee=ee, plan_path=on_ground(plan.base_pos[::every]))
+                            plan_body=on_ground(body), plan_ee=ee, plan_path=on_ground(body_plan[::every]))
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, rendered in {time.perf_counter() - t0:.0f} s)")
     s = res.summary
     print("mean error (m): " + ", ".join(f"{k} {v:.4f}" for k, v in s["mean_error_m"].items()))
