@@ -57,7 +57,10 @@ REFERENCE_WEIGHT = 1e3
 # and a primal-only warm start (IPOPT's own least-squares multipliers): the running plan's
 # multipliers belong to rows a replan drops, and starting from them took 17-60 iterations where
 # the primal-only start took 11-31 (the replans of one impulse run on case1-x).
-REPLAN_MAX_ITER = 60  # a replan that needs more is late anyway; the last good plan stays in force
+# In 21 recorded replans (impulse, noise-2x and latency runs on case1-x) every one that converged took
+# at most 30 iterations, and the 4 that did not used all of 60 (0.9-1.2 s): beyond 40 a replan is
+# two periods late and stale, and the last good plan stays in force.
+REPLAN_MAX_ITER = 40
 REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
                 "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0}
 
