@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from spacecrawl.planner.replan import Replanner
 
 # the plan series the harness records as "planned_*" (those of the plan in force, under replanning)
-ACTIVE = ("base_pos", "base_euler", "ee_pos", "contact", "thrust_body")
+PLANNED = ("base_pos", "base_euler", "ee_pos", "contact", "thrust_body")
 
 def _learned_policy(**options) -> Controller:
     # imported on use: torch is an optional dependency (the 'learn' extra)
@@ -174,17 +174,15 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
         from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
 
         loop = ReplanLoop(replanner, replan_hz, plan, desc.policy_hz, replan_trigger or ReplanTrigger())
-    active = {key: np.array(getattr(sub, key)) for key in ACTIVE}  # the plan in force at each step
+    in_force = sub  # the plan in force; a replan's plan keeps the earlier samples of the one it replaces
     n_done = 0
     wall0 = time.perf_counter()
     for k in range(K - 1):
         state = pert.observe(RobotState.from_sim(sim, float(sub.t[k])), rng)
         new = loop.step(k, float(sub.t[k]), state) if loop is not None else None
         if new is not None:  # a replan takes effect: the rest of the run tracks it
-            bank = PlanBank(new)
+            in_force, bank = new, PlanBank(new)
             ctrl.switch_plan(new)
-            for key in ACTIVE:
-                active[key][k:] = getattr(new, key)[k:]
         cmd = ctrl.act(state, bank.targets(np.zeros(1, int), np.full(1, k)))
         if delay:  # the command computed `delay` steps ago reaches the robot now (the first one is held)
             pending.append(cmd)
@@ -204,19 +202,19 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
     name = getattr(ctrl, "name", type(ctrl).__name__)
     ach_R = quat_to_matrix(rec["achieved_base_quat"][:n])
     series = {
-        "t": sub.t, **{f"planned_{key}": a for key, a in active.items()},
+        "t": sub.t, **{f"planned_{key}": getattr(in_force, key) for key in PLANNED},
         **rec, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
         "docked": docked, "cmd_joint_targets": cmd_q, "cmd_thrust": cmd_thrust, "cmd_dock": cmd_dock,
         "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
         "dock_engaged": engaged, "dock_released": released, "dock_broken": broken, "body_collision": collision,
     }
-    errs = tracking_errors(desc.arm_names, active["base_pos"][:n], rec["achieved_base_pos"][:n],
-                           active["ee_pos"][:n], rec["achieved_ee_pos"][:n], active["base_euler"][:n],
+    errs = tracking_errors(desc.arm_names, in_force.base_pos[:n], rec["achieved_base_pos"][:n],
+                           in_force.ee_pos[:n], rec["achieved_ee_pos"][:n], in_force.base_euler[:n],
                            rec["achieved_base_quat"][:n])
     summary = {
         "controller": name, "plan": plan.name, **errs,
         "body_collision": bool(collision.any()), "dock_breakaways": int(broken.sum()),
-        "final_base_error_m": float(np.linalg.norm(rec["achieved_base_pos"][n - 1] - active["base_pos"][n - 1])),
+        "final_base_error_m": float(np.linalg.norm(rec["achieved_base_pos"][n - 1] - in_force.base_pos[n - 1])),
         "peak_dock_force_N": float(sim.docks.peak_force.max()),
         "sim_time_s": float(n_done * sim.dt), "wall_time_s": float(wall),
     }

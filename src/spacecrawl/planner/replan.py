@@ -87,7 +87,6 @@ class ReplanResult:
     t_knot: float  # the knot the replan starts at
     predicted_goal_error_m: float  # |planned final body position - goal|
     free_variables: int
-    active_rows: int
 
 
 def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
@@ -116,8 +115,7 @@ class Replanner:
         self.initial = np.array(x, float).copy()
         self.restart()
         self.base = _solve.arrays_for(self.comp, sc)
-        sp = ca.jacobian_sparsity(prob.gvec(), prob.xvec())
-        rows, cols = sp.get_triplet()
+        rows, cols = self.comp.derivatives["jac_g"].sparsity_out("jac_g_x").get_triplet()  # which row reads which variable
         self.jac_rows, self.jac_cols = np.asarray(rows, int), np.asarray(cols, int)
         self.row_times = prob.row_time_function()
         family = np.empty(prob.n_g, object)
@@ -141,8 +139,8 @@ class Replanner:
 
     # ---------------------------------------------------------------------------------------
     def replan(self, state: MeasuredState) -> ReplanResult:
-        """Re-solve the rest of the maneuver from `state`; on success the result becomes the running
-        plan of the next replan."""
+        """Re-solve the next `horizon` s from `state` and rejoin the running plan there; on success
+        the result becomes the running plan of the next replan."""
         t0 = time.perf_counter()
         form, prob, parts = self.comp.form, self.comp.form.prob, self.comp.form.parts
         k = int(np.argmin(np.abs(self.knots - state.t)))
@@ -234,8 +232,7 @@ class Replanner:
                         "final_base_pos_error_m": err, "duration_s": self.sc.duration}
         if success:
             self.x = xs
-        return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err,
-                            int(free.sum()), int((~drop).sum()))
+        return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err, int(free.sum()))
 
     # ---------------------------------------------------------------------------------------
     def _blend(self, x: np.ndarray, name: str, k: int, kh: int, value: np.ndarray, rate: np.ndarray) -> None:
