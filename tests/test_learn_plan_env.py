@@ -67,8 +67,8 @@ def test_shapes_and_no_nan_under_random_actions(env: PlanTrackingEnv):
 def test_windows_start_on_the_plan_and_end_with_it(env: PlanTrackingEnv):
     env._reset_envs(np.arange(N))  # all together: one batched placement
     for e in range(N):
-        plan, k0 = env.plans[env.plan_id[e]], env.k0[e]
-        if env.pert[e].spec is None:  # clean starts sit on the plan's pose at the window start
+        plan, k0 = env.plans[int(env.plan_id[e])], int(env.k0[e])
+        if not env.noisy[e]:  # clean starts sit on the plan's pose at the window start
             np.testing.assert_allclose(env.sim.base_pos[e], plan.base_pos[k0], atol=1e-9)
         np.testing.assert_array_equal(env.sim.docked[e], plan.contact[k0])
         assert env.k_end[e] == min(plan.n_samples - k0 - 1, env.max_episode_length)
@@ -80,18 +80,18 @@ def test_windows_start_on_the_plan_and_end_with_it(env: PlanTrackingEnv):
 def test_zero_action_is_the_impedance_baseline(env: PlanTrackingEnv):
     """The residual's origin: with a zero action the robot gets the baseline's command unchanged."""
     sent = {}
-    step = env.sim.step
+    step = env.sim.step_tensors
 
     def spy(q, thrust, dock, tau):
-        sent.update(q=q.copy(), thrust=thrust.copy(), dock=dock.copy(), tau=tau.copy())
+        sent.update(q=q.clone(), thrust=thrust.clone(), dock=dock.clone(), tau=tau.clone())
         return step(q, thrust, dock, tau)
 
-    base = env._base
-    env.sim.step = spy
+    base = env._base_cmd
+    env.sim.step_tensors = spy
     try:
         env.step(torch.zeros(N, 27))
     finally:
-        env.sim.step = step
+        env.sim.step_tensors = step
     np.testing.assert_array_equal(sent["q"], np.clip(base.joint_targets, env.lower, env.upper))
     np.testing.assert_array_equal(sent["thrust"], base.thrust)
     np.testing.assert_array_equal(sent["dock"], base.dock)

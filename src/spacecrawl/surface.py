@@ -35,6 +35,18 @@ class Surface(ABC):
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         return np.asarray(self._expr(np.asarray(x, float), np.asarray(y, float), np))
 
+    def height_torch(self, x: Any, y: Any) -> Any:
+        """Height of torch tensors x, y on their device (the simulator's dock capture on the warp
+        backend); a shape whose expression is not torch-generic (a height map) is evaluated on the host."""
+        import torch
+
+        if self.torch_expr:
+            return self._expr(x, y, torch) + torch.zeros_like(x)
+        h = self.height(x.detach().cpu().numpy(), y.detach().cpu().numpy())
+        return torch.as_tensor(h, dtype=x.dtype, device=x.device)
+
+    torch_expr = True  # `_expr` runs on torch tensors (torch has the math functions it uses)
+
     def height_casadi(self, x: Any, y: Any) -> Any:
         """Symbolic height for the planner (CasADi SX/MX/DM)."""
         return self._expr(x, y, ca)
@@ -66,7 +78,9 @@ class Surface(ABC):
         """Whether (x, y) lies over the surface patch (its extent about its center), `margin` inside
         the edges: a plate has edges, and nothing docks beyond them."""
         (rx, ry), (cx, cy) = self.extent, self.center
-        return (np.abs(np.asarray(x, float) - cx) <= rx - margin) & (np.abs(np.asarray(y, float) - cy) <= ry - margin)
+        if not hasattr(x, "abs"):  # a float or a list: NumPy (torch tensors and arrays stay as they are)
+            x, y = np.asarray(x, float), np.asarray(y, float)
+        return (abs(x - cx) <= rx - margin) & (abs(y - cy) <= ry - margin)
 
     def add_to_spec(self, spec: Any, resolution: float = 0.02) -> None:
         """Add the surface to a MuJoCo model spec as collision geometry named 'surface'.
@@ -151,6 +165,8 @@ class HeightMapSurface(Surface):
         self._interp = ca.interpolant("m", "bspline", [self.xs, self.ys], self.heights.T.ravel(order="F"))
         self.extent = (0.5 * (self.xs[-1] - self.xs[0]), 0.5 * (self.ys[-1] - self.ys[0]))
         self.center = (0.5 * (self.xs[-1] + self.xs[0]), 0.5 * (self.ys[-1] + self.ys[0]))
+
+    torch_expr = False  # the B-spline is CasADi's: evaluated on the host
 
     def _expr(self, x, y, lib):
         if lib is np:

@@ -13,11 +13,12 @@ to four times) until the docked arms can still reach their planned anchors (eval
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Callable
 
 import numpy as np
+import torch
 
-from spacecrawl.frames import matrix_to_quat, quat_to_matrix
 from spacecrawl.control.interface import RobotState
 from spacecrawl.robot.description import RobotDescription
 
@@ -59,29 +60,54 @@ class RunPerturbation:
         return desc.with_changes(total_mass=desc.total_mass * self.mass_scale)
 
     def observe(self, state: RobotState, rng: np.random.Generator, repeat: int = 1) -> RobotState:
-        """The state a controller sees: the true state plus uniform sensor noise."""
+        """The state a controller sees: the true state plus uniform sensor noise (NumPy draws)."""
         s = self.spec
         if s is None:
             return state
         N = state.base_pos.shape[0]
 
         def u(width, shape):
-            return np.repeat(rng.uniform(-width, width, (shape[0] // repeat,) + shape[1:]), repeat, 0)
+            return torch.from_numpy(np.repeat(rng.uniform(-width, width, (shape[0] // repeat,) + shape[1:]), repeat, 0))
 
-        # orientation noise as a small rotation vector of up to noise.base_rot per axis
-        w = u(s.noise.base_rot, (N, 3))
-        ang = np.linalg.norm(w, axis=-1, keepdims=True)
-        axis = np.divide(w, ang, out=np.zeros_like(w), where=ang > 0)
-        dq = np.concatenate([np.cos(ang / 2), axis * np.sin(ang / 2)], axis=-1)
-        quat = matrix_to_quat(quat_to_matrix(dq) @ quat_to_matrix(state.base_quat))
-        nq = state.joint_pos.shape[1]
-        return RobotState(
-            t=state.t, base_pos=state.base_pos + u(s.noise.base_pos, (N, 3)), base_quat=quat,
-            base_lin_vel=state.base_lin_vel + u(s.noise.lin_vel, (N, 3)),
-            base_ang_vel=state.base_ang_vel + u(s.noise.ang_vel, (N, 3)),
-            joint_pos=state.joint_pos + u(s.noise.joint_pos, (N, nq)),
-            joint_vel=state.joint_vel + u(s.noise.joint_vel, (N, nq)),
-            ee_pos=state.ee_pos, ee_quat=state.ee_quat, docked=state.docked)
+        noisy = add_noise(_tensor_state(state), s.noise, u)
+        f = lambda x: x.numpy()  # noqa: E731
+        return RobotState(t=state.t, base_pos=f(noisy.base_pos), base_quat=f(noisy.base_quat),
+                          base_lin_vel=f(noisy.base_lin_vel), base_ang_vel=f(noisy.base_ang_vel),
+                          joint_pos=f(noisy.joint_pos), joint_vel=f(noisy.joint_vel), ee_pos=state.ee_pos,
+                          ee_quat=state.ee_quat, docked=state.docked)
+
+
+def _tensor_state(state: RobotState) -> RobotState:
+    T = torch.as_tensor
+    return RobotState(state.t, T(state.base_pos), T(state.base_quat), T(state.base_lin_vel), T(state.base_ang_vel),
+                      T(state.joint_pos), T(state.joint_vel), state.ee_pos, state.ee_quat, state.docked)
+
+
+def add_noise(state: RobotState, noise: NoiseConfig, uniform: Callable[[float, tuple], torch.Tensor]) -> RobotState:
+    """The A.3 sensor noise on a state of tensors: `uniform(width, shape)` draws U(-width, width)
+    (NumPy draws for `track --randomize`, a torch generator on the device in training). The
+    orientation noise is a small rotation of up to noise.base_rot per axis, applied in O."""
+    N, nq = state.base_pos.shape[0], state.joint_pos.shape[1]
+    F = lambda x: x.to(device=state.base_pos.device, dtype=state.base_pos.dtype)  # noqa: E731
+    w = F(uniform(noise.base_rot, (N, 3)))
+    ang = torch.linalg.norm(w, dim=-1, keepdim=True)
+    axis = torch.where(ang > 0, w / torch.clamp(ang, min=1e-300), 0.0)
+    dq = torch.cat([torch.cos(ang / 2), axis * torch.sin(ang / 2)], -1)
+    quat = _quat_multiply(dq, state.base_quat)
+    quat = quat * torch.where(quat[..., :1] < 0, -1.0, 1.0)  # w >= 0, as frames.matrix_to_quat
+    return replace(state, base_pos=state.base_pos + F(uniform(noise.base_pos, (N, 3))), base_quat=quat,
+                   base_lin_vel=state.base_lin_vel + F(uniform(noise.lin_vel, (N, 3))),
+                   base_ang_vel=state.base_ang_vel + F(uniform(noise.ang_vel, (N, 3))),
+                   joint_pos=state.joint_pos + F(uniform(noise.joint_pos, (N, nq))),
+                   joint_vel=state.joint_vel + F(uniform(noise.joint_vel, (N, nq))))
+
+
+def _quat_multiply(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product a * b of (..., 4) w, x, y, z quaternions (the rotation b, then a)."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
 def draw(rng: np.random.Generator, n_joints_total: int, spec: Randomization | None,

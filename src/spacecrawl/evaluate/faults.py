@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import torch
 
 from spacecrawl.control.randomize import NoiseConfig, Randomization
 from spacecrawl.robot.description import RobotDescription
@@ -92,7 +93,7 @@ class Impulse(Fault):
     def before_step(self, sim, t: float) -> None:
         on = self.at_s >= 0 and self.at_s <= t < self.at_s + IMPULSE_STEP_S
         force = self.impulse_Ns / IMPULSE_STEP_S * np.asarray(self.direction) if on else np.zeros(3)
-        sim.external_wrench[:, :3] = force
+        sim.external_wrench[:, :3] = torch.as_tensor(force, dtype=sim.external_wrench.dtype)
 
 
 @dataclass

@@ -166,7 +166,7 @@ class PolicyController:
             ff = thrust_reference(target, ff, s, m["thrust_kp"], m["thrust_kd"])
         obs = build_obs(s, target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, ff)
         with torch.inference_mode():
-            a = self.net(torch.from_numpy(obs)).numpy().astype(float)
+            a = self.net(obs).numpy().astype(float)
         a = np.clip(a, -m["action_clip"], m["action_clip"])
         self.prev_action = a
         lo = np.tile(self.kin.lower, self.zeta)
@@ -220,7 +220,7 @@ class ResidualPolicyController:
         obs = observation(obs_state(state), self.bank, np.zeros(self.n, int), k, self.spec, base, self.q_nominal,
                           self.prev_action, self.surface)
         with torch.inference_mode():
-            a = self.net(torch.from_numpy(obs)).numpy().astype(float)
+            a = self.net(obs).numpy().astype(float)
         a = np.clip(a, -self.meta["action_clip"], self.meta["action_clip"])
         self.prev_action = a
         return compose(base, a, self.spec, self.lower, self.upper)

@@ -64,9 +64,9 @@ class SpaceCrawlEnv:
         self.targets = CrawlTargets(n_envs, ee_nom[0], self.surface, cfg.crawl, self.rng)
         self.curriculum = BodyRangeCurriculum(cfg.curriculum, cfg.crawl.max_body_range)
         self.dock_gate = DockGate(n_envs, self.zeta)
-        self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
-        self._mass = self.sim.batch.expand("body_mass")
-        self._inertia = self.sim.batch.expand("body_inertia")
+        # per-world body mass and inertia, NumPy views (this environment's math is NumPy: the C backend)
+        self._mass = self.sim.model_field("body_mass").numpy()
+        self._inertia = self.sim.model_field("body_inertia").numpy()
         self._mass0 = self._mass[0].copy()
         self._inertia0 = self._inertia[0].copy()
         self.mass_scale = np.ones(n_envs)
@@ -115,7 +115,7 @@ class SpaceCrawlEnv:
             sim.body_id]
         self._mass[ids, sim.body_id] = self._mass0[sim.body_id] * self.mass_scale[ids]
         self._inertia[ids, sim.body_id] = self._inertia0[sim.body_id] * self.mass_scale[ids, None]
-        sim.batch.set_const(ids)
+        sim.set_const(ids)
 
         qpos = np.tile(sim.q_nominal, (n, 1))
         qj = self.q_nominal * (1.0 + self.rng.uniform(-rz.init_joint_scale, rz.init_joint_scale, (n, self.n_dof)))
@@ -219,21 +219,22 @@ class SpaceCrawlEnv:
         self.episode_length_buf += 1
 
         # Tracking errors against the targets this step aimed for.
-        tr = tracking(sim, target, self.surface)
-        reward, terms = self.acc.reward(sim, tr, ev, self._qfrc_act[:, sim.arm_vadr], self.joint_target, prev_target,
-                                        thrust, a)
+        st, ev_t = sim.tensors(), sim.events_tensors
+        tr = tracking(st, target, self.surface)
+        reward, terms = self.acc.reward(st, tr, ev_t, self.joint_target, prev_target, thrust, a)
+        reward = reward.numpy()
         self.prev_action = a
 
         terminated = ev.body_collision.copy()
         time_out = self.episode_length_buf.numpy() >= self.max_episode_length
         done = terminated | time_out
-        log = StepAccounting.log(sim, tr, terms, ev, terminated)
+        log = StepAccounting.log(st, tr, terms, ev_t, torch.from_numpy(terminated))
         log["/curriculum/body_range"] = self.curriculum.body_range
         extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
         ids = np.nonzero(done)[0]
         if len(ids):
             # steps actually simulated (episode_length_buf starts desynchronized)
-            steps = np.maximum(self.acc.steps[ids], 1)
+            steps = np.maximum(self.acc.steps[ids].numpy(), 1)
             extras["episode"] = self.acc.episode(ids)
             mean_body = extras["episode"]["body_err"]
             # Only full-length episodes judge the curriculum (crashes and the desynchronized first

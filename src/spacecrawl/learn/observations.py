@@ -22,6 +22,9 @@ which makes the policy invariant to where on the hull it stands and which way it
 
 "Desired" means the target for the state this action produces (time t + dt), which removes the
 one-step lag the paper notes from feeding the current target.
+
+`build_obs` is torch, so that training builds the observation on the simulator's device (the warp
+backend's GPU); deployment passes NumPy arrays, taken as CPU tensors.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from spacecrawl.learn.targets import TargetSample
 from spacecrawl.surface import Surface
@@ -49,17 +53,23 @@ class ObsState:
     docked: np.ndarray  # (N, zeta)
 
 
-def rotvec(Rm: np.ndarray) -> np.ndarray:
+def rotvec(Rm: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) rotation matrices -> (..., 3) axis-angle vectors."""
-    cos = np.clip((np.trace(Rm, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)
-    ang = np.arccos(cos)
-    v = np.stack([Rm[..., 2, 1] - Rm[..., 1, 2], Rm[..., 0, 2] - Rm[..., 2, 0], Rm[..., 1, 0] - Rm[..., 0, 1]], -1)
-    s = np.sin(ang)
-    scale = np.where(s > 1e-6, ang / (2 * np.maximum(s, 1e-12)), 0.5)
+    cos = torch.clamp((Rm.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2, -1.0, 1.0)
+    ang = torch.arccos(cos)
+    v = torch.stack([Rm[..., 2, 1] - Rm[..., 1, 2], Rm[..., 0, 2] - Rm[..., 2, 0], Rm[..., 1, 0] - Rm[..., 0, 1]], -1)
+    s = torch.sin(ang)
+    scale = torch.where(s > 1e-6, ang / (2 * torch.clamp(s, min=1e-12)), 0.5)
     return v * scale[..., None]
 
 
-def surface_normal(surface: Surface, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def surface_normal(surface: Surface, x, y):
+    """Unit surface normals at (x, y): NumPy arrays, or torch tensors (on their device)."""
+    if torch.is_tensor(x):
+        if surface.is_flat():
+            return torch.tensor([0.0, 0.0, 1.0], dtype=x.dtype, device=x.device).expand(x.shape + (3,)).clone()
+        n = surface_normal(surface, x.detach().cpu().numpy(), y.detach().cpu().numpy())  # CasADi's gradient
+        return torch.as_tensor(n, dtype=x.dtype, device=x.device)
     if surface.is_flat():  # skips a CasADi call per step
         return np.broadcast_to(np.array([0.0, 0.0, 1.0]), np.shape(x) + (3,)).copy()
     gx, gy = surface.gradient(x, y)
@@ -72,30 +82,36 @@ def obs_size(zeta: int, n_dof: int, n_preview: int) -> int:
     return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3 + 3
 
 
-def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q_ref: np.ndarray,
-              q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface, thrust_ff: np.ndarray) -> np.ndarray:
-    """(N, obs_size) float32 observation (see the module table)."""
-    RT = s.base_rot.swapaxes(-1, -2)
-    to_b = lambda v: np.einsum("nij,n...j->n...i", RT, v)  # noqa: E731  world vector(s) -> body frame
-    n = len(s.base_pos)
-    up = surface_normal(surface, s.base_pos[:, 0], s.base_pos[:, 1])
-    height = s.base_pos[:, 2] - surface.height(s.base_pos[:, 0], s.base_pos[:, 1])
+def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q_ref, q_nominal, prev_action,
+              surface: Surface, thrust_ff) -> torch.Tensor:
+    """(N, obs_size) float32 observation (see the module table); torch tensors or NumPy arrays in,
+    a tensor out (on the inputs' device)."""
+    dev = s.base_pos.device if torch.is_tensor(s.base_pos) else torch.device("cpu")
+    T = lambda x: torch.as_tensor(x, device=dev)  # noqa: E731
+    F = lambda x: T(x).to(pos.dtype)  # noqa: E731
+    pos, rot = T(s.base_pos), T(s.base_rot)
+    RT = rot.transpose(-1, -2)
+    to_b = lambda v: torch.einsum("nij,n...j->n...i", RT, F(v))  # noqa: E731  world vector(s) -> body frame
+    n = len(pos)
+    ee = F(s.ee_pos)
+    up = surface_normal(surface, pos[:, 0], pos[:, 1])
+    height = pos[:, 2] - surface.height_torch(pos[:, 0], pos[:, 1])
     parts = [
         to_b(up), height[:, None],
         to_b(s.lin_vel), to_b(s.ang_vel),
-        to_b(target.base_pos - s.base_pos), rotvec(RT @ target.base_rot),
-        s.joint_pos - q_nominal, s.joint_vel,
-        prev_action,
-        to_b(s.ee_pos - s.base_pos[:, None]).reshape(n, -1), to_b(s.ee_normal).reshape(n, -1),
-        to_b(target.ee_pos - s.ee_pos).reshape(n, -1),
-        target.contact.astype(float), s.docked.astype(float),
-        q_ref - s.joint_pos,
+        to_b(F(target.base_pos) - pos), rotvec(RT @ F(target.base_rot)),
+        F(s.joint_pos) - F(q_nominal), F(s.joint_vel),
+        F(prev_action),
+        to_b(ee - pos[:, None]).reshape(n, -1), to_b(s.ee_normal).reshape(n, -1),
+        to_b(F(target.ee_pos) - ee).reshape(n, -1),
+        F(target.contact), F(s.docked),
+        F(q_ref) - F(s.joint_pos),
     ]
     for p in previews:
-        parts += [to_b(p.base_pos - s.base_pos), to_b(p.ee_pos - s.ee_pos).reshape(n, -1), p.contact.astype(float)]
+        parts += [to_b(F(p.base_pos) - pos), to_b(F(p.ee_pos) - ee).reshape(n, -1), F(p.contact)]
     parts.append(to_b(target.base_vel))
-    parts.append(thrust_ff)
-    return np.concatenate(parts, -1).astype(np.float32)
+    parts.append(F(thrust_ff).expand(n, 3))
+    return torch.cat(parts, -1).to(torch.float32)
 
 
 def ik_targets(target: TargetSample, surface: Surface, state: ObsState | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -129,13 +145,12 @@ def thrust_reference(target: TargetSample, ff: np.ndarray, state: ObsState, kp: 
     return ff + np.einsum("nji,nj->ni", state.base_rot, f)
 
 
-def obs_groups(actor: np.ndarray, clean: np.ndarray, mass_scale: np.ndarray, dock_force_norm: np.ndarray):
+def obs_groups(actor: torch.Tensor, clean: torch.Tensor, mass_scale, dock_force_norm):
     """rsl_rl's observation groups: "policy" (what the robot measures, noisy) and "critic" (the
     noise-free observation plus privileged state: mass scale and dock hold forces / 100 N)."""
-    import torch
     from tensordict import TensorDict
 
-    priv = np.concatenate([mass_scale[:, None], dock_force_norm / 100.0], -1).astype(np.float32)
-    critic = np.concatenate([clean, priv], -1)
-    return TensorDict({"policy": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
-                      batch_size=[len(actor)])
+    T = lambda x: torch.as_tensor(x, device=actor.device).to(torch.float32)  # noqa: E731
+    priv = torch.cat([T(mass_scale)[:, None], T(dock_force_norm) / 100.0], -1)
+    critic = torch.cat([clean, priv], -1)
+    return TensorDict({"policy": actor, "critic": critic}, batch_size=[len(actor)])

@@ -20,6 +20,13 @@ one the planner produced, so there is no target range to grow (documented choice
 
 Rewards: the same named terms and weights as learn/env.py (learn/rewards.py); a body collision
 terminates the episode.
+
+Where it runs: every step-path quantity (the simulator state, the plan targets, the dock gate, the
+noise, the observation, the rewards) is a torch tensor on the simulator's device, so on the warp
+backend with a CUDA device the step stays on the GPU. Two things cross to the host: the residual's
+impedance base (its model terms are MuJoCo C calls: `residual = true` is a CPU formulation; the
+direct one is not) and the resets, which draw starts on the host from tables solved once (the clean
+start of every plan sample, and a pool of randomized starts) and write them back in one batch.
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ import torch
 from tensordict import TensorDict
 
 from spacecrawl.control.initial_pose import initial_poses
-from spacecrawl.control.interface import RobotState
+from spacecrawl.control.interface import Command, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.control import randomize as rnd
 from spacecrawl.control.track_plan import TrackPlan
@@ -42,6 +49,10 @@ from spacecrawl.learn.residual import (ACTION_CLIP, make_base, PlanBank, Residua
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim, SimModel
+
+# randomized starts solved once per run (one batched IK) and drawn from at every reset: an episode
+# start costs a lookup, on any device; the pool is larger than any batch of envs resetting together
+START_POOL = 4096
 
 
 class PlanTrackingEnv:
@@ -56,61 +67,72 @@ class PlanTrackingEnv:
         self.desc, surface = plans[0].robot, plans[0].surface
         self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads, model=sim_model, backend=backend,
                             device=sim_device)
-        self.surface = self.sim.surface
+        sim = self.sim
+        self.dev, self.dtype = sim.device, sim.dtype  # where the step runs
+        self.surface = sim.surface
         self.num_envs = self.n = n_envs
-        self.zeta, self.n_dof = self.sim.zeta, self.sim.n_arm_dof
+        self.zeta, self.n_dof = sim.zeta, sim.n_arm_dof
         self.num_actions = self.desc.action_size
-        self.dt = self.sim.dt
+        self.dt = sim.dt
         self.max_episode_length = int(round(cfg.episode_s / self.dt))
         self.rng = np.random.default_rng(seed)
+        self.gen = torch.Generator(device=self.dev)  # the observation noise, drawn on the device
+        self.gen.manual_seed(seed)
         self.bank = PlanBank(plans)
-        self.kin = ArmKinematics(self.sim.model, self.desc)
+        self.tbank = self.bank.on(self.dev, self.dtype)
+        self.kin = ArmKinematics(sim.model, self.desc)
         self.spec = ResidualSpec(cfg.joint_action_scale, cfg.thrust_action_scale,
                                  tuple(int(round(p / self.dt)) for p in cfg.preview_s))
         self.q_nominal, self.lower, self.upper = joint_vectors(self.desc)
+        T = self._t
+        self.q_nominal_t, self.lower_t, self.upper_t = T(self.q_nominal), T(self.lower), T(self.upper)
         rz = cfg.randomization
         self.rand_spec = rz.spec(cfg.noise)
-        self._qfrc_act = self.sim.batch.bind("qfrc_actuator")
-        self._mass = self.sim.batch.expand("body_mass")
-        self._mass0 = self._mass[0].copy()
-        self._inertia = self.sim.batch.expand("body_inertia")
-        self._inertia0 = self._inertia[0].copy()
+        self._mass = sim.model_field("body_mass")
+        self._mass0 = self._mass[0].clone()
+        self._inertia = sim.model_field("body_inertia")
+        self._inertia0 = self._inertia[0].clone()
 
         N = n_envs
         # one base controller for all N robots, each on its own plan, clock and docks
         self.ctrl = make_base("impedance" if cfg.residual else "nominal", cfg.base)
-        self.ctrl.reset(self.sim, self.bank)
-        self.pert: list[rnd.RunPerturbation | None] = [None] * N
-        self.noisy = np.zeros(N, bool)  # envs whose episode is randomized: their observations are noisy
-        self.plan_id = np.zeros(N, int)
-        self.k0 = np.zeros(N, int)  # window start in the plan
-        self.k = np.zeros(N, int)  # current sample in the window
-        self.k_end = np.zeros(N, int)  # last sample of the window
-        self.mass_scale = np.ones(N)
-        self.episode_length_buf = torch.zeros(N, dtype=torch.long)
-        self.prev_action = np.zeros((N, self.num_actions))
-        self.prev_joint_target = np.zeros((N, self.n_dof))
-        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip)
+        self.ctrl.reset(sim, self.bank)
+        li = lambda: torch.zeros(N, dtype=torch.long, device=self.dev)  # noqa: E731
+        self.noisy = torch.zeros(N, dtype=torch.bool, device=self.dev)  # envs whose episode is randomized: noisy observations
+        self.plan_id, self.k0, self.k, self.k_end = li(), li(), li(), li()  # plan, window start, sample in it, last sample
+        self.mass_scale = torch.ones(N, dtype=self.dtype, device=self.dev)
+        self.episode_length_buf = li()
+        self.prev_action = torch.zeros((N, self.num_actions), dtype=self.dtype, device=self.dev)
+        self.prev_joint_target = torch.zeros((N, self.n_dof), dtype=self.dtype, device=self.dev)
+        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip,
+                                  self.dev, self.dtype)
         self.curriculum = None  # the plan library replaces the distance curriculum
         self.reset_seconds = 0.0  # wall time spent in episode resets (benchmarks/train_throughput.py)
         self._clean = self._clean_starts()
+        self._pool = self._start_pool(START_POOL) if self.rand_spec is not None and cfg.randomize_share > 0 else None
         self._reset_envs(np.arange(N))
         # Desynchronize the first episodes (cut them at random lengths; a time-out is bootstrapped):
         # otherwise all envs stay in phase, and every rollout shows PPO one phase of an episode
         # (e.g. only the recovery from randomized starts), a bias that the synchronized runs' curves
         # show as a 15 s oscillation of the errors.
-        cut = self.rng.integers(1, self.max_episode_length + 1, N)
-        self.k_end = np.minimum(self.k_end, cut)
+        cut = torch.as_tensor(self.rng.integers(1, self.max_episode_length + 1, N), device=self.dev)
+        self.k_end = torch.minimum(self.k_end, cut)
         self._obs = self._observe()
 
+    def _t(self, x, dtype: torch.dtype | None = None) -> torch.Tensor:
+        return torch.as_tensor(x, device=self.dev).to(dtype or self.dtype)
+
     # ------------------------------------------------------------------ reset
-    def _draw_starts(self, n: int) -> tuple[np.ndarray, np.ndarray, list]:
-        """n episode starts: a plan, a start sample in it, and a perturbation (randomize_share of them)."""
-        p = self.rng.integers(len(self.plans), size=n)
-        k0 = (self.rng.uniform(size=n) * np.maximum(1, self.bank.lengths[p] - 2)).astype(int)
-        randomized = self.rng.uniform(size=n) < self.cfg.randomize_share
-        perts = [rnd.draw(self.rng, self.n_dof, self.rand_spec if r else None, self.q_nominal) for r in randomized]
-        return p, k0, perts
+    def _place(self, p: np.ndarray, k0: np.ndarray, perts: list | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Start poses at samples k0 of plans p (batched IK): qpos, docks, whether the docked arms
+        reach their anchors; perts: the perturbations (None: the clean starts)."""
+        n = len(p)
+        g = {key: self.bank.gather(key, p, k0) for key in ("base_pos", "base_euler", "ee_pos", "contact")}
+        base = np.zeros((n, 3)) if perts is None else np.array([x.base_offset for x in perts])
+        joints = np.zeros((n, self.n_dof)) if perts is None else np.array([x.joint_offset for x in perts])
+        q, d, ok, _ = initial_poses(self.kin, self.sim.q_nominal, self.sim.arm_qadr, self.surface, g["base_pos"],
+                                    g["base_euler"], g["ee_pos"], g["contact"], base, joints)
+        return q, d, ok
 
     def _clean_starts(self, chunk: int = 4096) -> dict[str, np.ndarray]:
         """The unperturbed start pose at every sample of every plan, solved once (batched IK), so
@@ -124,85 +146,132 @@ class PlanTrackingEnv:
         idx = np.nonzero(valid)[0]
         for s in range(0, len(idx), chunk):
             sel = idx[s:s + chunk]
-            g = {key: self.bank.gather(key, pid[sel], k[sel]) for key in ("base_pos", "base_euler", "ee_pos", "contact")}
-            q, d, ok, _ = initial_poses(self.kin, self.sim.q_nominal, self.sim.arm_qadr, self.surface, g["base_pos"],
-                                        g["base_euler"], g["ee_pos"], g["contact"], np.zeros((len(sel), 3)),
-                                        np.zeros((len(sel), self.n_dof)))
-            out["qpos"][sel], out["docked"][sel], out["ok"][sel] = q, d, ok
+            out["qpos"][sel], out["docked"][sel], out["ok"][sel] = self._place(pid[sel], k[sel], None)
         return {key: v.reshape((P, K) + v.shape[1:]) for key, v in out.items()}
 
-    def _reset_envs(self, ids: np.ndarray) -> None:
-        """New episodes for envs `ids`: placed in their plans' poses together (one batched IK)."""
-        t0 = time.perf_counter()
-        sim, bank, ids = self.sim, self.bank, np.asarray(ids, int)
-        qpos = np.zeros((len(ids), sim.model.nq))
-        docked = np.zeros((len(ids), self.zeta), bool)
-        pending = np.ones(len(ids), bool)
-        for _ in range(20):  # a randomized start can be out of reach of a docked stance: redraw
-            todo = np.nonzero(pending)[0]
-            p, k0, perts = self._draw_starts(len(todo))
-            q, d, ok = self._clean["qpos"][p, k0], self._clean["docked"][p, k0], self._clean["ok"][p, k0].copy()
-            rand = np.array([x.spec is not None for x in perts])
-            if rand.any():  # perturbed starts: placed here, together
-                r = np.nonzero(rand)[0]
-                g = {key: bank.gather(key, p[r], k0[r]) for key in ("base_pos", "base_euler", "ee_pos", "contact")}
-                q[r], d[r], ok[r], _ = initial_poses(self.kin, sim.q_nominal, sim.arm_qadr, self.surface, g["base_pos"],
-                                                     g["base_euler"], g["ee_pos"], g["contact"],
-                                                     np.array([perts[i].base_offset for i in r]),
-                                                     np.array([perts[i].joint_offset for i in r]))
-            for j in np.nonzero(ok)[0]:  # bookkeeping of the placed ones (a loop over resets, not steps)
-                i = todo[j]
-                qpos[i], docked[i], pending[i] = q[j], d[j], False
-                e = ids[i]
-                self.plan_id[e], self.k0[e], self.pert[e] = p[j], k0[j], perts[j]
-            if not pending.any():
+    def _draw_clean(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """n (plan, start sample) pairs whose clean start is placeable: a plan uniformly, a sample
+        uniformly in it (redrawn where the docked arms cannot reach their anchors)."""
+        p, k0 = np.zeros(n, int), np.zeros(n, int)
+        todo = np.arange(n)
+        for _ in range(20):
+            p[todo] = self.rng.integers(len(self.plans), size=len(todo))
+            k0[todo] = (self.rng.uniform(size=len(todo)) * np.maximum(1, self.bank.lengths[p[todo]] - 2)).astype(int)
+            todo = todo[~self._clean["ok"][p[todo], k0[todo]]]
+            if not len(todo):
+                return p, k0
+        raise SpacecrawlError("could not place a robot at any plan window start")
+
+    def _start_pool(self, size: int) -> dict[str, np.ndarray]:
+        """`size` randomized starts (the A.3 draws of `rand_spec`), placed together once."""
+        out: dict[str, list] = {"p": [], "k0": [], "qpos": [], "docked": [], "mass_scale": []}
+        have = 0
+        for _ in range(20):  # a randomized start can be out of reach of a docked stance: draw more
+            n = size - have
+            p, k0 = self._draw_clean(n)
+            perts = [rnd.draw(self.rng, self.n_dof, self.rand_spec, self.q_nominal) for _ in range(n)]
+            q, d, ok = self._place(p, k0, perts)
+            for key, v in (("p", p), ("k0", k0), ("qpos", q), ("docked", d),
+                           ("mass_scale", np.array([x.mass_scale for x in perts]))):
+                out[key].append(v[ok])
+            have += int(ok.sum())
+            if have >= size:
                 break
-        else:
-            raise SpacecrawlError("could not place a robot at any plan window start")
+        if have == 0:
+            raise SpacecrawlError("could not place a randomized robot at any plan window start")
+        return {key: np.concatenate(v) for key, v in out.items()}
+
+    def _reset_envs(self, ids) -> None:
+        """New episodes for envs `ids`: a share `randomize_share` from the randomized pool, the rest
+        clean starts, all written to the simulator in one batch."""
+        t0 = time.perf_counter()
+        sim, bank = self.sim, self.bank
+        ids = np.asarray(ids.cpu() if torch.is_tensor(ids) else ids, int)
+        n = len(ids)
+        p, k0 = self._draw_clean(n)
+        qpos, docked = self._clean["qpos"][p, k0], self._clean["docked"][p, k0]
+        mass = np.ones(n)
+        rand = (self.rng.uniform(size=n) < self.cfg.randomize_share) if self._pool is not None else np.zeros(n, bool)
+        if rand.any():
+            j = self.rng.integers(len(self._pool["p"]), size=int(rand.sum()))
+            pool = self._pool
+            p[rand], k0[rand], qpos[rand], docked[rand], mass[rand] = (pool["p"][j], pool["k0"][j], pool["qpos"][j],
+                                                                       pool["docked"][j], pool["mass_scale"][j])
+        ids_t = torch.as_tensor(ids, device=self.dev)
         b = sim.body_id
         # the system mass change goes to the body (the fuel), as control/randomize.py does
-        scale = np.array([self.pert[e].mass_scale for e in ids])
-        self.noisy[ids] = [self.pert[e].spec is not None for e in ids]
-        self.mass_scale[ids] = 1.0 + (scale - 1.0) * self.desc.total_mass / self._mass0[b]
-        self._mass[ids, b] = self._mass0[b] * self.mass_scale[ids]
-        self._inertia[ids, b] = self._inertia0[b] * self.mass_scale[ids, None]
-        sim.batch.set_const(ids)
-        sim.reset(ids, qpos=qpos, docked=docked)
-        self.k[ids] = 0
-        self.k_end[ids] = np.minimum(bank.lengths[self.plan_id[ids]] - self.k0[ids] - 1, self.max_episode_length)
-        self.acc.reset(ids)
-        self.ctrl.reset_envs(ids, sim.joint_pos[ids])
-        self.episode_length_buf[ids] = 0
-        self.prev_action[ids] = 0.0
-        self.prev_joint_target[ids] = sim.joint_pos[ids]
+        scale = self._t(1.0 + (mass - 1.0) * self.desc.total_mass / float(self._mass0[b]))
+        self.noisy[ids_t] = self._t(rand, torch.bool)
+        self.mass_scale[ids_t] = scale
+        self._mass[ids_t, b] = self._mass0[b] * scale.to(self._mass.dtype)
+        self._inertia[ids_t, b] = self._inertia0[b] * scale.to(self._inertia.dtype)[:, None]
+        sim.set_const(ids)
+        sim.reset(ids_t, qpos=qpos, docked=docked)
+        self.plan_id[ids_t], self.k0[ids_t] = self._t(p, torch.long), self._t(k0, torch.long)
+        self.k[ids_t] = 0
+        self.k_end[ids_t] = torch.clamp(self.tbank.lengths[self.plan_id[ids_t]] - self.k0[ids_t] - 1,
+                                        max=self.max_episode_length)
+        self.acc.reset(ids_t)
+        joints = sim.tensors().joint_pos[ids_t]
+        self.ctrl.reset_envs(ids if self.cfg.residual else ids_t, joints.cpu().numpy() if self.cfg.residual else joints)
+        self.episode_length_buf[ids_t] = 0
+        self.prev_action[ids_t] = 0.0
+        self.prev_joint_target[ids_t] = joints
         self.reset_seconds += time.perf_counter() - t0
 
     # ------------------------------------------------------------------ observation
     def _states(self) -> tuple[RobotState, RobotState]:
         """The measured state and what the policy observes of it (noisy in randomized envs), read once."""
-        s = RobotState.from_sim(self.sim, 0.0)
-        noisy_ids = self.noisy
-        if not noisy_ids.any():
+        st = self.sim.tensors()
+        s = RobotState(0.0, st.base_pos, st.base_quat, st.base_lin_vel, st.base_ang_vel, st.joint_pos, st.joint_vel,
+                       st.ee_pos, st.ee_quat, st.docked)
+        if self.rand_spec is None or self.cfg.randomize_share <= 0:
             return s, s
-        ns = rnd.RunPerturbation(np.zeros(3), np.zeros(self.n_dof), 1.0, self.rand_spec).observe(s, self.rng)
-        m = noisy_ids[:, None]
-        return s, RobotState(0.0, np.where(m, ns.base_pos, s.base_pos), np.where(m, ns.base_quat, s.base_quat),
-                             np.where(m, ns.base_lin_vel, s.base_lin_vel), np.where(m, ns.base_ang_vel, s.base_ang_vel),
-                             np.where(m, ns.joint_pos, s.joint_pos), np.where(m, ns.joint_vel, s.joint_vel),
-                             s.ee_pos, s.ee_quat, s.docked)
+        gen = self.gen
+
+        def u(width: float, shape: tuple) -> torch.Tensor:
+            return (2 * torch.rand(shape, generator=gen, device=self.dev, dtype=self.dtype) - 1) * width
+
+        ns = rnd.add_noise(s, self.rand_spec.noise, u)
+        m = self.noisy[:, None]
+        w = lambda a, b: torch.where(m, a, b)  # noqa: E731
+        return s, RobotState(0.0, w(ns.base_pos, s.base_pos), w(ns.base_quat, s.base_quat),
+                             w(ns.base_lin_vel, s.base_lin_vel), w(ns.base_ang_vel, s.base_ang_vel),
+                             w(ns.joint_pos, s.joint_pos), w(ns.joint_vel, s.joint_vel), s.ee_pos, s.ee_quat, s.docked)
+
+    def _base(self, noisy: RobotState, k_plan: torch.Tensor) -> Command:
+        """The base controller's command (from the noisy state, as deployed), as tensors."""
+        if not self.cfg.residual:  # the nominal stance and the dock gate: on the device
+            return self.ctrl.act(noisy, self.tbank_targets(k_plan))
+        # the impedance base: NumPy on the host (its model terms are MuJoCo C calls)
+        f = lambda x: x.detach().cpu().numpy().astype(float) if x.dtype.is_floating_point else x.cpu().numpy()  # noqa: E731
+        host = RobotState(0.0, *(f(getattr(noisy, k)) for k in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel",
+                                                                "joint_pos", "joint_vel", "ee_pos", "ee_quat", "docked")))
+        targets = self.bank.targets(self.plan_id.cpu().numpy(), k_plan.cpu().numpy())
+        host.t = targets.t
+        cmd = self.ctrl.act(host, targets)
+        T = self._t
+        return Command(joint_targets=T(cmd.joint_targets), thrust=T(cmd.thrust), dock=T(cmd.dock, torch.bool),
+                       joint_torque=None if cmd.joint_torque is None else T(cmd.joint_torque))
+
+    def tbank_targets(self, k_plan: torch.Tensor):
+        """What the nominal base reads of the plan at sample k_plan: the clock, the gait and the EE targets."""
+        from types import SimpleNamespace
+
+        g = self.tbank.gather
+        return SimpleNamespace(t=self.tbank.t0[self.plan_id] + k_plan.to(self.dtype) * self.tbank.dt,
+                               contact=g("contact", self.plan_id, k_plan), ee_pos=g("ee_pos", self.plan_id, k_plan))
 
     def _observe(self) -> TensorDict:
-        """Baseline commands for every env (from the noisy state, as deployed) and the observations."""
+        """Baseline commands for every env and the observations."""
         state, noisy = self._states()
         k_plan = self.k0 + self.k
-        targets = self.bank.targets(self.plan_id, k_plan)
-        noisy.t = targets.t
-        self._base = self.ctrl.act(noisy, targets)
-        args = (self.bank, self.plan_id, k_plan, self.spec, self._base, self.q_nominal, self.prev_action,
-                self.surface, observation_targets(self.bank, self.plan_id, k_plan, self.spec))  # sampled once for both
+        self._base_cmd = self._base(noisy, k_plan)
+        args = (self.tbank, self.plan_id, k_plan, self.spec, self._base_cmd, self.q_nominal_t, self.prev_action,
+                self.surface, observation_targets(self.tbank, self.plan_id, k_plan, self.spec))  # sampled once for both
         actor = observation(obs_state(noisy), *args)
         clean = observation(obs_state(state), *args)
-        return obs_groups(actor, clean, self.mass_scale, self.sim.dock_force_norm())
+        return obs_groups(actor, clean, self.mass_scale, self.sim.tensors().dock_force_norm)
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -214,28 +283,27 @@ class PlanTrackingEnv:
     # ------------------------------------------------------------------ step
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         sim = self.sim
-        a = actions.detach().cpu().numpy().astype(float)
-        cmd = compose(self._base, a, self.spec, self.lower, self.upper)
-        ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
+        a = torch.clamp(self._t(actions.detach()), -ACTION_CLIP, ACTION_CLIP)
+        cmd = compose(self._base_cmd, a, self.spec, self.lower_t, self.upper_t)
+        ev = sim.step_tensors(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
         self.k += 1
         self.episode_length_buf += 1
-        target = self.bank.sample(self.plan_id, self.k0 + self.k)
+        target = self.tbank.sample(self.plan_id, self.k0 + self.k)
 
-        tr = tracking(sim, target, self.surface)
-        a = np.clip(a, -ACTION_CLIP, ACTION_CLIP)
-        reward, terms = self.acc.reward(sim, tr, ev, self._qfrc_act[:, sim.arm_vadr], cmd.joint_targets,
-                                        self.prev_joint_target, cmd.thrust, a)
+        st = sim.tensors()
+        tr = tracking(st, target, self.surface)
+        reward, terms = self.acc.reward(st, tr, ev, cmd.joint_targets, self.prev_joint_target, cmd.thrust, a)
         self.prev_joint_target = cmd.joint_targets
         self.prev_action = a
 
-        terminated = ev.body_collision.copy()
+        terminated = ev.body_collision
         time_out = self.k >= self.k_end
         done = terminated | time_out
-        log = StepAccounting.log(sim, tr, terms, ev, terminated)
-        extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
-        ids = np.nonzero(done)[0]
+        log = StepAccounting.log(st, tr, terms, ev, terminated)
+        extras: dict = {"time_outs": time_out & ~terminated, "log": log}
+        ids = torch.nonzero(done).flatten()  # the one wait for the device per step: which envs end
         if len(ids):
             extras["episode"] = self.acc.episode(ids)
             self._reset_envs(ids)
         self._obs = self._observe()
-        return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
+        return self._obs, reward.to(torch.float32), done, extras

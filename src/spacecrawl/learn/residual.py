@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from spacecrawl.control.interface import Command, RobotState
 from spacecrawl.control import track_plan
@@ -27,6 +28,7 @@ from spacecrawl.frames import euler_to_matrix, quat_to_matrix
 from spacecrawl.learn.observations import ObsState, build_obs
 from spacecrawl.learn.targets import TargetSample
 from spacecrawl.surface import Surface
+from spacecrawl import torch_frames
 
 ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
 
@@ -34,12 +36,44 @@ ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturat
 class PlanBank(track_plan.PlanBank):
     """The controllers' plan bank (control/track_plan.py), also sampled as observation targets."""
 
-    def sample(self, plan_id: np.ndarray, k: np.ndarray) -> TargetSample:
-        """Targets of plan `plan_id[e]` at sample `k[e]` (held at the plan's last sample after its end)."""
+    def sample(self, plan_id, k) -> TargetSample:
+        """Targets of plan `plan_id[e]` at sample `k[e]` (held at the plan's last sample after its end).
+        NumPy indices give NumPy targets; tensor indices give tensors on their device (`on`)."""
+        if torch.is_tensor(plan_id):
+            return self.on(plan_id.device).sample(plan_id, k)
         g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
                                                           "contact", "thrust_body")}
         return TargetSample(g["base_pos"], euler_to_matrix(g["base_euler"]), g["base_vel"], g["ee_pos"],
                             g["contact"].astype(bool), thrust_body=g["thrust_body"])
+
+    def on(self, device: str | torch.device, dtype: torch.dtype = torch.float64) -> "TensorPlanBank":
+        """The bank's arrays as tensors on `device` (made once per device and dtype)."""
+        key = (str(torch.device(device)), dtype)
+        cache = self.__dict__.setdefault("_tensor_banks", {})
+        if key not in cache:
+            cache[key] = TensorPlanBank(self, torch.device(device), dtype)
+        return cache[key]
+
+
+class TensorPlanBank:
+    """A PlanBank's padded (P, K_max, ...) arrays as tensors on a device: the targets of many
+    environments gathered where they are simulated, without a host round trip."""
+
+    def __init__(self, bank: PlanBank, device: torch.device, dtype: torch.dtype):
+        self.dtype, self.dt = dtype, bank.dt
+        self.arrays = {k: torch.as_tensor(v, device=device).to(torch.bool if v.dtype == bool else dtype)
+                       for k, v in bank.arrays.items()}
+        self.lengths = torch.as_tensor(bank.lengths, dtype=torch.long, device=device)
+        self.t0 = torch.as_tensor(bank.t0, dtype=dtype, device=device)
+
+    def gather(self, key: str, plan_id: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        return self.arrays[key][plan_id, torch.minimum(k, self.lengths[plan_id] - 1)]
+
+    def sample(self, plan_id: torch.Tensor, k: torch.Tensor) -> TargetSample:
+        g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
+                                                          "contact", "thrust_body")}
+        return TargetSample(g["base_pos"], torch_frames.euler_to_matrix(g["base_euler"]), g["base_vel"], g["ee_pos"],
+                            g["contact"], thrust_body=g["thrust_body"])
 
 
 class NominalBase:
@@ -55,18 +89,32 @@ class NominalBase:
 
         self.n = sim.n
         self.q_nominal = joint_vectors(sim.desc)[0]
-        self.gate = DockGate(sim.n, sim.zeta)
+        self.gate = DockGate(sim.n, sim.zeta, device=sim.device)  # where the simulation runs
         self.gate.reset(np.arange(sim.n))
 
-    def reset_envs(self, ids: np.ndarray, joint_pos: np.ndarray) -> None:
-        self.gate.reset(np.asarray(ids))
+    def reset_envs(self, ids, joint_pos=None) -> None:
+        self.gate.reset(ids)
 
     def act(self, state: RobotState, targets) -> Command:
+        """NumPy state and targets give a NumPy command (deployment); tensors give tensors (training)."""
+        host = not torch.is_tensor(state.ee_pos)
+        dev, f64 = self.gate.contact_start.device, self.gate.contact_start.dtype
         n = len(state.base_pos)
-        dock = self.gate.numpy(np.broadcast_to(np.asarray(targets.t, float), (n,)), targets.contact, state.ee_pos,
-                               targets.ee_pos, state.docked)
-        return Command(joint_targets=np.tile(self.q_nominal, (n, 1)), thrust=np.zeros((n, 3)), dock=dock,
-                       joint_torque=np.zeros((n, len(self.q_nominal))))
+        T = lambda x, dtype=f64: torch.as_tensor(x, device=dev).to(dtype)  # noqa: E731
+        t = T(targets.t).expand(n)
+        dock = self.gate(t, T(targets.contact, torch.bool), T(state.ee_pos), T(targets.ee_pos),
+                         T(state.docked, torch.bool))
+        dtype = f64 if host else state.ee_pos.dtype
+        z = lambda *shape: torch.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+        cmd = Command(joint_targets=T(self.q_nominal, dtype).expand(n, -1).clone(), thrust=z(n, 3), dock=dock,
+                      joint_torque=z(n, len(self.q_nominal)))
+        return _numpy_command(cmd) if host else cmd
+
+
+def _numpy_command(cmd: Command) -> Command:
+    f = lambda x: None if x is None else (x.detach().cpu().numpy().copy() if torch.is_tensor(x) else x)  # noqa: E731
+    return Command(joint_targets=f(cmd.joint_targets), thrust=f(cmd.thrust), dock=f(cmd.dock),
+                   joint_torque=f(cmd.joint_torque))
 
 
 def make_base(kind: str, lead=None):
@@ -95,30 +143,34 @@ def joint_vectors(desc) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def obs_state(s: RobotState) -> ObsState:
-    return ObsState(s.base_pos, quat_to_matrix(s.base_quat), s.base_lin_vel, s.base_ang_vel, s.joint_pos,
-                    s.joint_vel, s.ee_pos, quat_to_matrix(s.ee_quat)[..., :, 2], s.docked)
+    """What the observation reads of a state (NumPy arrays or tensors)."""
+    q2m = torch_frames.quat_to_matrix if torch.is_tensor(s.base_quat) else quat_to_matrix
+    return ObsState(s.base_pos, q2m(s.base_quat), s.base_lin_vel, s.base_ang_vel, s.joint_pos,
+                    s.joint_vel, s.ee_pos, q2m(s.ee_quat)[..., :, 2], s.docked)
 
 
-def observation_targets(bank: PlanBank, plan_id: np.ndarray, k: np.ndarray,
-                        spec: ResidualSpec) -> tuple[TargetSample, list[TargetSample]]:
+def observation_targets(bank: PlanBank, plan_id, k, spec: ResidualSpec) -> tuple[TargetSample, list[TargetSample]]:
     """What the observation at plan sample k shows of the plan: the targets for k+1 and the previews."""
     return bank.sample(plan_id, k + 1), [bank.sample(plan_id, k + 1 + d) for d in spec.preview_steps]
 
 
-def observation(s: ObsState, bank: PlanBank, plan_id: np.ndarray, k: np.ndarray, spec: ResidualSpec,
-                base: Command, q_nominal: np.ndarray, prev_action: np.ndarray, surface: Surface,
-                targets: tuple[TargetSample, list[TargetSample]] | None = None) -> np.ndarray:
+def observation(s: ObsState, bank: PlanBank, plan_id, k, spec: ResidualSpec, base: Command, q_nominal, prev_action,
+                surface: Surface, targets: tuple[TargetSample, list[TargetSample]] | None = None) -> torch.Tensor:
     """The policy observation at plan sample k (the current time): targets for k+1 and previews
     (`targets`: observation_targets of the same arguments, when several observations share them)."""
     target, previews = targets or observation_targets(bank, plan_id, k, spec)
     return build_obs(s, target, previews, base.joint_targets, q_nominal, prev_action, surface, base.thrust)
 
 
-def compose(base: Command, action: np.ndarray, spec: ResidualSpec, lower: np.ndarray,
-            upper: np.ndarray) -> Command:
-    """The command sent to the robot: baseline plus the scaled (clipped) action."""
-    a = np.clip(action, -ACTION_CLIP, ACTION_CLIP)
-    n_dof = base.joint_targets.shape[1]
-    q = np.clip(base.joint_targets + spec.joint_action_scale * a[:, :n_dof], lower, upper)
-    thrust = base.thrust + spec.thrust_action_scale * a[:, n_dof:]
-    return Command(joint_targets=q, thrust=thrust, dock=base.dock, joint_torque=base.joint_torque)
+def compose(base: Command, action, spec: ResidualSpec, lower, upper) -> Command:
+    """The command sent to the robot: baseline plus the scaled (clipped) action. A NumPy base gives
+    a NumPy command (deployment); a tensor base gives tensors on its device (training)."""
+    host = not torch.is_tensor(base.joint_targets)
+    q0 = torch.as_tensor(base.joint_targets)
+    T = lambda x: torch.as_tensor(x, device=q0.device).to(q0.dtype)  # noqa: E731
+    a = torch.clamp(T(action), -ACTION_CLIP, ACTION_CLIP)
+    n_dof = q0.shape[1]
+    q = torch.clamp(q0 + spec.joint_action_scale * a[:, :n_dof], T(lower), T(upper))
+    thrust = T(base.thrust) + spec.thrust_action_scale * a[:, n_dof:]
+    cmd = Command(joint_targets=q, thrust=thrust, dock=base.dock, joint_torque=base.joint_torque)
+    return _numpy_command(cmd) if host else cmd

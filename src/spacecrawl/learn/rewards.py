@@ -4,6 +4,9 @@ Each term is written once, as a function of a `RewardInputs` snapshot, and retur
 per-environment value; `compute` multiplies it by its weight from config (Appendix A.2) and by
 the policy step dt (as Isaac Lab's reward manager, the paper's stack, does, so that weights
 are per second), and returns every weighted term for logging as `reward/<name>`.
+
+The terms are torch, so that the reward is computed where the simulation runs (the warp backend's
+GPU); NumPy inputs are taken as CPU tensors.
 """
 
 from __future__ import annotations
@@ -12,88 +15,94 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+import torch
 
 
 @dataclass
 class RewardInputs:
-    body_pos_err: np.ndarray  # (N,) m, |d_b* - d_b|
-    body_rot_err: np.ndarray  # (N,) rad, |Psi| (axis-angle of R* R^T)
-    ee_pos_err: np.ndarray  # (N, zeta) m
-    ee_rot_err: np.ndarray  # (N, zeta) rad, docking-face normal vs its target (the pad is round)
-    joint_vel: np.ndarray  # (N, zeta*n)
-    joint_torque: np.ndarray  # (N, zeta*n) actuator torques
-    joint_acc: np.ndarray  # (N, zeta*n)
-    base_lin_acc: np.ndarray  # (N, 3)
-    base_ang_acc: np.ndarray  # (N, 3)
-    joint_target: np.ndarray  # (N, zeta*n) q*_t
-    prev_joint_target: np.ndarray  # (N, zeta*n) q*_{t-1}
-    thrust: np.ndarray  # (N, 3) N, commanded
-    link_contacts: np.ndarray  # (N,) arm links touching anything
-    body_collision: np.ndarray  # (N,) bool
-    dock_broken: np.ndarray  # (N, zeta) bool
-    dock_engaged: np.ndarray  # (N, zeta) bool: docks that engaged in this step
-    action: np.ndarray  # (N, A) the policy's action (clipped, unscaled)
+    body_pos_err: torch.Tensor  # (N,) m, |d_b* - d_b|
+    body_rot_err: torch.Tensor  # (N,) rad, |Psi| (axis-angle of R* R^T)
+    ee_pos_err: torch.Tensor  # (N, zeta) m
+    ee_rot_err: torch.Tensor  # (N, zeta) rad, docking-face normal vs its target (the pad is round)
+    joint_vel: torch.Tensor  # (N, zeta*n)
+    joint_torque: torch.Tensor  # (N, zeta*n) actuator torques
+    joint_acc: torch.Tensor  # (N, zeta*n)
+    base_lin_acc: torch.Tensor  # (N, 3)
+    base_ang_acc: torch.Tensor  # (N, 3)
+    joint_target: torch.Tensor  # (N, zeta*n) q*_t
+    prev_joint_target: torch.Tensor  # (N, zeta*n) q*_{t-1}
+    thrust: torch.Tensor  # (N, 3) N, commanded
+    link_contacts: torch.Tensor  # (N,) arm links touching anything
+    body_collision: torch.Tensor  # (N,) bool
+    dock_broken: torch.Tensor  # (N, zeta) bool
+    dock_engaged: torch.Tensor  # (N, zeta) bool: docks that engaged in this step
+    action: torch.Tensor  # (N, A) the policy's action (clipped, unscaled)
     n_arms: int
     epsilon: float
     dt: float  # s, the policy step
 
+    def __post_init__(self):  # NumPy arrays become CPU tensors (without a copy where they can)
+        for k, v in vars(self).items():
+            if isinstance(v, np.ndarray):
+                setattr(self, k, torch.as_tensor(v))
 
-def _log_err(e: np.ndarray, eps: float) -> np.ndarray:
-    return -np.log(e + eps)
+
+def _log_err(e: torch.Tensor, eps: float) -> torch.Tensor:
+    return -torch.log(e + eps)
 
 
-def body_pos(r: RewardInputs) -> np.ndarray:
+def body_pos(r: RewardInputs) -> torch.Tensor:
     return _log_err(r.body_pos_err, r.epsilon)
 
 
-def body_rot(r: RewardInputs) -> np.ndarray:
+def body_rot(r: RewardInputs) -> torch.Tensor:
     return _log_err(r.body_rot_err, r.epsilon)
 
 
-def ee_pos(r: RewardInputs) -> np.ndarray:
+def ee_pos(r: RewardInputs) -> torch.Tensor:
     return _log_err(r.ee_pos_err, r.epsilon).sum(-1)
 
 
-def ee_rot(r: RewardInputs) -> np.ndarray:
+def ee_rot(r: RewardInputs) -> torch.Tensor:
     return _log_err(r.ee_rot_err, r.epsilon).sum(-1)
 
 
-def joint_power(r: RewardInputs) -> np.ndarray:
+def joint_power(r: RewardInputs) -> torch.Tensor:
     """sum over arms of (qdot_i . tau_i)^2."""
     p = (r.joint_vel * r.joint_torque).reshape(len(r.joint_vel), r.n_arms, -1).sum(-1)
     return (p * p).sum(-1)
 
 
-def joint_acc(r: RewardInputs) -> np.ndarray:
+def joint_acc(r: RewardInputs) -> torch.Tensor:
     return (r.joint_acc ** 2).sum(-1)
 
 
-def body_acc(r: RewardInputs) -> np.ndarray:
-    return np.linalg.norm(r.base_lin_acc, axis=-1) + np.linalg.norm(r.base_ang_acc, axis=-1)
+def body_acc(r: RewardInputs) -> torch.Tensor:
+    return torch.linalg.norm(r.base_lin_acc, dim=-1) + torch.linalg.norm(r.base_ang_acc, dim=-1)
 
 
-def action_rate(r: RewardInputs) -> np.ndarray:
+def action_rate(r: RewardInputs) -> torch.Tensor:
     return ((r.joint_target - r.prev_joint_target) ** 2).sum(-1)
 
 
-def thrust(r: RewardInputs) -> np.ndarray:
-    return np.linalg.norm(r.thrust, axis=-1)
+def thrust(r: RewardInputs) -> torch.Tensor:
+    return torch.linalg.norm(r.thrust, dim=-1)
 
 
-def link_contact(r: RewardInputs) -> np.ndarray:
-    return r.link_contacts.astype(float)
+def link_contact(r: RewardInputs) -> torch.Tensor:
+    return r.link_contacts.to(r.body_pos_err.dtype)
 
 
-def body_collision(r: RewardInputs) -> np.ndarray:
-    return r.body_collision.astype(float)
+def body_collision(r: RewardInputs) -> torch.Tensor:
+    return r.body_collision.to(r.body_pos_err.dtype)
 
 
-def dock_break(r: RewardInputs) -> np.ndarray:
+def dock_break(r: RewardInputs) -> torch.Tensor:
     """Not in the paper: a dock torn away (deployment's failure criterion). Weight 0 = paper."""
-    return r.dock_broken.sum(-1).astype(float)
+    return r.dock_broken.sum(-1).to(r.body_pos_err.dtype)
 
 
-def landing(r: RewardInputs) -> np.ndarray:
+def landing(r: RewardInputs) -> torch.Tensor:
     """Not in the paper: the EE's distance to its target at the step its dock engages, paid once
     (divided by dt, so the weight is per metre of landing error, not per second). A docked EE holds
     that error for its whole stance phase, seconds beyond the horizon over which the per-step ee_pos
@@ -102,13 +111,13 @@ def landing(r: RewardInputs) -> np.ndarray:
     return (r.ee_pos_err * r.dock_engaged).sum(-1) / r.dt
 
 
-def action_norm(r: RewardInputs) -> np.ndarray:
+def action_norm(r: RewardInputs) -> torch.Tensor:
     """Not in the paper: |a|^2. For a residual policy it prices moving away from the base
     controller, so that the residual stays where it pays for itself. Weight 0 = paper."""
     return (r.action ** 2).sum(-1)
 
 
-TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
+TERMS: dict[str, Callable[[RewardInputs], torch.Tensor]] = {
     f.__name__: f for f in (body_pos, body_rot, ee_pos, ee_rot, joint_power, joint_acc, body_acc,
                             action_rate, thrust, link_contact, body_collision, dock_break, landing,
                             action_norm)
@@ -116,7 +125,7 @@ TERMS: dict[str, Callable[[RewardInputs], np.ndarray]] = {
 
 
 def compute(r: RewardInputs, weights: dict[str, float], dt: float,
-            clip: dict[str, float] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+            clip: dict[str, float] | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Total reward (N,) and each weighted term (N,) (terms with weight 0 are skipped).
 
     `clip` bounds a term's weighted per-step value to +-clip[name]. Why: squared penalties such as
@@ -126,6 +135,7 @@ def compute(r: RewardInputs, weights: dict[str, float], dt: float,
     terms = {name: weights[name] * dt * TERMS[name](r) for name in TERMS if weights.get(name, 0.0) != 0.0}
     for name, c in (clip or {}).items():
         if name in terms:
-            terms[name] = np.clip(terms[name], -c, c)
-    total = np.sum(list(terms.values()), axis=0) if terms else np.zeros(len(r.body_pos_err))
+            terms[name] = torch.clamp(terms[name], -c, c)
+    total = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros_like(r.body_pos_err)
     return total, terms
+

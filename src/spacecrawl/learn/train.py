@@ -51,7 +51,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     torch.set_num_threads(1)
 
     env = make_env(cfg, out, log, plans)
-    alg = build_ppo(env, cfg)
+    alg = build_ppo(env, cfg, env.device)  # PPO where the environment steps (a GPU with the warp backend)
     start_it, samples, wall_before = 0, 0, 0.0
     if resume:
         if not (ckpt_dir / "latest.pt").exists():
@@ -79,10 +79,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     n_iter = cfg.iterations - start_it
     for it in range(start_it, cfg.iterations):
         t0 = time.time()
-        step_logs: dict[str, list[float]] = {}
+        step_logs: dict[str, list] = {}
         rewards = []
-        def record(rew: torch.Tensor, extras: dict) -> None:
-            rewards.append(float(rew.mean()))
+        def record(rew: torch.Tensor, extras: dict) -> None:  # tensors: read once per iteration, not per step
+            rewards.append(rew.mean())
             for k, v in extras["log"].items():
                 step_logs.setdefault(k, []).append(v)
             if "episode" in extras:
@@ -93,8 +93,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
 
         with torch.inference_mode():
             obs = rollout(alg, env, obs, cfg.steps_per_env, record)
+            mean_reward = float(torch.stack(rewards).mean())
             if it == 0:  # a fresh run (a resumed one starts later)
-                _init_value_offset(alg, float(np.mean(rewards)), cfg.ppo.gamma)
+                _init_value_offset(alg, mean_reward, cfg.ppo.gamma)
             alg.compute_returns(obs)
         t1 = time.time()
         for p in alg.actor.parameters():
@@ -109,11 +110,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
         eta = elapsed / done_it * (cfg.iterations - it - 1)
         metrics = {
             "iteration": it, "samples": samples, "wall_s": wall_before + elapsed,
-            "step_reward": float(np.mean(rewards)),
+            "step_reward": mean_reward,
             "episode_return": float(np.mean(ep_returns)) if ep_returns else None,
             "episode_body_err": float(np.mean(ep_body)) if ep_body else None,
             "episode_ee_err": float(np.mean(ep_ee)) if ep_ee else None,
-            **{k.lstrip("/"): float(np.mean(v)) for k, v in step_logs.items()},
+            **{k.lstrip("/"): float(torch.as_tensor(v, dtype=torch.float64).mean()) if not torch.is_tensor(v[0])
+               else float(torch.stack(v).double().mean()) for k, v in step_logs.items()},
             "collect_sps": n / (t1 - t0), "update_sps": n / (t2 - t1), "total_sps": n / (t2 - t0),
             "learning_rate": alg.learning_rate, "action_std": float(alg.get_policy().output_std.detach().mean()),
             **{f"loss/{k}": float(v) for k, v in losses.items()},
@@ -164,7 +166,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
     ck = torch.load(ck_path, weights_only=False)
     cfg = dataclasses.replace(cfg, envs=1)  # exporting reads the weights only
     env = make_env(cfg, out, log, plans)
-    alg = build_ppo(env, cfg)
+    alg = build_ppo(env, cfg, env.device)
     alg.load(ck["alg"], None, strict=True)
     dest = Path(dest) if dest else out / "export"
     export(alg, cfg, dest, env, iteration=ck["iteration"] + 1, samples=ck["samples"])
@@ -185,9 +187,20 @@ def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, pl
             log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
                 "of motion)")
         return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,
-                               sim_model=cfg.sim.model(), backend=cfg.sim.backend, sim_device=cfg.sim.device)
+                               sim_model=cfg.sim.model(), backend=cfg.sim.backend, sim_device=cfg.sim.device,
+                               device=_torch_device(cfg))
     return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed, backend=cfg.sim.backend,
                          sim_device=cfg.sim.device)
+
+
+def _torch_device(cfg: TrainConfig) -> str:
+    """Where observations, rewards and PPO live: the Warp device on the warp backend, else the CPU."""
+    if cfg.sim.backend != "warp":
+        return "cpu"
+    from spacecrawl.sim.warp_batch import require_warp
+
+    _, wp = require_warp()
+    return str(torch.device(wp.device_to_torch(wp.get_device(cfg.sim.device))))
 
 
 def _range_text(env) -> str:

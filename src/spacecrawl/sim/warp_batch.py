@@ -1,11 +1,12 @@
 """MuJoCo Warp under the `mujoco.batch.Batch` interface that BatchSim uses (bind, step, forward,
-get_data), so the simulator's step contract (PD targets, thrusters, docks through eq_active and
-mocap, feed-forward torque, events) runs unchanged on MJWarp.
+expand, set_const, get_data), so that the simulator's step contract (PD targets, thrusters, docks
+through eq_active and mocap, feed-forward torque, events) runs unchanged on MJWarp.
 
-This first version keeps host (NumPy) mirrors of the bound fields: before a step the inputs are
-copied to the device, after it the state and sensors come back. That is what the parity tests need
-on the warp CPU device; the zero-copy GPU path (tensors on the device, no host round trip per step)
-is the next step of the GPU backend. Needs the optional `mujoco-warp` package.
+Zero-copy: `bind` returns the device array itself as a torch tensor (`wp.to_torch`), so BatchSim
+writes its commands into, and reads the state and sensors from, the arrays the kernels use. No host
+round trip per step, on the CPU device as on a GPU. On a CUDA device the substeps of one policy
+step are captured once as a CUDA graph and replayed, on a stream ordered after torch's (the
+commands torch wrote are in place before the kernels read them). Needs the optional `mujoco-warp`.
 """
 
 from __future__ import annotations
@@ -14,10 +15,6 @@ import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
 
-# bound fields the simulator writes (copied to the device before a step or forward pass)
-INPUTS = ("qpos", "qvel", "ctrl", "eq_active", "mocap_pos", "mocap_quat", "xfrc_applied", "qfrc_applied", "time")
-# fields it reads (copied back after)
-OUTPUTS = ("qpos", "qvel", "sensordata", "time", "qfrc_actuator")
 NJMAX = 512  # constraint rows per world: 4 welds (24) and the pad and link contacts, with room
 NCONMAX = 64  # contacts per world
 
@@ -37,72 +34,87 @@ def require_warp():
 class WarpBatch:
     """nsim worlds of one MjModel on a Warp device, behind mujoco.batch.Batch's methods."""
 
-    def __init__(self, model, nsim: int, device: str = "cpu"):
+    def __init__(self, model, nsim: int, device: str = "cpu", graph: bool = True):
+        """graph: on a CUDA device, replay each policy step's substeps as one captured CUDA graph."""
         import mujoco
+        import torch
 
         self.mjw, self.wp = require_warp()
-        self.model, self.nsim, self.device = model, nsim, device
+        self.model, self.nsim = model, nsim
+        try:
+            self.device = self.wp.get_device(device)
+        except Exception:  # noqa: BLE001  Warp raises plain exceptions for unknown devices
+            raise SpacecrawlError(f"Warp has no device '{device}' (cpu, or cuda:N on a machine with a GPU)") from None
+        self.torch_device = torch.device(self.wp.device_to_torch(self.device))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
-        with self.wp.ScopedDevice(device):
+        with self.wp.ScopedDevice(self.device):
             self.m = self.mjw.put_model(model)
             self.d = self.mjw.put_data(model, data, nworld=nsim, nconmax=NCONMAX, njmax=NJMAX)
-        self._host: dict[str, np.ndarray] = {}
-        self._dtype: dict[str, np.dtype] = {}
-        self._model_host: dict[str, np.ndarray] = {}  # per-world model fields (expand)
+        self._expanded: set[str] = set()
+        self._cuda = self.device.is_cuda
+        self._graph_on = graph and self._cuda
+        self._graphs: dict[int, object] = {}
+        if self._cuda:
+            self._stream = torch.cuda.Stream(device=self.torch_device)
+            self._wp_stream = self.wp.stream_from_torch(self._stream)
 
-    def bind(self, name: str) -> np.ndarray:
-        """A host array (nsim, ...) of a data field, kept in step with the device at step and forward."""
-        if name not in self._host:
-            if name not in INPUTS and name not in OUTPUTS:
-                raise SpacecrawlError(f"the warp backend does not expose '{name}' yet")
-            dev = getattr(self.d, name).numpy()
-            self._dtype[name] = dev.dtype
-            self._host[name] = dev.astype(bool if dev.dtype == bool else float)
-        return self._host[name]
+    def bind(self, name: str):
+        """A data field of every world as a torch tensor sharing the device array (nsim, ...)."""
+        arr = getattr(self.d, name, None)
+        if arr is None:
+            raise SpacecrawlError(f"MuJoCo Warp's data has no field '{name}'")
+        return self.wp.to_torch(arr)
 
-    def _upload(self) -> None:
-        for name in INPUTS:
-            if name in self._host:
-                getattr(self.d, name).assign(self._host[name].astype(self._dtype[name]))
+    def _launch(self, fn) -> None:
+        if not self._cuda:
+            with self.wp.ScopedDevice(self.device):
+                fn()
+            return
+        import torch
 
-    def _download(self) -> None:
-        for name in OUTPUTS:
-            if name in self._host:
-                self._host[name][...] = getattr(self.d, name).numpy()
+        self._stream.wait_stream(torch.cuda.current_stream(self.torch_device))  # torch's writes first
+        with self.wp.ScopedDevice(self.device), self.wp.ScopedStream(self._wp_stream):
+            fn()
+        torch.cuda.current_stream(self.torch_device).wait_stream(self._stream)  # then torch's reads
 
     def step(self, nstep: int = 1, stage: int | None = None) -> None:
-        self._upload()
-        with self.wp.ScopedDevice(self.device):
+        def substeps():
             for _ in range(nstep):
                 self.mjw.step(self.m, self.d)
-        self._download()
+
+        if not self._graph_on:
+            self._launch(substeps)
+            return
+        if nstep not in self._graphs:
+            substeps()  # warm up: the kernels compile and load before the capture
+            with self.wp.ScopedDevice(self.device), self.wp.ScopedStream(self._wp_stream):
+                with self.wp.ScopedCapture() as capture:
+                    substeps()
+            self._graphs[nstep] = capture.graph
+        self._launch(lambda: self.wp.capture_launch(self._graphs[nstep]))
 
     def forward(self, ids=None, stage: int | None = None) -> None:
         """Every world's forward pass (MJWarp has no per-world call; the others are recomputed
         from their unchanged state)."""
-        self._upload()
-        with self.wp.ScopedDevice(self.device):
-            self.mjw.forward(self.m, self.d)
-        self._download()
+        self._launch(lambda: self.mjw.forward(self.m, self.d))
 
-    def expand(self, name: str) -> np.ndarray:
-        """A model field made per-world (e.g. body_mass for mass randomization): a host array
-        (nsim, ...) that set_const sends to the device."""
-        if name not in self._model_host:
-            base = np.asarray(getattr(self.model, name), float)
-            self._model_host[name] = np.tile(base[None], (self.nsim,) + (1,) * base.ndim)
-            dev = getattr(self.m, name)
-            setattr(self.m, name, self.wp.array(self._model_host[name].astype(np.float32), dtype=dev.dtype,
-                                                device=self.device))
-        return self._model_host[name]
+    def expand(self, name: str):
+        """A model field made per-world (e.g. body_mass for mass randomization), as a torch tensor
+        (nsim, ...) on the device; write it, then `set_const` recomputes what derives from it."""
+        dev = getattr(self.m, name)
+        if name not in self._expanded:
+            base = np.asarray(getattr(self.model, name), np.float32)
+            tiled = np.ascontiguousarray(np.tile(base[None], (self.nsim,) + (1,) * base.ndim))
+            dev = self.wp.array(tiled, dtype=dev.dtype, device=self.device)
+            setattr(self.m, name, dev)
+            self._expanded.add(name)
+            self._graphs.clear()  # a captured graph holds the old array's address
+        return self.wp.to_torch(dev)
 
     def set_const(self, ids=None) -> None:
-        """Send the per-world model fields to the device and recompute the constants derived from them."""
-        for name, host in self._model_host.items():
-            getattr(self.m, name).assign(host.astype(np.float32))
-        with self.wp.ScopedDevice(self.device):
-            self.mjw.set_const(self.m, self.d)
+        """Recompute the constants derived from the per-world model fields (every world)."""
+        self._launch(lambda: self.mjw.set_const(self.m, self.d))
 
     def get_data(self, env: int = 0):
         import mujoco
