@@ -43,6 +43,12 @@ def raw_eval_rate(sim: BatchSim, steps: int) -> float:
     return sim.n * steps / (time.perf_counter() - t0)
 
 
+def _sync(env) -> None:
+    """Wait for the GPU's queued work, so that wall times measure it (no-op on the CPU)."""
+    if torch.device(env.device).type == "cuda":
+        torch.cuda.synchronize(env.device)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="cpu")
@@ -70,7 +76,7 @@ def main() -> None:
     if args.library:
         cfg = replace(cfg, env=replace(cfg.env, library=replace(cfg.env.library, directory=args.library)))
     env = make_env(cfg, Path(tempfile.mkdtemp(prefix="spacecrawl-bench-")), log=lambda m: print(m, file=sys.stderr))
-    alg = build_ppo(env, replace(cfg))
+    alg = build_ppo(env, cfg, env.device)  # PPO where the environment steps, as `spacecrawl train`
     obs = env.get_observations()
     alg.train_mode()
     n = cfg.envs * cfg.steps_per_env
@@ -82,14 +88,17 @@ def main() -> None:
     for it in range(args.iterations + 1):
         raw.append(raw_eval_rate(ref, args.raw_steps))
         reset0 = getattr(env, "reset_seconds", 0.0)
+        _sync(env)
         t0 = time.perf_counter()
         with torch.inference_mode():
             for _ in range(cfg.steps_per_env):
                 obs, rew, dones, extras = env.step(alg.act(obs))
                 alg.process_env_step(obs, rew, dones, extras)
             alg.compute_returns(obs)
+        _sync(env)
         t1 = time.perf_counter()
         alg.update()
+        _sync(env)
         t2 = time.perf_counter()
         if it > 0:  # the first iteration warms caches and allocators
             coll.append(t1 - t0)

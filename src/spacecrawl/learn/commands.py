@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--backend", choices=("mujoco", "warp"),
                    help="simulator backend (default: the config's [sim] backend, mujoco)")
     p.add_argument("--device", help="Warp device of --backend warp: cpu or cuda:0 (default: the config's)")
+    p.add_argument("--library", type=Path,
+                   help="plan library directory to train on (targets = 'plans'; missing plans are solved there "
+                        "first; default: the config's, else OUT/library)")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/latest.pt")
     p.add_argument("--export-only", action="store_true",
@@ -53,6 +56,10 @@ def _train(args: argparse.Namespace) -> int:
 
         cfg = replace(cfg, sim=replace(cfg.sim, backend=args.backend or cfg.sim.backend,
                                        device=args.device or cfg.sim.device))
+    if args.library is not None:
+        from dataclasses import replace
+
+        cfg = replace(cfg, env=replace(cfg.env, library=replace(cfg.env.library, directory=str(args.library))))
     if cfg.sim.backend == "warp":
         from spacecrawl.sim.warp_batch import require_warp
 

@@ -281,7 +281,11 @@ class BatchSim:
             dock_cmd = self._t(dock_cmd, torch.bool)
             released = self.docks.docked & ~dock_cmd
             self.docks.release(released)
-            engaged = self._engage(dock_cmd)
+            self.docks.latched &= dock_cmd  # a release command clears a broken dock's latch
+            # on the CPU, skip the capture test when no free dock is wanted (most steps); on a GPU
+            # asking would wait for the device, so the masked capture always runs there
+            if self.device.type != "cpu" or bool((dock_cmd & ~self.docks.docked).any()):
+                engaged = self._engage(dock_cmd)
         self._sync_docks()
         self._xfrc[:, self.body_id] = self.external_wrench
         if self.orbit:
