@@ -80,19 +80,24 @@ def test_same_momentum_conservation_free_floating(robot):
 
 
 def test_two_iterations_train_on_warp_checkpoint_and_resume(tmp_path):
-    """`train --backend warp --device cpu`: the same training path on the Warp simulator."""
+    """`train --config paper --backend warp --device cpu`: the paper's formulation, the path that
+    stays on the device (simulation, targets, observations, rewards, PPO), on Warp's CPU device."""
     pytest.importorskip("rsl_rl")
     import json
     from dataclasses import replace
 
     import torch
 
+    from spacecrawl.learn.config import load_train_config
     from spacecrawl.learn.train import train
-    from test_learn_train import synthetic_plans, tiny
+    from test_learn_train import synthetic_plans
 
     def warp(iterations):
-        cfg = tiny(iterations)
-        return replace(cfg, sim=replace(cfg.sim, backend="warp", device="cpu"))
+        cfg = load_train_config("paper")
+        assert not cfg.env.residual and cfg.env.targets == "plans"
+        return replace(cfg, envs=4, steps_per_env=8, iterations=iterations, save_interval=1,
+                       policy=replace(cfg.policy, actor_hidden=(32,), critic_hidden=(32,)),
+                       ppo=replace(cfg.ppo, epochs=1, mini_batches=2), sim=replace(cfg.sim, backend="warp", device="cpu"))
 
     out, plans = tmp_path / "run", synthetic_plans()
     m = train(warp(2), out, log=lambda s: None, plans=plans)

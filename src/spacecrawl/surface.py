@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from spacecrawl.config import Section
@@ -49,6 +48,8 @@ class Surface(ABC):
 
     def height_casadi(self, x: Any, y: Any) -> Any:
         """Symbolic height for the planner (CasADi SX/MX/DM)."""
+        import casadi as ca  # here, not at the top: simulation and training run without CasADi
+
         return self._expr(x, y, ca)
 
     def gradient(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -63,8 +64,10 @@ class Surface(ABC):
         n = np.array([-float(gx), -float(gy), 1.0])
         return n / np.linalg.norm(n)
 
-    def _grad_fn(self) -> ca.Function:
+    def _grad_fn(self) -> Any:
         if not hasattr(self, "_grad_cache"):
+            import casadi as ca
+
             xs, ys = ca.SX.sym("x"), ca.SX.sym("y")
             h = self.height_casadi(xs, ys)
             f = ca.Function("grad", [xs, ys], [ca.vertcat(ca.jacobian(h, xs), ca.jacobian(h, ys))])
@@ -161,6 +164,8 @@ class HeightMapSurface(Surface):
                               f"(rows along y), got {self.heights.shape}")
         if not np.all(np.isfinite(self.heights)):
             raise ConfigError("height map: heights contain NaN or infinity")
+        import casadi as ca
+
         # casadi wants the grid column-major in (x, y)
         self._interp = ca.interpolant("m", "bspline", [self.xs, self.ys], self.heights.T.ravel(order="F"))
         self.extent = (0.5 * (self.xs[-1] - self.xs[0]), 0.5 * (self.ys[-1] - self.ys[0]))
@@ -173,6 +178,8 @@ class HeightMapSurface(Surface):
             x, y = np.broadcast_arrays(x, y)
             pts = np.vstack([x.ravel(), y.ravel()])
             return np.array(self._interp(pts)).reshape(x.shape)
+        import casadi as ca
+
         return self._interp(ca.vertcat(x, y))
 
 

@@ -32,6 +32,7 @@ start of every plan sample, and a pool of randomized starts) and write them back
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -213,7 +214,7 @@ class PlanTrackingEnv:
                                         max=self.max_episode_length)
         self.acc.reset(ids_t)
         joints = sim.tensors().joint_pos[ids_t]
-        self.ctrl.reset_envs(ids if self.cfg.residual else ids_t, joints.cpu().numpy() if self.cfg.residual else joints)
+        self.ctrl.reset_envs(ids, joints.cpu().numpy())
         self.episode_length_buf[ids_t] = 0
         self.prev_action[ids_t] = 0.0
         self.prev_joint_target[ids_t] = joints
@@ -242,7 +243,7 @@ class PlanTrackingEnv:
     def _base(self, noisy: RobotState, k_plan: torch.Tensor) -> Command:
         """The base controller's command (from the noisy state, as deployed), as tensors."""
         if not self.cfg.residual:  # the nominal stance and the dock gate: on the device
-            return self.ctrl.act(noisy, self.tbank_targets(k_plan))
+            return self.ctrl.act(noisy, self._gait_targets(k_plan))
         # the impedance base: NumPy on the host (its model terms are MuJoCo C calls)
         f = lambda x: x.detach().cpu().numpy().astype(float) if x.dtype.is_floating_point else x.cpu().numpy()  # noqa: E731
         host = RobotState(0.0, *(f(getattr(noisy, k)) for k in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel",
@@ -254,10 +255,8 @@ class PlanTrackingEnv:
         return Command(joint_targets=T(cmd.joint_targets), thrust=T(cmd.thrust), dock=T(cmd.dock, torch.bool),
                        joint_torque=None if cmd.joint_torque is None else T(cmd.joint_torque))
 
-    def tbank_targets(self, k_plan: torch.Tensor):
+    def _gait_targets(self, k_plan: torch.Tensor) -> SimpleNamespace:
         """What the nominal base reads of the plan at sample k_plan: the clock, the gait and the EE targets."""
-        from types import SimpleNamespace
-
         g = self.tbank.gather
         return SimpleNamespace(t=self.tbank.t0[self.plan_id] + k_plan.to(self.dtype) * self.tbank.dt,
                                contact=g("contact", self.plan_id, k_plan), ee_pos=g("ee_pos", self.plan_id, k_plan))

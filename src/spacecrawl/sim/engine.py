@@ -307,16 +307,19 @@ class BatchSim:
         with the pad over the surface patch (beyond a plate's edge there is nothing to dock to).
         Masked writes, no per-dock indexing: nothing here waits for the device."""
         ids = self._all if ids is None else ids
-        ee = self._sens[ids][:, self._i_ee_pos]
-        quat = self._sens[ids][:, self._i_ee_quat]
+        # float64 whatever the backend: the anchor is where the weld holds the pad for a whole stance
+        ee = self._sens[ids][:, self._i_ee_pos].double()
+        quat = self._sens[ids][:, self._i_ee_quat].double()
         x, y = ee[..., 0], ee[..., 1]
         gap = ee[..., 2] - self.surface.height_torch(x, y)
         gap = torch.where(self.surface.contains(x, y), gap, torch.inf)
         new = self.docks.engage(ids, want, gap, force)
         zaxis = quat_to_matrix_t(quat)[..., :, 2]
         rows, cols = ids[:, None], self._imocap[None, :]
-        self._mocap_pos[rows, cols] = torch.where(new[..., None], ee - self.pad_offset * zaxis, self._mocap_pos[rows, cols])
-        self._mocap_quat[rows, cols] = torch.where(new[..., None], quat, self._mocap_quat[rows, cols])
+        pos_dtype = self._mocap_pos.dtype
+        self._mocap_pos[rows, cols] = torch.where(new[..., None], (ee - self.pad_offset * zaxis).to(pos_dtype),
+                                                  self._mocap_pos[rows, cols])
+        self._mocap_quat[rows, cols] = torch.where(new[..., None], quat.to(pos_dtype), self._mocap_quat[rows, cols])
         self._sync_docks()
         full = torch.zeros((self.n, self.zeta), dtype=torch.bool, device=self.device)
         full[ids] = new
