@@ -5,6 +5,8 @@ first compilation, cached afterwards in ~/.cache/warp)."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,8 @@ pytest.importorskip("mujoco_warp")
 from spacecrawl.sim.engine import BatchSim  # noqa: E402
 
 N, STEPS = 2, 50  # worlds; policy steps (1 s at 50 Hz)
+# Warp's device for these tests: its CPU device in CI; a GPU check sets cuda:0 (benchmarks/gpu/check.sh)
+WARP_DEVICE = os.environ.get("SPACECRAWL_WARP_DEVICE", "cpu")
 BODY_TOL_M, JOINT_TOL_RAD = 1e-3, 1e-2  # the issue's bounds (measured: about 1e-4 m and 1e-3 rad)
 
 
@@ -23,7 +27,7 @@ def _swing(q0, k, dt, amplitude=0.15):
 def _run(robot, backend: str, hover: float | None = None, offset: float = 0.0):
     """Arms swinging. hover: start that high above the docking height, undocked, dock all arms at
     step 5 and release RF at step 30; None: start docked, release LF at step 10."""
-    sim = BatchSim(robot, n_envs=N, n_threads=1, backend=backend)
+    sim = BatchSim(robot, n_envs=N, n_threads=1, backend=backend, device=WARP_DEVICE if backend == "warp" else "cpu")
     q = np.tile(sim.q_nominal, (N, 1))
     if hover is None:
         sim.reset(qpos=q, docked=np.ones((N, robot.n_arms), bool))
@@ -97,7 +101,7 @@ def test_two_iterations_train_on_warp_checkpoint_and_resume(tmp_path):
         assert not cfg.env.residual and cfg.env.targets == "plans"
         return replace(cfg, envs=4, steps_per_env=8, iterations=iterations, save_interval=1,
                        policy=replace(cfg.policy, actor_hidden=(32,), critic_hidden=(32,)),
-                       ppo=replace(cfg.ppo, epochs=1, mini_batches=2), sim=replace(cfg.sim, backend="warp", device="cpu"))
+                       ppo=replace(cfg.ppo, epochs=1, mini_batches=2), sim=replace(cfg.sim, backend="warp", device=WARP_DEVICE))
 
     out, plans = tmp_path / "run", synthetic_plans()
     m = train(warp(2), out, log=lambda s: None, plans=plans)

@@ -9,7 +9,8 @@
 #     run(carry=[".whl/part.aa"], command="mkdir -p /tmp/whl_parts && cp .whl/part.aa /tmp/whl_parts/")
 #     ... the same for each part but the last ...
 #     run(carry=[".whl/part.XX", "out/library"], timeout_s=600,
-#         command="mkdir -p /tmp/whl_parts && cp .whl/part.XX /tmp/whl_parts/ && bash benchmarks/gpu/check.sh")
+#         command="mkdir -p /tmp/whl_parts && cp .whl/part.XX /tmp/whl_parts/ && STAGES='parity sim' bash benchmarks/gpu/check.sh")
+#     run(carry=["out/library"], timeout_s=600, command="STAGES='bench train' bash benchmarks/gpu/check.sh")
 # (README, "Training on a GPU"). out/library: `python -m spacecrawl.learn.plan_library out/library`.
 set -euo pipefail
 cd "$(dirname "$0")/../.."

@@ -11,6 +11,8 @@ commands torch wrote are in place before the kernels read them). Needs the optio
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
@@ -87,11 +89,20 @@ class WarpBatch:
             self._launch(substeps)
             return
         if nstep not in self._graphs:
-            substeps()  # warm up: the kernels compile and load before the capture
-            with self.wp.ScopedDevice(self.device), self.wp.ScopedStream(self._wp_stream):
-                with self.wp.ScopedCapture() as capture:
-                    substeps()
+            # this step runs uncaptured (the kernels compile and load); the capture only records the
+            # launches (it runs nothing), and later steps replay it
+            self._launch(substeps)
+            try:
+                with self.wp.ScopedDevice(self.device), self.wp.ScopedStream(self._wp_stream):
+                    with self.wp.ScopedCapture() as capture:
+                        substeps()
+            except Exception as e:  # noqa: BLE001  a capture failure costs speed, not correctness
+                print(f"spacecrawl: CUDA graph capture failed ({type(e).__name__}: {e}); stepping without it",
+                      file=sys.stderr)
+                self._graph_on = False
+                return
             self._graphs[nstep] = capture.graph
+            return
         self._launch(lambda: self.wp.capture_launch(self._graphs[nstep]))
 
     def forward(self, ids=None, stage: int | None = None) -> None:
