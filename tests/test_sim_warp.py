@@ -111,3 +111,22 @@ def test_two_iterations_train_on_warp_checkpoint_and_resume(tmp_path):
     assert torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["iteration"] == 2
     rows = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [0, 1, 2] and all(np.isfinite(r["track/body_err"]) for r in rows)
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "warp"])
+def test_sensors_are_current_after_a_step(robot, backend):
+    """After a policy step the EE sensors describe the new state, on both backends (MJWarp's step,
+    like mj_step, leaves them from before its last substep: 1.4 mm behind a swinging arm)."""
+    import mujoco
+
+    sim = BatchSim(robot, n_envs=1, n_threads=1, backend=backend, device=WARP_DEVICE if backend == "warp" else "cpu")
+    q = np.tile(sim.q_nominal, (1, 1))
+    q[:, 2] += 0.5
+    sim.reset(qpos=q)
+    q0 = sim.joint_pos
+    for k in range(5):
+        sim.step(q0 + 0.3 * np.sin(k), np.zeros((1, 3)))
+    d = mujoco.MjData(sim.model)
+    d.qpos[:], d.qvel[:] = sim.qpos[0], sim.qvel[0]
+    mujoco.mj_forward(sim.model, d)
+    assert np.abs(d.sensordata[sim._s_ee_pos] - sim.ee_pos[0]).max() < 1e-5  # float32 on warp

@@ -56,7 +56,7 @@ class WarpBatch:
         self._expanded: set[str] = set()
         self._cuda = self.device.is_cuda
         self._graph_on = graph and self._cuda
-        self._graphs: dict[int, object] = {}
+        self._graphs: dict[tuple, object] = {}
         if self._cuda:
             self._stream = torch.cuda.Stream(device=self.torch_device)
             self._wp_stream = self.wp.stream_from_torch(self._stream)
@@ -81,14 +81,29 @@ class WarpBatch:
         torch.cuda.current_stream(self.torch_device).wait_stream(self._stream)  # then torch's reads
 
     def step(self, nstep: int = 1, stage: int | None = None) -> None:
+        """nstep substeps; stage mjSTAGE_VEL then makes the position- and velocity-dependent fields
+        and sensors current at the new state, as mujoco.batch does (acceleration-stage sensors,
+        the dock hold forces, stay those of the last substep). Without it the sensors would lag
+        the state by one substep, unlike the C backend's."""
+        import mujoco
+
+        mjw, m, d = self.mjw, self.m, self.d
+        current = stage is not None and stage >= mujoco.mjtStage.mjSTAGE_VEL.value
+
         def substeps():
             for _ in range(nstep):
-                self.mjw.step(self.m, self.d)
+                mjw.step(m, d)
+            if current:
+                mjw.fwd_position(m, d, factorize=False)
+                mjw.sensor_pos(m, d)
+                mjw.fwd_velocity(m, d)
+                mjw.sensor_vel(m, d)
 
         if not self._graph_on:
             self._launch(substeps)
             return
-        if nstep not in self._graphs:
+        key = (nstep, current)
+        if key not in self._graphs:
             # this step runs uncaptured (the kernels compile and load); the capture only records the
             # launches (it runs nothing), and later steps replay it
             self._launch(substeps)
@@ -101,9 +116,9 @@ class WarpBatch:
                       file=sys.stderr)
                 self._graph_on = False
                 return
-            self._graphs[nstep] = capture.graph
+            self._graphs[key] = capture.graph
             return
-        self._launch(lambda: self.wp.capture_launch(self._graphs[nstep]))
+        self._launch(lambda: self.wp.capture_launch(self._graphs[key]))
 
     def forward(self, ids=None, stage: int | None = None) -> None:
         """Every world's forward pass (MJWarp has no per-world call; the others are recomputed
