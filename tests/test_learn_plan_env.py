@@ -152,3 +152,23 @@ def test_library_scenarios_are_drawn_reproducibly_and_not_the_cases():
                           sc["goal"]["base_pos"][1] - sc["start"]["base_pos"][1])
         assert lib.distance[0] <= travel <= lib.distance[1]
         assert sc["duration"] in [d + (6.0 if not sc["start"]["docked"] else 0.0) for d in lib.durations]
+
+
+def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
+    """`mass_per_world` (the paper config's): each world's mass is drawn at the start and episodes
+    reuse it; without it every episode draws its own (A.3)."""
+    base = load_train_config("paper").env
+    assert base.randomization.mass_per_world
+    rz = base.randomization
+    kept = PlanTrackingEnv(replace(base, episode_s=0.5), N, plans, n_threads=1, seed=3)
+    fresh = PlanTrackingEnv(replace(base, episode_s=0.5, randomization=replace(rz, mass_per_world=False)), N, plans,
+                            n_threads=1, seed=3)
+    m_kept, m_fresh = kept.mass_scale.clone(), fresh.mass_scale.clone()
+    assert m_kept.std() > 0.01  # the worlds differ
+    body = kept.sim.body_id
+    for _ in range(40):  # 0.8 s: every window of 0.5 s ends at least once
+        kept.step(torch.zeros(N, 27))
+        fresh.step(torch.zeros(N, 27))
+    assert torch.equal(kept.mass_scale, m_kept) and not torch.equal(fresh.mass_scale, m_fresh)
+    np.testing.assert_allclose(kept.sim.model_field("body_mass")[:, body].numpy(),
+                               kept._mass0[body].item() * m_kept.numpy())

@@ -32,6 +32,10 @@ class RandomizationConfig:
     init_joint: float = 0.1  # rad, U(-v, v) (A.3)
     init_joint_scale: float = 0.0  # relative spread of the joints (§5.1.2's +-25 %: 0.25), 0 = off
     mass: float = 0.1  # relative system mass change U(-v, v) (A.3)
+    # draw each world's mass once, at the start of the run, instead of at every episode: the
+    # recomputation of the mass-derived constants then happens once (on MJWarp it runs for every
+    # world at once and costs about one policy step, on every step that has a reset)
+    mass_per_world: bool = False
 
     def spec(self, noise: NoiseConfig) -> Randomization:
         """The randomization module's spec (control/randomize.py) of this table and the noise."""

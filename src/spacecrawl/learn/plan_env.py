@@ -111,6 +111,9 @@ class PlanTrackingEnv:
         self.reset_seconds = 0.0  # wall time spent in episode resets (benchmarks/train_throughput.py)
         self._clean = self._clean_starts()
         self._pool = self._start_pool(START_POOL) if self.rand_spec is not None and cfg.randomize_share > 0 else None
+        if rz.mass_per_world:  # one mass per world for the whole run (the randomized share of worlds)
+            rand = self.rng.uniform(size=N) < cfg.randomize_share
+            self._set_mass(np.arange(N), np.where(rand, 1.0 + self.rng.uniform(-rz.mass, rz.mass, N), 1.0))
         self._reset_envs(np.arange(N))
         # Desynchronize the first episodes (cut them at random lengths; a time-out is bootstrapped):
         # otherwise all envs stay in phase, and every rollout shows PPO one phase of an episode
@@ -199,14 +202,9 @@ class PlanTrackingEnv:
             p[rand], k0[rand], qpos[rand], docked[rand], mass[rand] = (pool["p"][j], pool["k0"][j], pool["qpos"][j],
                                                                        pool["docked"][j], pool["mass_scale"][j])
         ids_t = torch.as_tensor(ids, device=self.dev)
-        b = sim.body_id
-        # the system mass change goes to the body (the fuel), as control/randomize.py does
-        scale = self._t(1.0 + (mass - 1.0) * self.desc.total_mass / float(self._mass0[b]))
         self.noisy[ids_t] = self._t(rand, torch.bool)
-        self.mass_scale[ids_t] = scale
-        self._mass[ids_t, b] = self._mass0[b] * scale.to(self._mass.dtype)
-        self._inertia[ids_t, b] = self._inertia0[b] * scale.to(self._inertia.dtype)[:, None]
-        sim.set_const(ids)
+        if not self.cfg.randomization.mass_per_world:
+            self._set_mass(ids, mass)
         sim.reset(ids_t, qpos=qpos, docked=docked)
         self.plan_id[ids_t], self.k0[ids_t] = self._t(p, torch.long), self._t(k0, torch.long)
         self.k[ids_t] = 0
@@ -219,6 +217,16 @@ class PlanTrackingEnv:
         self.prev_action[ids_t] = 0.0
         self.prev_joint_target[ids_t] = joints
         self.reset_seconds += time.perf_counter() - t0
+
+    def _set_mass(self, ids: np.ndarray, mass: np.ndarray) -> None:
+        """System mass scale `mass` for worlds `ids`. The change goes to the body (the fuel), as
+        control/randomize.py does, inertia alike; the mass-derived constants are recomputed."""
+        ids_t, b = torch.as_tensor(ids, device=self.dev), self.sim.body_id
+        scale = self._t(1.0 + (mass - 1.0) * self.desc.total_mass / float(self._mass0[b]))
+        self.mass_scale[ids_t] = scale
+        self._mass[ids_t, b] = self._mass0[b] * scale.to(self._mass.dtype)
+        self._inertia[ids_t, b] = self._inertia0[b] * scale.to(self._inertia.dtype)[:, None]
+        self.sim.set_const(ids)
 
     # ------------------------------------------------------------------ observation
     def _states(self) -> tuple[RobotState, RobotState]:
