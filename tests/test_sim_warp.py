@@ -130,3 +130,13 @@ def test_sensors_are_current_after_a_step(robot, backend):
     d.qpos[:], d.qvel[:] = sim.qpos[0], sim.qvel[0]
     mujoco.mj_forward(sim.model, d)
     assert np.abs(d.sensordata[sim._s_ee_pos] - sim.ee_pos[0]).max() < 1e-5  # float32 on warp
+
+
+def test_unknown_warp_device_is_a_one_line_error_before_any_work(tmp_path, capsys):
+    from spacecrawl.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["train", "--config", "paper", "--backend", "warp", "--device", "cuda:99", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc != 0 and "no device 'cuda:99'" in err and "Traceback" not in err
+    assert not out.exists()  # nothing was started: no library solved, no run folder

@@ -61,9 +61,10 @@ def _train(args: argparse.Namespace) -> int:
 
         cfg = replace(cfg, env=replace(cfg.env, library=replace(cfg.env.library, directory=str(args.library))))
     if cfg.sim.backend == "warp":
-        from spacecrawl.sim.warp_batch import require_warp
+        from spacecrawl.sim.warp_batch import require_warp, warp_device
 
         require_warp()  # a one-line error naming the extra, before any work
+        warp_device(cfg.sim.device)  # and one naming the devices there are
     if args.export_only:
         export_latest(cfg, args.out, dest=args.export_dir, checkpoint=args.checkpoint)
         return 0

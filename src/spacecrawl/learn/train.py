@@ -197,10 +197,10 @@ def _torch_device(cfg: TrainConfig) -> str:
     """Where observations, rewards and PPO live: the Warp device on the warp backend, else the CPU."""
     if cfg.sim.backend != "warp":
         return "cpu"
-    from spacecrawl.sim.warp_batch import require_warp
+    from spacecrawl.sim.warp_batch import require_warp, warp_device
 
     _, wp = require_warp()
-    return str(torch.device(wp.device_to_torch(wp.get_device(cfg.sim.device))))
+    return str(torch.device(wp.device_to_torch(warp_device(cfg.sim.device))))
 
 
 def _range_text(env) -> str:

@@ -33,6 +33,16 @@ def require_warp():
     return mjw, wp
 
 
+def warp_device(name: str):
+    """Warp's device `name` ("cpu", "cuda:0"), or a one-line error saying which exist."""
+    _, wp = require_warp()
+    try:
+        return wp.get_device(name)
+    except (ValueError, RuntimeError):
+        have = ", ".join(str(d) for d in wp.get_devices())
+        raise SpacecrawlError(f"Warp has no device '{name}' (this machine has: {have})") from None
+
+
 class WarpBatch:
     """nsim worlds of one MjModel on a Warp device, behind mujoco.batch.Batch's methods."""
 
@@ -43,10 +53,7 @@ class WarpBatch:
 
         self.mjw, self.wp = require_warp()
         self.model, self.nsim = model, nsim
-        try:
-            self.device = self.wp.get_device(device)
-        except Exception:  # noqa: BLE001  Warp raises plain exceptions for unknown devices
-            raise SpacecrawlError(f"Warp has no device '{device}' (cpu, or cuda:N on a machine with a GPU)") from None
+        self.device = warp_device(device)
         self.torch_device = torch.device(self.wp.device_to_torch(self.device))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
