@@ -91,7 +91,11 @@ def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q
     F = lambda x: T(x).to(pos.dtype)  # noqa: E731
     pos, rot = T(s.base_pos), T(s.base_rot)
     RT = rot.transpose(-1, -2)
-    to_b = lambda v: torch.einsum("nij,n...j->n...i", RT, F(v))  # noqa: E731  world vector(s) -> body frame
+
+    def to_b(v) -> torch.Tensor:  # world vector(s) (N, 3) or (N, k, 3) -> body frame: R^T v as v^T R
+        v = F(v)
+        return (v[:, None, :] @ rot)[:, 0] if v.ndim == 2 else v @ rot
+
     n = len(pos)
     ee = F(s.ee_pos)
     up = surface_normal(surface, pos[:, 0], pos[:, 1])
