@@ -61,6 +61,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
         if env.curriculum is not None:
             env.curriculum.load_state_dict(ck["curriculum"])
         env.rng.bit_generator.state = ck["env_rng"]
+        if ck.get("env_gen") is not None and hasattr(env, "gen"):
+            env.gen.set_state(ck["env_gen"])
         torch.set_rng_state(ck["torch_rng"])
         start_it, samples, wall_before = ck["iteration"] + 1, ck["samples"], ck["wall_s"]
         _truncate_metrics(out / "metrics.jsonl", ck["iteration"])
@@ -225,7 +227,8 @@ def _init_value_offset(alg, mean_reward: float, gamma: float) -> None:
 def _save(ckpt_dir: Path, it: int, alg, env, samples: int, wall_s: float) -> None:
     ck = {"alg": alg.save(), "iteration": it, "samples": samples, "wall_s": wall_s,
           "curriculum": None if env.curriculum is None else env.curriculum.state_dict(), "env_rng": env.rng.bit_generator.state,
-          "torch_rng": torch.get_rng_state()}
+          "torch_rng": torch.get_rng_state(),
+          "env_gen": env.gen.get_state() if hasattr(env, "gen") else None}  # the device noise generator
     path = ckpt_dir / f"model_{it + 1}.pt"
     tmp = ckpt_dir / "latest.pt.tmp"
     torch.save(ck, tmp)
