@@ -26,6 +26,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from spacecrawl.control.interface import RobotState
+from spacecrawl.control.randomize import add_noise
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
 from spacecrawl.control.docking import DockGate
@@ -168,20 +170,24 @@ class SpaceCrawlEnv:
 
     # ------------------------------------------------------------------ observation
     def _measure(self, noisy: bool) -> ObsState:
-        sim, nz, n = self.sim, self.cfg.noise, self.n
-        pos, Rm = sim.base_pos, sim.base_rotation
+        """What the robot measures: the A.3 sensor noise of control/randomize.py (the one noise
+        model) when noisy; EE positions follow the noisy base estimate (they come from it and the joints)."""
+        sim = self.sim
+        pos, quat = sim.base_pos, sim.base_quat
         v, w, q, qd = sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel
         ee = sim.ee_pos
         normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
         if noisy:
-            u = lambda a, shape: self.rng.uniform(-a, a, shape)  # noqa: E731
-            dp = u(nz.base_pos, (n, 3))
-            pos = pos + dp
-            ee = ee + dp[:, None]  # EE poses come from the base estimate and the joints
-            Rm = _small_rotation(u(nz.base_rot, (n, 3))) @ Rm
-            v, w = v + u(nz.lin_vel, (n, 3)), w + u(nz.ang_vel, (n, 3))
-            q, qd = q + u(nz.joint_pos, q.shape), qd + u(nz.joint_vel, qd.shape)
-        return ObsState(pos, Rm, v, w, q, qd, ee, normal, sim.docked)
+            def u(width: float, shape: tuple) -> torch.Tensor:
+                return torch.from_numpy(self.rng.uniform(-width, width, shape))
+
+            T = torch.from_numpy
+            state = RobotState(0.0, T(pos), T(quat), T(v), T(w), T(q), T(qd), ee, sim.ee_quat, sim.docked)
+            ns = add_noise(state, self.cfg.noise, u)
+            ee = ee + (ns.base_pos.numpy() - pos)[:, None]
+            pos, quat = ns.base_pos.numpy(), ns.base_quat.numpy()
+            v, w, q, qd = ns.base_lin_vel.numpy(), ns.base_ang_vel.numpy(), ns.joint_pos.numpy(), ns.joint_vel.numpy()
+        return ObsState(pos, quat_to_matrix(quat), v, w, q, qd, ee, normal, sim.docked)
 
     def _observe(self) -> TensorDict:
         target, previews = self._targets_ahead()
@@ -250,13 +256,3 @@ class SpaceCrawlEnv:
         self._obs = self._observe()
         return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
 
-
-def _small_rotation(v: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) for rotation vectors v (N, 3) (Rodrigues)."""
-    ang = np.linalg.norm(v, axis=-1, keepdims=True)
-    k = v / np.maximum(ang, 1e-12)
-    K = np.zeros(v.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
-    K = K - K.swapaxes(-1, -2)
-    a = ang[..., None]
-    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
