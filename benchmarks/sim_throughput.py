@@ -64,8 +64,9 @@ def env_rate(sim: BatchSim, steps: int) -> float:
     return sim.n * steps / (time.perf_counter() - t0)
 
 
-def raw_warp_rate(sim: BatchSim, steps: int) -> float:
-    """Bare MJWarp stepping of the warp backend's worlds: controls written on the device, nothing read."""
+def raw_rate(sim: BatchSim, steps: int) -> float:
+    """Bare stepping of either backend: controls written straight into the state rows (on its
+    device), nothing read back."""
     ctrl = sim.field("ctrl")
     cmds = [torch.as_tensor(np.hstack([np.broadcast_to(q, (sim.n, q.size)), split_thrust(th, sim.thrust_max)]),
                             dtype=ctrl.dtype, device=ctrl.device) for q, th in commands(sim, steps)]
@@ -75,18 +76,6 @@ def raw_warp_rate(sim: BatchSim, steps: int) -> float:
         ctrl.copy_(c)
         sim.batch.step(nstep=sim.substeps)
     _sync(sim)
-    return sim.n * steps / (time.perf_counter() - t0)
-
-
-def raw_rate(sim: BatchSim, steps: int) -> float:
-    """Bare mujoco.batch: controls written straight into the state rows, nothing read back."""
-    ctrl = sim.batch.bind("ctrl")
-    cmds = [np.hstack([np.broadcast_to(q, (sim.n, q.size)), split_thrust(th, sim.thrust_max)])
-            for q, th in commands(sim, steps)]
-    t0 = time.perf_counter()
-    for c in cmds:
-        ctrl[:] = c
-        sim.batch.step(nstep=sim.substeps)
     return sim.n * steps / (time.perf_counter() - t0)
 
 
@@ -116,7 +105,7 @@ def main() -> None:
     env_rate(sim, 2)
     warp = args.backend == "warp"
     if warp:
-        raw_warp_rate(sim, 2)
+        raw_rate(sim, 2)
     # interleave the measurements so machine noise hits both sides alike; ratio of medians
     envs, raws, raw_warps = [], {k: [] for k in refs}, []
     for _ in range(args.repeats):
@@ -124,7 +113,7 @@ def main() -> None:
             raws[k].append(raw_rate(ref, raw_steps))
         envs.append(env_rate(sim, args.steps))
         if warp:
-            raw_warps.append(raw_warp_rate(sim, args.steps))
+            raw_warps.append(raw_rate(sim, args.steps))
     env = float(np.median(envs))
     best_thread = max(raws, key=lambda k: np.median(raws[k]))
     raw = float(np.median(raws[best_thread]))

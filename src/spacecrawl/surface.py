@@ -81,7 +81,7 @@ class Surface(ABC):
         """Whether (x, y) lies over the surface patch (its extent about its center), `margin` inside
         the edges: a plate has edges, and nothing docks beyond them."""
         (rx, ry), (cx, cy) = self.extent, self.center
-        if not hasattr(x, "abs"):  # a float or a list: NumPy (torch tensors and arrays stay as they are)
+        if not hasattr(x, "abs"):  # floats, lists and arrays as NumPy arrays; torch tensors stay tensors
             x, y = np.asarray(x, float), np.asarray(y, float)
         return (abs(x - cx) <= rx - margin) & (abs(y - cy) <= ry - margin)
 

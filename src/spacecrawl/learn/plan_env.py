@@ -49,7 +49,7 @@ from spacecrawl.learn.residual import (ACTION_CLIP, make_base, PlanBank, Residua
                                        observation, observation_targets)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.robot.kinematics import ArmKinematics
-from spacecrawl.sim.engine import BatchSim, SimModel
+from spacecrawl.sim.engine import BatchSim, SimModel, SimTensors
 
 # randomized starts solved once per run (one batched IK) and drawn from at every reset: an episode
 # start costs a lookup, on any device; the pool is larger than any batch of envs resetting together
@@ -229,9 +229,8 @@ class PlanTrackingEnv:
         self.sim.set_const(ids)
 
     # ------------------------------------------------------------------ observation
-    def _states(self) -> tuple[RobotState, RobotState]:
-        """The measured state and what the policy observes of it (noisy in randomized envs), read once."""
-        st = self.sim.tensors()
+    def _states(self, st: SimTensors) -> tuple[RobotState, RobotState]:
+        """The measured state and what the policy observes of it (noisy in randomized envs)."""
         s = RobotState(0.0, st.base_pos, st.base_quat, st.base_lin_vel, st.base_ang_vel, st.joint_pos, st.joint_vel,
                        st.ee_pos, st.ee_quat, st.docked)
         if self.rand_spec is None or self.cfg.randomize_share <= 0:
@@ -269,16 +268,18 @@ class PlanTrackingEnv:
         return SimpleNamespace(t=self.tbank.t0[self.plan_id] + k_plan.to(self.dtype) * self.tbank.dt,
                                contact=g("contact", self.plan_id, k_plan), ee_pos=g("ee_pos", self.plan_id, k_plan))
 
-    def _observe(self) -> TensorDict:
-        """Baseline commands for every env and the observations."""
-        state, noisy = self._states()
+    def _observe(self, st: SimTensors | None = None) -> TensorDict:
+        """Baseline commands for every env and the observations, from the state `st` (read here if
+        not given: after resets)."""
+        st = self.sim.tensors() if st is None else st
+        state, noisy = self._states(st)
         k_plan = self.k0 + self.k
         self._base_cmd = self._base(noisy, k_plan)
         args = (self.tbank, self.plan_id, k_plan, self.spec, self._base_cmd, self.q_nominal_t, self.prev_action,
                 self.surface, observation_targets(self.tbank, self.plan_id, k_plan, self.spec))  # sampled once for both
         actor = observation(obs_state(noisy), *args)
         clean = observation(obs_state(state), *args)
-        return obs_groups(actor, clean, self.mass_scale, self.sim.tensors().dock_force_norm)
+        return obs_groups(actor, clean, self.mass_scale, st.dock_force_norm)
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -312,5 +313,5 @@ class PlanTrackingEnv:
         if len(ids):
             extras["episode"] = self.acc.episode(ids)
             self._reset_envs(ids)
-        self._obs = self._observe()
+        self._obs = self._observe(None if len(ids) else st)  # the state read once, unless resets changed it
         return self._obs, reward.to(torch.float32), done, extras

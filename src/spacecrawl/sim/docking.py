@@ -30,12 +30,16 @@ class DockState:
         self.latched[ids] = False
         self.peak_force[ids] = 0.0
 
-    def release(self, mask: torch.Tensor) -> None:
-        self.docked &= ~mask
+    def command(self, want: torch.Tensor) -> torch.Tensor:
+        """The dock commands of a step, (N, zeta): docks not wanted release, and a release command
+        clears a broken dock's latch. Returns the (N, zeta) releases."""
+        released = self.docked & ~want
+        self.docked &= want
+        self.latched &= want
+        return released
 
     def engage(self, ids: torch.Tensor, want: torch.Tensor, gap: torch.Tensor, force: bool = False) -> torch.Tensor:
         """Docks of envs `ids` that engage now: wanted, free, not latched, within capture. Returns (len(ids), zeta)."""
-        self.latched[ids] &= want  # a release command clears the latch
         in_range = gap.abs() <= self.capture_distance
         new = want & ~self.docked[ids] & ~self.latched[ids] & ~self.blocked[ids] & (in_range | force)
         self.docked[ids] |= new

@@ -226,8 +226,7 @@ class BatchSim:
         return torch.as_tensor(x, dtype=dtype or self.dtype, device=self.device)
 
     def _ids(self, ids) -> torch.Tensor:
-        return self._all if ids is None else torch.as_tensor(np.asarray(ids) if not torch.is_tensor(ids) else ids,
-                                                             dtype=torch.long, device=self.device)
+        return self._all if ids is None else torch.as_tensor(ids, dtype=torch.long, device=self.device)
 
     # ---------------------------------------------------------------- reset
     def reset(self, ids=None, qpos=None, qvel=None, docked=None) -> None:
@@ -249,6 +248,7 @@ class BatchSim:
         self.batch.forward(ids.cpu().numpy(), stage=mujoco.mjtStage.mjSTAGE_ACC.value)
         if docked is not None:
             self._engage(self._t(docked, torch.bool), ids=ids, force=True)
+            self._sync_docks()
         zn = lambda *shape, dtype=torch.bool: torch.zeros(shape, dtype=dtype, device=self.device)  # noqa: E731
         self._events_t = StepEvents(zn(self.n), zn(self.n, dtype=torch.long), zn(self.n, self.zeta),
                                     zn(self.n, self.zeta), zn(self.n, self.zeta))
@@ -279,9 +279,7 @@ class BatchSim:
         engaged = released = torch.zeros((self.n, self.zeta), dtype=torch.bool, device=self.device)
         if dock_cmd is not None:
             dock_cmd = self._t(dock_cmd, torch.bool)
-            released = self.docks.docked & ~dock_cmd
-            self.docks.release(released)
-            self.docks.latched &= dock_cmd  # a release command clears a broken dock's latch
+            released = self.docks.command(dock_cmd)
             # on the CPU, skip the capture test when no free dock is wanted (most steps); on a GPU
             # asking would wait for the device, so the masked capture always runs there
             if self.device.type != "cpu" or bool((dock_cmd & ~self.docks.docked).any()):
@@ -320,7 +318,6 @@ class BatchSim:
         self._mocap_pos[rows, cols] = torch.where(new[..., None], (ee - self.pad_offset * zaxis).to(pos_dtype),
                                                   self._mocap_pos[rows, cols])
         self._mocap_quat[rows, cols] = torch.where(new[..., None], quat.to(pos_dtype), self._mocap_quat[rows, cols])
-        self._sync_docks()
         full = torch.zeros((self.n, self.zeta), dtype=torch.bool, device=self.device)
         full[ids] = new
         return full
