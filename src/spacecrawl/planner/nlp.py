@@ -2,6 +2,10 @@
 
 Every part of the formulation adds to one `Problem`; names given here are the labels used in
 solver reports (worst violated constraint), the plan file and the plots.
+
+A family is either an expression (`constrain`) or one small function applied to many samples of
+plain variables (`constrain_sampled`): planner/derivatives.py differentiates the latter once per
+function instead of once per sample.
 """
 
 from __future__ import annotations
@@ -21,6 +25,21 @@ class Block:
 
 
 @dataclass
+class Sampled:
+    """Rows fn(z_k), k = 0..K-1, in sample-major order from row `first`: z_k are plain decision
+    variables (x[index[k, j]]) or constants (index -1, value const[k, j])."""
+    family: str
+    first: int
+    fn: Any  # casadi Function of one (n_in,) vector -> (n_out,)
+    index: np.ndarray  # (K, n_in) int
+    const: np.ndarray  # (K, n_in)
+
+    @property
+    def rows(self) -> np.ndarray:
+        return np.arange(self.first, self.first + self.index.shape[0] * self.fn.size1_out(0))
+
+
+@dataclass
 class Problem:
     x: list[Any] = field(default_factory=list)
     lbx: list[np.ndarray] = field(default_factory=list)
@@ -34,6 +53,7 @@ class Problem:
     g_times: list[Any] = field(default_factory=list)  # per row: the time it samples (SX or number; NaN: none)
     costs: list[tuple[str, float, Any]] = field(default_factory=list)
     lifted: list[tuple[str, Any]] = field(default_factory=list)  # (block, defining expression)
+    sampled: list[Sampled] = field(default_factory=list)
     n_x: int = 0
     n_g: int = 0
 
@@ -73,6 +93,27 @@ class Problem:
         self.ubg.append(np.broadcast_to(np.asarray(ub, float).reshape(-1) if np.ndim(ub) else ub, (n,)).astype(float))
         self.g_names.append((family, self.n_g, n))
         self.n_g += n
+
+    def constrain_sampled(self, family: str, fn: Any, inputs: Any, lb: Any, ub: Any, times: Any = None) -> None:
+        """Rows lb <= fn(inputs[:, k]) <= ub for every column k of inputs (n_in, K), sample-major.
+
+        When every input is a decision variable or a constant, the family is differentiated per
+        function (planner/derivatives.py): its Hessian is built once, not once per sample. Otherwise
+        (e.g. splines not lifted) its rows are an ordinary expression family."""
+        inputs = ca.SX(inputs)
+        expr = ca.vec(fn.map(inputs.size2())(inputs))
+        first = self.n_g
+        self.constrain(family, expr, lb, ub, times)
+        flat = ca.vec(inputs)  # column k holds sample k
+        plain = [flat[i].is_symbolic() or flat[i].is_constant() for i in range(flat.numel())]
+        if not all(plain):
+            return
+        cols = np.full(flat.numel(), -1)
+        rows_j, cols_j = ca.jacobian(flat, self.xvec()).sparsity().get_triplet()
+        cols[np.asarray(rows_j, int)] = np.asarray(cols_j, int)
+        const = np.array(ca.Function("c", [self.xvec()], [flat])(np.zeros(self.n_x))).ravel()
+        K, n_in = inputs.size2(), inputs.size1()
+        self.sampled.append(Sampled(family, first, fn, cols.reshape(K, n_in), np.where(cols < 0, const, 0.0).reshape(K, n_in)))
 
     def lifted_variable(self, name: str, expr: Any, x0: np.ndarray, times: np.ndarray) -> Any:
         """A (K, 3) block equal to expr (K*3 rows, family "lifted_samples"): a value sampled once

@@ -16,8 +16,16 @@ from spacecrawl.planner.plan_io import Plan  # noqa: E402
 AX = ("x", "y", "z")
 
 
+# Fixed margins in inches instead of tight_layout, which measured 2.4 of the 6 figures' 5.6 s
+# (half the wall time of writing them) in a `spacecrawl plan`.
+MARGIN_IN = {"left": 0.85, "right": 0.2, "bottom": 0.55, "top": 0.35}
+
+
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
+    w, h = fig.get_size_inches()
+    m = MARGIN_IN
+    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w, bottom=m["bottom"] / h, top=1 - m["top"] / h,
+                        wspace=0.4, hspace=0.45)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

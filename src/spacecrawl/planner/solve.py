@@ -17,6 +17,7 @@ import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.planner import solver_cache
+from spacecrawl.planner.derivatives import nlp_derivatives
 from spacecrawl.planner.formulation import Formulation, build
 from spacecrawl.planner.kinematics import omega_np
 from spacecrawl.planner.plan_io import SAMPLE_HZ, Plan
@@ -115,9 +116,6 @@ def ipopt_options(sc: Scenario, warm: bool) -> dict:
     return opts
 
 
-DERIVATIVES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
-
-
 def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     """The cached solver for sc's structure (built on first use). Returns (compiled, was_cached)."""
     structure = structure_key(sc)
@@ -136,13 +134,13 @@ def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     g_fn = ca.Function("g", [x], [g])
     mx = MXProblem(form.prob, g_fn)
     opts = {**ipopt_options(sc, False), "iteration_callback": progress}
+    if exact and not derivs:  # differentiate (what the disk cache saves)
+        derivs = nlp_derivatives(form.prob)
+        solver_cache.store(disk_key, derivs)
     if derivs:
         solver = mx.solver("spacecrawl", {**opts, **derivs})
-    else:  # nlpsol differentiates the SX expressions (what the disk cache saves)
+    else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian
         solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g}, opts)
-        if exact:
-            derivs = {opt: solver.get_function(name) for opt, name in DERIVATIVES.items()}
-            solver_cache.store(disk_key, derivs)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     lift_fn = form.prob.lifted_function()

@@ -26,7 +26,7 @@ import casadi as ca
 import spacecrawl
 
 CACHE_ENV = "SPACECRAWL_CACHE_DIR"
-FORMAT = 1  # bump when the stored content changes meaning
+FORMAT = 2  # bump when the stored content changes meaning
 MAX_ENTRIES = 16  # about 0.5 GB of the largest structures planned so far
 GZIP_LEVEL = 1  # 7x smaller than raw at 1 s per 130 MB; higher levels gain little on this text
 

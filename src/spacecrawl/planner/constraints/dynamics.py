@@ -1,4 +1,4 @@
-"""Centroidal dynamics (paper eqs. 3-4) at both ends of every body-spline piece:
+"""Centroidal dynamics (paper eqs. 3-4) at every body-spline knot:
 
     m d_b''            = sum_i f_i + R u
     I_w w' + w x I_w w = sum_i (p_i - c) x f_i + (d_b - c) x R u,   c = d_b + R com_offset,
@@ -10,7 +10,8 @@ acceleration is below 1e-4 m/s^2 here). Each knot is sampled once, from the piec
 (the last knot from the piece that ends there); body_continuity makes the splines C2, so the
 acceleration from the other side equals the same force and the residual stays small between knots.
 Linear rows are divided by m and angular rows by the largest principal inertia, so both read as
-accelerations (better IPOPT scaling).
+accelerations (better IPOPT scaling). The residual is one function of a knot's inputs, applied at
+every knot (nlp.Problem.constrain_sampled), so its derivatives are built once.
 """
 
 from __future__ import annotations
@@ -20,37 +21,49 @@ import numpy as np
 
 from spacecrawl.planner.kinematics import omega_casadi, rotation
 from spacecrawl.planner.nlp import Problem
+from spacecrawl.planner.splines import hermite
 
 NAME = "dynamics"
 
 
-def residual(parts, k: int, s: float):
-    """(linear, angular) residual at local time s in {0, 1} of body piece k, in acceleration units."""
+def residual(parts, s: float) -> ca.Function:
+    """The (linear, angular) residual in acceleration units at local time s in {0, 1} of a body
+    piece, as a function of one vector: the piece's position and Euler nodes (p0, v0, p1, v1 each),
+    its duration, the body thrust there, and each arm's EE position and force there."""
     m = parts.model.mass
     I_b = ca.DM(parts.model.inertia)
-    bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
-    t = float(parts.knots[k] if s == 0 else parts.knots[k + 1])
-    d, a = bp.local(s, 0), bp.local(s, 2)
-    e, ed, edd = be.local(s, 0), be.local(s, 1), be.local(s, 2)
+    z = ca.SX.sym("z", 25 + 3 + 6 * len(parts.arms))
+    p0, v0, p1, v1, e0, ed0, e1, ed1 = (z[3 * k:3 * k + 3] for k in range(8))
+    h, u = z[24], z[25:28]
+    ee = [(z[28 + 6 * i:31 + 6 * i], z[31 + 6 * i:34 + 6 * i]) for i in range(len(parts.arms))]
+    d, a = hermite(s, h, p0, v0, p1, v1, 0), hermite(s, h, p0, v0, p1, v1, 2)
+    e, ed, edd = (hermite(s, h, e0, ed0, e1, ed1, k) for k in range(3))
     R = rotation(e)
     c = d + R @ ca.DM(parts.model.com_offset)
-    fu = R @ parts.thrust.at(t, 0)
+    fu = R @ u
     w, wd = omega_casadi(e, ed, edd)
     Iw = R @ I_b @ R.T
     force, torque = fu, ca.cross(d - c, fu)
-    for arm in parts.arms:
-        f = arm.force.at(t, 0)
+    for p, f in ee:
         force = force + f
-        torque = torque + ca.cross(arm.motion.at(t, 0) - c, f)
+        torque = torque + ca.cross(p - c, f)
     lin = (m * a - force) / m
     ang = (Iw @ wd + ca.cross(w, Iw @ w) - torque) / float(np.max(np.diag(parts.model.inertia)))
-    return lin, ang
+    return ca.Function(f"{NAME}_at_{int(s)}", [z], [ca.vertcat(lin, ang)])
+
+
+def inputs(parts, k: int, s: float) -> ca.SX:
+    """residual's input vector at local time s of body piece k (the knot it starts or ends at)."""
+    bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
+    t = float(parts.knots[k] if s == 0 else parts.knots[k + 1])
+    vals = [bp.p0, bp.v0, bp.p1, bp.v1, be.p0, be.v0, be.p1, be.v1, bp.dur, parts.thrust.at(t, 0)]
+    for arm in parts.arms:
+        vals += [arm.motion.at(t, 0), arm.force.at(t, 0)]
+    return ca.vertcat(*[ca.SX(v) for v in vals])
 
 
 def add(prob: Problem, parts) -> None:
-    rows = []
     n = len(parts.base_pos.pieces)
-    for k in range(n):
-        rows += list(residual(parts, k, 0.0))
-    rows += list(residual(parts, n - 1, 1.0))
-    prob.constrain(NAME, ca.vertcat(*rows), 0.0, 0.0, times=np.repeat(parts.knots, 6))
+    for s, pieces, times in ((0.0, range(n), parts.knots[:n]), (1.0, [n - 1], parts.knots[n:])):
+        prob.constrain_sampled(NAME, residual(parts, s), ca.horzcat(*[inputs(parts, k, s) for k in pieces]), 0.0, 0.0,
+                               times=np.repeat(times, 6))

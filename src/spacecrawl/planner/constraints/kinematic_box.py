@@ -1,5 +1,7 @@
 """Kinematic box (paper eq. 2): |R^T (p_i - d_b) - p_ni| <= xi_i per axis, every disc.box_dt s.
-The box keeps each EE in its arm's reach and the arms in non-overlapping regions."""
+The box keeps each EE in its arm's reach and the arms in non-overlapping regions. Each (time, arm)
+sample is one function of the body piece's nodes and the EE position (nlp.Problem.constrain_sampled),
+one function per local time in the piece."""
 
 from __future__ import annotations
 
@@ -8,21 +10,37 @@ import numpy as np
 
 from spacecrawl.planner.kinematics import rotation
 from spacecrawl.planner.nlp import Problem
+from spacecrawl.planner.splines import hermite
 
 NAME = "kinematic_box"
 MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays inside between samples
 
 
+def body_frame_offset(s: float) -> ca.Function:
+    """R^T (p - d) at local time s of a body piece, as a function of one vector: the piece's
+    position and Euler nodes (p0, v0, p1, v1 each), its duration and the EE position p."""
+    z = ca.SX.sym("z", 28)
+    p0, v0, p1, v1, e0, ed0, e1, ed1 = (z[3 * k:3 * k + 3] for k in range(8))
+    h, p = z[24], z[25:28]
+    d, e = hermite(s, h, p0, v0, p1, v1, 0), hermite(s, h, e0, ed0, e1, ed1, 0)
+    return ca.Function(f"{NAME}_at_{s:g}", [z], [rotation(e).T @ (p - d)])
+
+
 def add(prob: Problem, parts) -> None:
-    rows, lb, ub = [], [], []
+    knots, arms = parts.knots, parts.arms
+    n = len(knots) - 1
+    groups: dict[float, list[tuple[float, int, int]]] = {}  # local time -> (t, piece, arm), one function each
     for t in parts.box_times:
-        t = float(t)
-        d = parts.base_pos.at(t, 0)
-        R = rotation(parts.base_euler.at(t, 0))
-        for i, arm in enumerate(parts.arms):
-            rows.append(R.T @ (arm.motion.at(t, 0) - d))
+        k = min(int(np.searchsorted(knots, t, side="right")) - 1, n - 1)
+        s = round(float((t - knots[k]) / (knots[k + 1] - knots[k])), 9)
+        groups.setdefault(s, []).extend((float(t), k, i) for i in range(len(arms)))
+    for s, samples in groups.items():
+        cols, lb, ub = [], [], []
+        for t, k, i in samples:
+            bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
+            cols.append(ca.vertcat(bp.p0, bp.v0, bp.p1, bp.v1, be.p0, be.v0, be.p1, be.v1, bp.dur, arms[i].motion.at(t, 0)))
             pn, xi = parts.model.nominal_ee[i], parts.model.box_half_size[i]
             lb.append(pn - xi + MARGIN)
             ub.append(pn + xi - MARGIN)
-    prob.constrain(NAME, ca.vertcat(*rows), np.concatenate(lb), np.concatenate(ub),
-                   times=np.repeat(parts.box_times, 3 * len(parts.arms)))
+        prob.constrain_sampled(NAME, body_frame_offset(s), ca.horzcat(*cols), np.concatenate(lb), np.concatenate(ub),
+                               times=np.repeat([t for t, _, _ in samples], 3))

@@ -1,0 +1,94 @@
+"""The NLP's derivative functions for IPOPT: objective gradient, constraint Jacobian and the upper
+triangle of the Lagrangian's Hessian, in the signatures nlpsol takes (grad_f, jac_g, hess_lag).
+
+Expression families are differentiated by CasADi over their SX graph, as nlpsol itself would.
+A sampled family (nlp.Problem.constrain_sampled: one function of a few plain variables, applied at
+many samples) is differentiated once, on its function: the per-sample Jacobian and Hessian are
+mapped over the samples and scattered into the global sparsity. Differentiating the whole SX graph
+instead costs time and memory proportional to the number of samples (for the dynamics family of
+case1-x: 0.7M Hessian nodes, about 40 % of the set-up); the values are the same.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from spacecrawl.planner.nlp import Problem, Sampled
+
+NAMES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+
+
+def nlp_derivatives(prob: Problem) -> dict[str, Any]:
+    """grad_f, jac_g and hess_lag of `prob`, for nlpsol's options of the same names."""
+    x = prob.xvec()
+    sampled_rows = np.concatenate([s.rows for s in prob.sampled]) if prob.sampled else np.zeros(0, int)
+    is_sampled = np.zeros(prob.n_g, bool)
+    is_sampled[sampled_rows] = True
+    expr_rows = np.flatnonzero(~is_sampled)
+    g = prob.gvec()
+    # nlpsol builds the expression families' derivatives (its own graph colouring and AD)
+    sx = ca.nlpsol("derivatives", "ipopt", {"x": x, "f": prob.objective(), "g": g[expr_rows.tolist()]},
+                   {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+    out = {opt: sx.get_function(name) for opt, name in NAMES.items()}
+    if not prob.sampled:
+        return out
+    X, P = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", prob.n_g)
+    g_e, J_e = out["jac_g"](X, P)
+    gs, Js = [g_e], [J_e]
+    H = out["hess_lag"](X, P, lam_f, lam_g[expr_rows.tolist()])
+    for fam in prob.sampled:
+        g_s, J_s, H_s = _sampled_terms(fam, X, lam_g[fam.rows.tolist()], prob.n_x, prob.n_g)
+        gs.append(g_s)
+        Js.append(J_s)
+        H = H + H_s
+    order = np.argsort(np.concatenate([expr_rows, sampled_rows]))  # back to the problem's row order
+    jac_g = ca.Function(NAMES["jac_g"], [X, P], [ca.vertcat(*gs)[order.tolist()], ca.vertcat(*Js)[order.tolist(), :]],
+                        ["x", "p"], ["g", "jac_g_x"])
+    hess = ca.Function(NAMES["hess_lag"], [X, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
+                       ["triu_hess_gamma_x_x"])
+    return {"grad_f": out["grad_f"], "jac_g": jac_g, "hess_lag": hess}
+
+
+def _sampled_terms(fam: Sampled, X: Any, lam: Any, n_x: int, n_g: int) -> tuple[Any, Any, Any]:
+    """(rows, Jacobian rows, Hessian upper triangle) of one sampled family, as MX of X and of the
+    family's multipliers lam (sample-major, like its rows)."""
+    fn, index = fam.fn, fam.index
+    K, n_in = index.shape
+    n_out = fn.size1_out(0)
+    z, mu = ca.SX.sym("z", n_in), ca.SX.sym("mu", n_out)
+    r = fn(z)
+    J = ca.jacobian(r, z)
+    Hs = ca.triu(ca.hessian(ca.dot(mu, r), z)[0])
+    jr, jc = (np.asarray(v, int) for v in J.sparsity().get_triplet())
+    hr, hc = (np.asarray(v, int) for v in Hs.sparsity().get_triplet())
+    value_jac = ca.Function(f"{fam.family}_value_jac", [z], [ca.vertcat(r, *J.nonzeros())])
+    hess = ca.Function(f"{fam.family}_hess", [z, mu], [ca.vertcat(*Hs.nonzeros())])
+
+    # the samples' inputs: x gathered by index, constants appended after x
+    const_at = np.flatnonzero(index.ravel() < 0)
+    gather = index.ravel().copy()
+    gather[const_at] = n_x + np.arange(len(const_at))
+    Z = ca.reshape(ca.vertcat(X, ca.DM(fam.const.ravel()[const_at]))[gather.tolist()], n_in, K)
+
+    vj = value_jac.map(K)(Z)  # (n_out + nnz J, K)
+    rows = ca.vec(vj[:n_out, :])
+    # Jacobian: sample k's entry (i, j) is row k * n_out + i, column index[k, j]; constants drop out
+    cols = index[:, jc].T  # (nnz J, K)
+    keep = np.flatnonzero(cols.ravel(order="F") >= 0)
+    g_rows = (np.arange(K)[None, :] * n_out + jr[:, None]).ravel(order="F")[keep]
+    sp_j, nz_of = ca.Sparsity.triplet(K * n_out, n_x, g_rows.tolist(), cols.ravel(order="F")[keep].tolist(), True)
+    entry_of = np.empty(len(nz_of), int)
+    entry_of[np.asarray(nz_of, int)] = keep  # each (row, column) occurs once
+    J_all = ca.MX(sp_j, ca.vec(vj[n_out:, :])[entry_of.tolist()])
+    # Hessian: entries shared by neighbouring samples (a spline node read at two knots) are summed
+    a, b = index[:, hr].T, index[:, hc].T
+    keep = np.flatnonzero(((a >= 0) & (b >= 0)).ravel(order="F"))
+    a, b = a.ravel(order="F")[keep], b.ravel(order="F")[keep]
+    sp_h, nz_of = ca.Sparsity.triplet(n_x, n_x, np.minimum(a, b).tolist(), np.maximum(a, b).tolist(), True)
+    add = ca.DM(ca.Sparsity.triplet(sp_h.nnz(), len(keep), list(nz_of), list(range(len(keep)))), 1.0)
+    hv = ca.vec(hess.map(K)(Z, ca.reshape(lam, n_out, K)))[keep.tolist()]
+    return rows, J_all, ca.MX(sp_h, ca.mtimes(add, hv))

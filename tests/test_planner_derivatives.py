@@ -1,0 +1,58 @@
+"""planner/derivatives.py: the Jacobian and Hessian assembled from per-sample functions equal
+CasADi's own derivatives of the same rows written out as one expression."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from spacecrawl.planner.constraints import dynamics, kinematic_box
+from spacecrawl.planner.derivatives import nlp_derivatives
+from spacecrawl.planner.formulation import build
+from test_planner_common import small_scenario
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return build(small_scenario(thrusters=True)).prob
+
+
+def test_dynamics_and_box_are_sampled(problem):
+    fams = {s.family for s in problem.sampled}
+    assert fams == {dynamics.NAME, kinematic_box.NAME}
+    rows = sum(len(s.rows) for s in problem.sampled)
+    assert rows == sum(n for fam, _, n in problem.g_names if fam in fams)
+    for s in problem.sampled:  # every input is a variable of x or a constant
+        assert s.index.max() < problem.n_x and (s.index >= -1).all()
+
+
+def test_assembled_derivatives_equal_casadis(problem):
+    x, g, f = problem.xvec(), problem.gvec(), problem.objective()
+    lam_f, lam_g = ca.SX.sym("lf"), ca.SX.sym("lg", problem.n_g)
+    ref_jac = ca.Function("J", [x], [g, ca.jacobian(g, x)])
+    ref_hess = ca.Function("H", [x, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
+    d = nlp_derivatives(problem)
+    rng = np.random.default_rng(0)
+    x0 = problem.complete(np.concatenate(problem.x0) + 0.01 * rng.standard_normal(problem.n_x))
+    lg = rng.standard_normal(problem.n_g)
+    g_ref, J_ref = (np.array(v) for v in ref_jac(x0))
+    g_asm, J_asm = (np.array(v) for v in d["jac_g"](x0, []))
+    assert np.allclose(g_asm, g_ref, rtol=1e-12, atol=1e-12)
+    assert np.allclose(J_asm, J_ref, rtol=1e-10, atol=1e-10)
+    H_ref = np.array(ref_hess(x0, 0.7, lg))
+    H_asm = np.array(d["hess_lag"](x0, [], 0.7, lg))
+    assert np.abs(H_ref).max() > 0
+    assert np.allclose(H_asm, H_ref, rtol=1e-9, atol=1e-9)
+    assert np.allclose(np.triu(H_asm), H_asm)  # the upper triangle, as IPOPT reads it
+
+
+def test_unlifted_splines_fall_back_to_an_expression_family():
+    sc = small_scenario(thrusters=True)
+    sc = dataclasses.replace(sc, disc=dataclasses.replace(sc.disc, lift=False))
+    prob = build(sc).prob
+    # without lifting the EE forces at a knot are spline expressions, not plain variables
+    assert dynamics.NAME not in {s.family for s in prob.sampled}
+    assert any(fam == dynamics.NAME for fam, _, _ in prob.g_names)
