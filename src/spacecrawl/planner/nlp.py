@@ -104,9 +104,8 @@ class Problem:
         expr = ca.vec(fn.map(inputs.size2())(inputs))
         first = self.n_g
         self.constrain(family, expr, lb, ub, times)
-        flat = ca.vec(inputs)  # column k holds sample k
-        plain = [flat[i].is_symbolic() or flat[i].is_constant() for i in range(flat.numel())]
-        if not all(plain):
+        flat = ca.densify(ca.vec(inputs))  # column k holds sample k
+        if not all(e.is_symbolic() or e.is_constant() for e in flat.nonzeros()):
             return
         cols = np.full(flat.numel(), -1)
         rows_j, cols_j = ca.jacobian(flat, self.xvec()).sparsity().get_triplet()

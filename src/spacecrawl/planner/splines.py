@@ -16,6 +16,7 @@ file stores to rebuild the splines (`eval_packed`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import casadi as ca
@@ -28,6 +29,21 @@ def hermite(s: Any, h: Any, p0: Any, v0: Any, p1: Any, v1: Any, deriv: int = 0) 
     """Cubic Hermite value (deriv 0), first or second time derivative at normalized time s in [0, 1].
 
     Works for CasADi and NumPy operands alike (s may be an array broadcasting against p's)."""
+    if any(isinstance(a, ca.SX) for a in (s, h, p0, v0, p1, v1)):
+        # one call of a CasADi function, inlined in C++: the same expression as the formula below,
+        # built about 10x faster than by its ~20 operator calls from Python (most of a problem build)
+        return _hermite_function(deriv)(s, h, p0, v0, p1, v1)
+    return _hermite(s, h, p0, v0, p1, v1, deriv)
+
+
+@lru_cache(maxsize=None)
+def _hermite_function(deriv: int) -> Any:
+    s, h = ca.SX.sym("s"), ca.SX.sym("h")
+    p0, v0, p1, v1 = (ca.SX.sym(n, 3) for n in ("p0", "v0", "p1", "v1"))
+    return ca.Function(f"hermite_{deriv}", [s, h, p0, v0, p1, v1], [_hermite(s, h, p0, v0, p1, v1, deriv)])
+
+
+def _hermite(s: Any, h: Any, p0: Any, v0: Any, p1: Any, v1: Any, deriv: int = 0) -> Any:
     if deriv == 0:
         s2, s3 = s * s, s * s * s
         return (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * h * v0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * h * v1
