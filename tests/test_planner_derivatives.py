@@ -56,3 +56,24 @@ def test_unlifted_splines_fall_back_to_an_expression_family():
     # without lifting the EE forces at a knot are spline expressions, not plain variables
     assert dynamics.NAME not in {s.family for s in prob.sampled}
     assert any(fam == dynamics.NAME for fam, _, _ in prob.g_names)
+
+
+def test_a_variable_read_twice_and_by_two_samples_is_summed():
+    """A sample that reads one variable in two inputs, and a variable shared by two samples (a
+    spline node at two knots), get the Jacobian and Hessian of the written-out expression."""
+    from spacecrawl.planner.nlp import Problem
+
+    prob = Problem()
+    x = prob.variable("x", (3,), 0.0)
+    z = ca.SX.sym("z", 3)
+    fn = ca.Function("f", [z], [ca.vertcat(z[0] * z[1] + ca.sin(z[2]) * z[0], z[1] ** 2 * z[2])])
+    prob.constrain_sampled("toy", fn, ca.horzcat(ca.vertcat(x[0], x[0], x[1]), ca.vertcat(x[1], 2.0, x[2])), 0.0, 0.0)
+    assert [s.family for s in prob.sampled] == ["toy"]
+    d = nlp_derivatives(prob)
+    g, xs = prob.gvec(), prob.xvec()
+    lam = ca.SX.sym("l", 4)
+    x0, l0 = np.array([0.3, -1.2, 0.7]), np.array([0.5, -2.0, 1.5, 0.25])
+    J_ref = np.array(ca.Function("J", [xs], [ca.jacobian(g, xs)])(x0))
+    H_ref = np.array(ca.Function("H", [xs, lam], [ca.triu(ca.hessian(ca.dot(lam, g), xs)[0])])(x0, l0))
+    assert np.allclose(np.array(d["jac_g"](x0, [])[1]), J_ref, atol=1e-12)
+    assert np.allclose(np.array(d["hess_lag"](x0, [], 0.0, l0)), H_ref, atol=1e-12)

@@ -80,15 +80,22 @@ def _sampled_terms(fam: Sampled, X: Any, lam: Any, n_x: int, n_g: int) -> tuple[
     cols = index[:, jc].T  # (nnz J, K)
     keep = np.flatnonzero(cols.ravel(order="F") >= 0)
     g_rows = (np.arange(K)[None, :] * n_out + jr[:, None]).ravel(order="F")[keep]
-    sp_j, nz_of = ca.Sparsity.triplet(K * n_out, n_x, g_rows.tolist(), cols.ravel(order="F")[keep].tolist(), True)
-    entry_of = np.empty(len(nz_of), int)
-    entry_of[np.asarray(nz_of, int)] = keep  # each (row, column) occurs once
-    J_all = ca.MX(sp_j, ca.vec(vj[n_out:, :])[entry_of.tolist()])
-    # Hessian: entries shared by neighbouring samples (a spline node read at two knots) are summed
+    J_all = _scatter(ca.vec(vj[n_out:, :])[keep.tolist()], g_rows, cols.ravel(order="F")[keep], (K * n_out, n_x))
+    # Hessian upper triangle in x's order
     a, b = index[:, hr].T, index[:, hc].T
     keep = np.flatnonzero(((a >= 0) & (b >= 0)).ravel(order="F"))
     a, b = a.ravel(order="F")[keep], b.ravel(order="F")[keep]
-    sp_h, nz_of = ca.Sparsity.triplet(n_x, n_x, np.minimum(a, b).tolist(), np.maximum(a, b).tolist(), True)
-    add = ca.DM(ca.Sparsity.triplet(sp_h.nnz(), len(keep), list(nz_of), list(range(len(keep)))), 1.0)
+    # a local off-diagonal entry (both of its triangles) onto one variable's diagonal counts twice
+    twice = (np.tile(hr != hc, K)[keep]) & (a == b)
     hv = ca.vec(hess.map(K)(Z, ca.reshape(lam, n_out, K)))[keep.tolist()]
-    return rows, J_all, ca.MX(sp_h, ca.mtimes(add, hv))
+    return rows, J_all, _scatter(hv, np.minimum(a, b), np.maximum(a, b), (n_x, n_x), np.where(twice, 2.0, 1.0))
+
+
+def _scatter(values: Any, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
+             weights: np.ndarray | None = None) -> Any:
+    """The sparse MX matrix with entries weights * values at (rows, cols), duplicates summed (a
+    variable that two inputs of a sample read, or a node that two samples read)."""
+    sp, nz_of = ca.Sparsity.triplet(shape[0], shape[1], rows.tolist(), cols.tolist(), True)
+    w = np.ones(len(rows)) if weights is None else weights
+    add = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(rows), list(nz_of), list(range(len(rows)))), w)
+    return ca.MX(sp, ca.mtimes(add, values))
