@@ -1,12 +1,16 @@
 """The NLP's derivative functions for IPOPT: objective gradient, constraint Jacobian and the upper
 triangle of the Lagrangian's Hessian, in the signatures nlpsol takes (grad_f, jac_g, hess_lag).
 
-Expression families are differentiated by CasADi over their SX graph, as nlpsol itself would.
-A sampled family (nlp.Problem.constrain_sampled: one function of a few plain variables, applied at
-many samples) is differentiated once, on its function: the per-sample Jacobian and Hessian are
-mapped over the samples and scattered into the global sparsity. Differentiating the whole SX graph
-instead costs time and memory proportional to the number of samples (for the dynamics family of
-case1-x: 0.7M Hessian nodes, about 40 % of the set-up); the values are the same.
+Each part is differentiated on its own and the parts are summed (Hessian) or stacked (Jacobian):
+  - the objective and each expression family by CasADi over its SX graph. One graph colouring per
+    part is cheaper than nlpsol's over the whole Lagrangian, whose densest part (the objective)
+    sets the number of sweeps over every family's graph: crawl-3m's set-up 7.9 -> 3.7 s;
+  - a sampled family (nlp.Problem.constrain_sampled: one function of a few plain variables at many
+    samples) on its function, once: the per-sample Jacobian and Hessian are mapped over the
+    samples and scattered into the global sparsity. Differentiating its SX graph instead costs
+    time and memory proportional to the samples (case1-x's dynamics: 0.7M Hessian nodes, about
+    40 % of the set-up before).
+The values are those of CasADi's derivatives of the whole problem (tests/test_planner_derivatives.py).
 """
 
 from __future__ import annotations
@@ -23,37 +27,45 @@ NAMES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
 
 def nlp_derivatives(prob: Problem) -> dict[str, Any]:
     """grad_f, jac_g and hess_lag of `prob`, for nlpsol's options of the same names."""
-    x = prob.xvec()
-    sampled_rows = np.concatenate([s.rows for s in prob.sampled]) if prob.sampled else np.zeros(0, int)
-    is_sampled = np.zeros(prob.n_g, bool)
-    is_sampled[sampled_rows] = True
-    expr_rows = np.flatnonzero(~is_sampled)
-    g = prob.gvec()
-    # nlpsol builds the expression families' derivatives (its own graph colouring and AD)
-    sx = ca.nlpsol("derivatives", "ipopt", {"x": x, "f": prob.objective(), "g": g[expr_rows.tolist()]},
-                   {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
-    out = {opt: sx.get_function(name) for opt, name in NAMES.items()}
-    if not prob.sampled:
-        return out
+    x, f, g = prob.xvec(), prob.objective(), prob.gvec()
     X, P = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", prob.n_g)
-    g_e, J_e = out["jac_g"](X, P)
-    gs, Js = [g_e], [J_e]
-    H = out["hess_lag"](X, P, lam_f, lam_g[expr_rows.tolist()])
-    for fam in prob.sampled:
-        g_s, J_s, H_s = _sampled_terms(fam, X, lam_g[fam.rows.tolist()], prob.n_x, prob.n_g)
-        gs.append(g_s)
-        Js.append(J_s)
-        H = H + H_s
-    order = np.argsort(np.concatenate([expr_rows, sampled_rows]))  # back to the problem's row order
-    jac_g = ca.Function(NAMES["jac_g"], [X, P], [ca.vertcat(*gs)[order.tolist()], ca.vertcat(*Js)[order.tolist(), :]],
-                        ["x", "p"], ["g", "jac_g_x"])
+    p = ca.SX.sym("p", 0)
+    grad_f = ca.Function(NAMES["grad_f"], [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])
+    H = lam_f * ca.Function("objective_hess", [x], [ca.triu(ca.hessian(f, x)[0])])(X)
+    gs, Js, order = [], [], []
+    sampled = {s.first: s for s in prob.sampled}
+    families: dict[str, list[int]] = {}  # expression families: their rows, wherever they lie
+    for fam, first, n in prob.g_names:
+        if first in sampled:
+            s = sampled[first]
+            g_s, J_s, H_s = _sampled_terms(s, X, lam_g[s.rows.tolist()], prob.n_x)
+            gs.append(g_s)
+            Js.append(J_s)
+            H = H + H_s
+            order.append(s.rows)
+        else:
+            families.setdefault(fam, []).extend(range(first, first + n))
+    for fam, rows in families.items():
+        r = g[rows]
+        mu = ca.SX.sym("mu", len(rows))
+        gs_e, J_e = ca.Function(f"{fam}_jac", [x], [r, ca.jacobian(r, x)])(X)
+        gs.append(gs_e)
+        Js.append(J_e)
+        Hf = ca.triu(ca.hessian(ca.dot(mu, r), x)[0])
+        if Hf.nnz():  # linear families add nothing
+            H = H + ca.Function(f"{fam}_hess", [x, mu], [Hf])(X, lam_g[rows])
+        order.append(np.asarray(rows))
+    back = np.argsort(np.concatenate(order)).tolist() if order else []  # to the problem's row order
+    g_all = ca.vertcat(*gs)[back] if gs else ca.MX(0, 1)
+    J_all = ca.vertcat(*Js)[back, :] if Js else ca.MX(0, prob.n_x)
+    jac_g = ca.Function(NAMES["jac_g"], [X, P], [g_all, J_all], ["x", "p"], ["g", "jac_g_x"])
     hess = ca.Function(NAMES["hess_lag"], [X, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
                        ["triu_hess_gamma_x_x"])
-    return {"grad_f": out["grad_f"], "jac_g": jac_g, "hess_lag": hess}
+    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess}
 
 
-def _sampled_terms(fam: Sampled, X: Any, lam: Any, n_x: int, n_g: int) -> tuple[Any, Any, Any]:
+def _sampled_terms(fam: Sampled, X: Any, lam: Any, n_x: int) -> tuple[Any, Any, Any]:
     """(rows, Jacobian rows, Hessian upper triangle) of one sampled family, as MX of X and of the
     family's multipliers lam (sample-major, like its rows)."""
     fn, index = fam.fn, fam.index
