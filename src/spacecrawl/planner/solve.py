@@ -30,10 +30,10 @@ class MXProblem:
     """The NLP as MX calls of compiled functions (objective, constraints), on symbols made once.
 
     An IPOPT solver on it takes the derivatives ready-made (nlpsol's grad_f, jac_g, hess_lag
-    options), so building one costs no differentiation: ~0.4 s for the first, ~20 ms for every
-    later one while the first stays alive (measured on case1-x; over the SX expressions, 1.4 s
-    each). Used for a plan's solver when the derivatives come from the disk cache, for the warm
-    start solver of a staged solve, and for every replan (planner/replan.py)."""
+    options: planner/derivatives.py, or the disk cache), so building one costs no differentiation:
+    ~0.4 s for the first, ~20 ms for every later one while the first stays alive (measured on
+    case1-x). Used for every exact-Hessian solver: a plan's, the warm start solver of a staged
+    solve, and every replan's (planner/replan.py)."""
 
     def __init__(self, prob, g_fn):
         self.x, self.p = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0)

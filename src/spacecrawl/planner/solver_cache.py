@@ -2,7 +2,7 @@
 structure and machine instead of once per process.
 
 An entry holds IPOPT's gradient, constraint Jacobian and Lagrangian Hessian (CasADi functions,
-serialized and gzip-compressed, about 30 MB for case1-x). It is keyed by the problem structure (the
+serialized and gzip-compressed, about 13 MB for case1-x). It is keyed by the problem structure (the
 scenario without its start and goal poses) and the versions of spacecrawl and CasADi, and carries a
 SHA-256 of every payload: a truncated, corrupt or foreign file is deleted and rebuilt, never
 deserialized. The directory is ~/.cache/spacecrawl/solvers, or $SPACECRAWL_CACHE_DIR/solvers; the
