@@ -8,9 +8,10 @@ memory, once with an empty solver cache (first_plan_cold_s) and once with the en
 
 solve_time_s is the median wall time of `repeats` cold IPOPT solves (default initial guess, no warm
 start) on one core, reusing the solver built once for the structure; build_time_s (symbolic
-problem) and setup_time_s (nlpsol: derivatives, sparsity) are that one-off cost. The split of the
-solve time comes from IPOPT/CasADi statistics: function evaluations (f, g, gradients, Jacobian,
-Hessian) versus the rest (IPOPT's own linear algebra, mostly MUMPS).
+problem) and setup_time_s (the derivative functions of planner/derivatives.py and the IPOPT
+solver) are that one-off cost. The split of the solve time comes from IPOPT/CasADi statistics:
+function evaluations (f, g, gradients, Jacobian, Hessian) versus the rest (IPOPT's own linear
+algebra, mostly MUMPS).
 """
 
 from __future__ import annotations

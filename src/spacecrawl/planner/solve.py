@@ -57,7 +57,7 @@ class Compiled:
     pack: Any
     pack_names: list[str]
     g_fn: Any
-    setup_s: float  # nlpsol construction (derivatives, sparsity), after the problem build
+    setup_s: float  # derivative functions and the IPOPT solver (or the disk cache's load), after the build
     derivatives: dict[str, Any]  # nlpsol's grad_f, jac_g and hess_lag, shared by the warm solver
     source: str  # where the derivatives came from: "built" or "disk cache" (solver_cache.py)
     lift_fn: Any  # x -> the lifted samples' values (a consistent initial guess for a new pose)
@@ -77,7 +77,7 @@ class Result:
     worst: str
     solve_s: float  # wall time of the IPOPT call
     build_s: float  # building the symbolic problem (0 on a cached structure that reuses it)
-    setup_s: float  # nlpsol construction (0 when cached)
+    setup_s: float  # derivatives and solver construction (0 when cached in memory)
     timings: dict[str, float]
     x: np.ndarray
     lam_x: np.ndarray
