@@ -107,10 +107,11 @@ class Problem:
         flat = ca.densify(ca.vec(inputs))  # column k holds sample k
         if not all(e.is_symbolic() or e.is_constant() for e in flat.nonzeros()):
             return
+        x = self.xvec()
         cols = np.full(flat.numel(), -1)
-        rows_j, cols_j = ca.jacobian(flat, self.xvec()).sparsity().get_triplet()
+        rows_j, cols_j = ca.jacobian(flat, x).sparsity().get_triplet()
         cols[np.asarray(rows_j, int)] = np.asarray(cols_j, int)
-        const = np.array(ca.Function("c", [self.xvec()], [flat])(np.zeros(self.n_x))).ravel()
+        const = np.array(ca.Function("c", [x], [flat])(np.zeros(self.n_x))).ravel()
         K, n_in = inputs.size2(), inputs.size1()
         self.sampled.append(Sampled(family, first, fn, cols.reshape(K, n_in), np.where(cols < 0, const, 0.0).reshape(K, n_in)))
 

@@ -22,6 +22,7 @@ import numpy as np
 from spacecrawl.planner.kinematics import omega_casadi, rotation
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.splines import hermite
+from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs
 
 NAME = "dynamics"
 
@@ -32,12 +33,13 @@ def residual(parts, s: float) -> ca.Function:
     its duration, the body thrust there, and each arm's EE position and force there."""
     m = parts.model.mass
     I_b = ca.DM(parts.model.inertia)
-    z = ca.SX.sym("z", 25 + 3 + 6 * len(parts.arms))
-    p0, v0, p1, v1, e0, ed0, e1, ed1 = (z[3 * k:3 * k + 3] for k in range(8))
-    h, u = z[24], z[25:28]
-    ee = [(z[28 + 6 * i:31 + 6 * i], z[31 + 6 * i:34 + 6 * i]) for i in range(len(parts.arms))]
-    d, a = hermite(s, h, p0, v0, p1, v1, 0), hermite(s, h, p0, v0, p1, v1, 2)
-    e, ed, edd = (hermite(s, h, e0, ed0, e1, ed1, k) for k in range(3))
+    b = BODY_PIECE_INPUTS
+    z = ca.SX.sym("z", b + 3 + 6 * len(parts.arms))
+    pos, eul, h = body_piece(z)
+    u = z[b:b + 3]
+    ee = [(z[b + 3 + 6 * i:b + 6 + 6 * i], z[b + 6 + 6 * i:b + 9 + 6 * i]) for i in range(len(parts.arms))]
+    d, a = hermite(s, h, *pos, 0), hermite(s, h, *pos, 2)
+    e, ed, edd = (hermite(s, h, *eul, k) for k in range(3))
     R = rotation(e)
     c = d + R @ ca.DM(parts.model.com_offset)
     fu = R @ u
@@ -56,7 +58,7 @@ def inputs(parts, k: int, s: float) -> ca.SX:
     """residual's input vector at local time s of body piece k (the knot it starts or ends at)."""
     bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
     t = float(parts.knots[k] if s == 0 else parts.knots[k + 1])
-    vals = [bp.p0, bp.v0, bp.p1, bp.v1, be.p0, be.v0, be.p1, be.v1, bp.dur, parts.thrust.at(t, 0)]
+    vals = body_piece_inputs(bp, be) + [parts.thrust.at(t, 0)]
     for arm in parts.arms:
         vals += [arm.motion.at(t, 0), arm.force.at(t, 0)]
     return ca.vertcat(*[ca.SX(v) for v in vals])

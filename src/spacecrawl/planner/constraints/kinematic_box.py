@@ -11,6 +11,7 @@ import numpy as np
 from spacecrawl.planner.kinematics import rotation
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.splines import hermite
+from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs
 
 NAME = "kinematic_box"
 MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays inside between samples
@@ -19,10 +20,10 @@ MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays insid
 def body_frame_offset(s: float) -> ca.Function:
     """R^T (p - d) at local time s of a body piece, as a function of one vector: the piece's
     position and Euler nodes (p0, v0, p1, v1 each), its duration and the EE position p."""
-    z = ca.SX.sym("z", 28)
-    p0, v0, p1, v1, e0, ed0, e1, ed1 = (z[3 * k:3 * k + 3] for k in range(8))
-    h, p = z[24], z[25:28]
-    d, e = hermite(s, h, p0, v0, p1, v1, 0), hermite(s, h, e0, ed0, e1, ed1, 0)
+    z = ca.SX.sym("z", BODY_PIECE_INPUTS + 3)
+    pos, eul, h = body_piece(z)
+    p = z[BODY_PIECE_INPUTS:]
+    d, e = hermite(s, h, *pos, 0), hermite(s, h, *eul, 0)
     return ca.Function(f"{NAME}_at_{s:g}", [z], [rotation(e).T @ (p - d)])
 
 
@@ -38,7 +39,7 @@ def add(prob: Problem, parts) -> None:
         cols, lb, ub = [], [], []
         for t, k, i in samples:
             bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
-            cols.append(ca.vertcat(bp.p0, bp.v0, bp.p1, bp.v1, be.p0, be.v0, be.p1, be.v1, bp.dur, arms[i].motion.at(t, 0)))
+            cols.append(ca.vertcat(*[ca.SX(v) for v in body_piece_inputs(bp, be) + [arms[i].motion.at(t, 0)]]))
             pn, xi = parts.model.nominal_ee[i], parts.model.box_half_size[i]
             lb.append(pn - xi + MARGIN)
             ub.append(pn + xi - MARGIN)

@@ -45,3 +45,19 @@ def body_spline(prob: Problem, name: str, tk: np.ndarray, guess: np.ndarray, gue
     pieces = [Piece(float(tk[k]), float(tk[k + 1] - tk[k]), P[k, :].T, V[k, :].T, P[k + 1, :].T, V[k + 1, :].T,
                     (float(tk[k]),) * 2, (float(tk[k + 1]),) * 2) for k in range(K - 1)]
     return Spline(name, pieces)
+
+
+BODY_PIECE_INPUTS = 25  # a body piece as function inputs: position and Euler nodes (p0, v0, p1, v1), duration
+
+
+def body_piece_inputs(pos: Piece, euler: Piece) -> list:
+    """The BODY_PIECE_INPUTS values of body piece pair (pos, euler), in body_piece's order."""
+    return [pos.p0, pos.v0, pos.p1, pos.v1, euler.p0, euler.v0, euler.p1, euler.v1, pos.dur]
+
+
+def body_piece(z):
+    """The first BODY_PIECE_INPUTS entries of a function input z as ((p0, v0, p1, v1) of the
+    position, the same of the Euler angles, duration), for splines.hermite."""
+    nodes = [z[3 * k:3 * k + 3] for k in range(8)]
+    return tuple(nodes[:4]), tuple(nodes[4:]), z[24]
+
