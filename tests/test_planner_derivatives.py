@@ -49,6 +49,21 @@ def test_assembled_derivatives_equal_casadis(problem):
     assert np.allclose(np.triu(H_asm), H_asm)  # the upper triangle, as IPOPT reads it
 
 
+def test_box_samples_between_body_knots_build_and_differentiate():
+    """box_dt finer than dynamics_dt puts box samples inside a body piece (local time 0.5): one
+    function per local time, each with a valid CasADi name, derivatives as written out."""
+    sc = small_scenario(thrusters=False)
+    sc = dataclasses.replace(sc, disc=dataclasses.replace(sc.disc, box_dt=sc.disc.dynamics_dt / 2))
+    prob = build(sc).prob
+    box = [s for s in prob.sampled if s.family == kinematic_box.NAME]
+    assert len(box) == 2  # local times 0 and 0.5
+    x, g = prob.xvec(), prob.gvec()
+    rng = np.random.default_rng(1)
+    x0 = prob.complete(np.concatenate(prob.x0) + 0.01 * rng.standard_normal(prob.n_x))
+    J_ref = np.array(ca.Function("J", [x], [ca.jacobian(g, x)])(x0))
+    assert np.allclose(np.array(nlp_derivatives(prob)["jac_g"](x0, [])[1]), J_ref, rtol=1e-10, atol=1e-10)
+
+
 def test_unlifted_splines_fall_back_to_an_expression_family():
     sc = small_scenario(thrusters=True)
     sc = dataclasses.replace(sc, disc=dataclasses.replace(sc.disc, lift=False))

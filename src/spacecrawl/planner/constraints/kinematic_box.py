@@ -17,14 +17,15 @@ NAME = "kinematic_box"
 MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays inside between samples
 
 
-def body_frame_offset(s: float) -> ca.Function:
+def body_frame_offset(s: float, index: int = 0) -> ca.Function:
     """R^T (p - d) at local time s of a body piece, as a function of one vector: the piece's
-    position and Euler nodes (p0, v0, p1, v1 each), its duration and the EE position p."""
+    position and Euler nodes (p0, v0, p1, v1 each), its duration and the EE position p. `index`
+    names the function: a CasADi name cannot hold the digits of a fractional s."""
     z = ca.SX.sym("z", BODY_PIECE_INPUTS + 3)
     pos, eul, h = body_piece(z)
     p = z[BODY_PIECE_INPUTS:]
     d, e = hermite(s, h, *pos, 0), hermite(s, h, *eul, 0)
-    return ca.Function(f"{NAME}_at_{s:g}", [z], [rotation(e).T @ (p - d)])
+    return ca.Function(f"{NAME}_at_{index}", [z], [rotation(e).T @ (p - d)])
 
 
 def add(prob: Problem, parts) -> None:
@@ -35,7 +36,7 @@ def add(prob: Problem, parts) -> None:
         k = min(int(np.searchsorted(knots, t, side="right")) - 1, n - 1)
         s = round(float((t - knots[k]) / (knots[k + 1] - knots[k])), 9)
         groups.setdefault(s, []).extend((float(t), k, i) for i in range(len(arms)))
-    for s, samples in groups.items():
+    for j, (s, samples) in enumerate(groups.items()):
         cols, lb, ub = [], [], []
         for t, k, i in samples:
             bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
@@ -43,5 +44,5 @@ def add(prob: Problem, parts) -> None:
             pn, xi = parts.model.nominal_ee[i], parts.model.box_half_size[i]
             lb.append(pn - xi + MARGIN)
             ub.append(pn + xi - MARGIN)
-        prob.constrain_sampled(NAME, body_frame_offset(s), ca.horzcat(*cols), np.concatenate(lb), np.concatenate(ub),
+        prob.constrain_sampled(NAME, body_frame_offset(s, j), ca.horzcat(*cols), np.concatenate(lb), np.concatenate(ub),
                                times=np.repeat([t for t, _, _ in samples], 3))
