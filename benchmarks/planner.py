@@ -3,8 +3,10 @@
     python benchmarks/planner.py --json [--cases case1-x ...] [--repeats 3] [--no-first-plan]
 
 first_plan_* is what a user waits for: `spacecrawl plan CASE` in a new process, wall time and peak
-memory, once with an empty solver cache (first_plan_cold_s) and once with the entry that run left
-(first_plan_warm_s), in a temporary SPACECRAWL_CACHE_DIR.
+memory (the largest of the process and the children it waited for): as a user runs it, with no
+solver cache (first_plan_default_s, the default), then with SPACECRAWL_CACHE_DIR set to an empty
+temporary directory (first_plan_cold_s: the entry is written beside the solve) and once more with
+the entry that run left (first_plan_warm_s).
 
 solve_time_s is the median wall time of `repeats` cold IPOPT solves (default initial guess, no warm
 start) on one core, reusing the solver built once for the structure; build_time_s (symbolic
@@ -54,11 +56,11 @@ def bench(name: str, repeats: int, thrusters: bool = True) -> dict:
 
 
 def first_plan(name: str, thrusters: bool) -> dict:
-    """Wall time and peak RSS of `spacecrawl plan` in a fresh process: empty cache, then warm."""
+    """Wall time and peak RSS of `spacecrawl plan` in a fresh process: no cache, empty cache, warm."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "SPACECRAWL_CACHE_DIR": os.path.join(tmp, "cache")}
-        for label in ("cold", "warm"):
+        for label in ("default", "cold", "warm"):
+            env = {**os.environ, "SPACECRAWL_CACHE_DIR": "off" if label == "default" else os.path.join(tmp, "cache")}
             cmd = [sys.executable, "-m", "spacecrawl", "plan", name, "--out", os.path.join(tmp, label), "--quiet"]
             if not thrusters:
                 cmd.append("--no-thrusters")

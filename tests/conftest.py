@@ -4,9 +4,7 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # headless offscreen rendering
-if "SPACECRAWL_CACHE_DIR" not in os.environ:  # never read or fill the user's solver cache
-    import tempfile
-    os.environ["SPACECRAWL_CACHE_DIR"] = tempfile.mkdtemp(prefix="spacecrawl-test-cache-")
+os.environ["SPACECRAWL_CACHE_DIR"] = "off"  # the default, whatever the user's own cache; cache tests opt in
 
 
 @pytest.fixture(scope="session")

@@ -21,6 +21,7 @@ def cache(tmp_path, monkeypatch):
 
 
 def _entries(cache):
+    solver_cache.wait()  # entries are written by a child process beside the solve
     return sorted(cache.glob("*.casadi.gz"))
 
 
@@ -86,6 +87,29 @@ def test_cache_off_writes_nothing(tmp_path, monkeypatch):
     assert solver_cache.cache_dir() is None
     assert solver_cache.store("k", {"f": None}) is None
     assert solver_cache.load("k") is None
+
+
+def test_cache_is_off_by_default(monkeypatch):
+    monkeypatch.delenv(solver_cache.CACHE_ENV, raising=False)
+    assert solver_cache.cache_dir() is None
+
+
+@pytest.mark.parametrize("fork", [True, False])
+def test_background_store_is_loadable(cache, monkeypatch, fork):
+    """An entry written by the child process (or, without fork, in the caller) is whole when this
+    process loads it: load waits for the child that is writing it."""
+    import casadi as ca
+
+    from spacecrawl import background
+    if not fork:
+        monkeypatch.setattr(background, "can_fork", lambda: False)
+    x = ca.SX.sym("x", 2)
+    fns = {"f": ca.Function("f", [x], [ca.sin(x[0]) * x[1]])}
+    solver_cache.store_in_background("bg", fns)
+    assert ("bg" in solver_cache._writing) == fork
+    got = solver_cache.load("bg")
+    assert got is not None and "bg" not in solver_cache._writing
+    assert float(got["f"]([0.5, 2.0])) == pytest.approx(np.sin(0.5) * 2.0)
 
 
 def test_key_follows_robot_numbers():

@@ -17,8 +17,8 @@ def register(sub) -> None:
     p = sub.add_parser("plan", help="plan a scenario by trajectory optimization (paper §3)",
                        description="Solve SCENARIO (a built-in name: case1-x, case1-xy, case2-approach; or a "
                                    ".toml path) with IPOPT, showing its progress on one line, and write "
-                                   "DIR/plan.npz, DIR/plan.json and figures. The solver set-up is cached in "
-                                   "~/.cache/spacecrawl (SPACECRAWL_CACHE_DIR; 'off' disables it).")
+                                   "DIR/plan.npz, DIR/plan.json and figures. SPACECRAWL_CACHE_DIR=DIR keeps the "
+                                   "solver's derivatives on disk (off by default: they build faster than they load).")
     p.add_argument("scenario")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-thrusters", action="store_true", help="plan without thrusters (paper's previous work)")

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from spacecrawl import background  # noqa: E402
 from spacecrawl.planner.plan_io import Plan  # noqa: E402
 
 AX = ("x", "y", "z")
@@ -32,74 +33,109 @@ def _save(fig, path: Path) -> Path:
 
 
 def plan_figures(plans: dict[str, Plan], out_dir: str | Path) -> list[Path]:
-    """All figures; with several plans (label -> plan) each panel overlays them."""
+    """All figures; with several plans (label -> plan) each panel overlays them. A forked child
+    (background.py) draws half of them beside the parent: matplotlib holds the GIL, and drawing
+    the 34 panels' axes is most of a plan command's last seconds."""
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
+    draws = _figure_draws(plans, d)
+    mine, theirs = draws[::2], draws[1::2]
+    pid = background.start(lambda: [draw() for draw in theirs]) if len(draws) > 1 else None
+    files = {i: draw() for i, draw in zip(range(0, len(draws), 2), mine)}
+    if pid is not None and background.wait([pid]) != [0]:  # the child failed: draw its share here
+        pid = None
+    for i, draw in zip(range(1, len(draws), 2), theirs):
+        files[i] = draw.path if pid is not None else draw()
+    return [files[i] for i in range(len(draws))]
+
+
+def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
+    """One function per figure; each draws and saves its file (its .path) and returns the path."""
     first = next(iter(plans.values()))
-    files = []
     styles = ["-", "--", ":", "-."]
+    draws = []
 
-    fig, axs = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
-    for (lab, p), ls in zip(plans.items(), styles):
-        for k in range(3):
-            axs[0, k].plot(p.t, p.base_pos[:, k], ls, label=lab)
-            axs[1, k].plot(p.t, np.degrees(p.base_euler[:, k]), ls, label=lab)
-    for k in range(3):
-        axs[0, k].set_ylabel(f"body {AX[k]} [m]")
-        axs[1, k].set_ylabel(f"{('roll', 'pitch', 'yaw')[k]} [deg]")
-        axs[1, k].set_xlabel("t [s]")
-    axs[0, 0].legend()
-    files.append(_save(fig, d / "body_pose.png"))
+    def figure(name: str):
+        def register(fn):
+            def draw() -> Path:
+                return _save(fn(), d / name)
+            draw.path = d / name
+            draws.append(draw)
+            return fn
+        return register
 
-    fig, axs = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    for (lab, p), ls in zip(plans.items(), styles):
+    @figure("body_pose.png")
+    def _body_pose():
+        fig, axs = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+        for (lab, p), ls in zip(plans.items(), styles):
+            for k in range(3):
+                axs[0, k].plot(p.t, p.base_pos[:, k], ls, label=lab)
+                axs[1, k].plot(p.t, np.degrees(p.base_euler[:, k]), ls, label=lab)
         for k in range(3):
-            axs[0].plot(p.t, p.thrust_body[:, k], ls, label=f"{lab} u_{AX[k]}")
-        for k in range(6):
-            axs[1].plot(p.t, p.thrusters[:, k], ls, label=f"{lab} {('+x', '-x', '+y', '-y', '+z', '-z')[k]}")
-    axs[0].set_ylabel("net body thrust [N]")
-    axs[1].set_ylabel("thrusters [N]")
-    axs[1].set_xlabel("t [s]")
-    axs[0].legend(fontsize=7, ncol=3)
-    axs[1].legend(fontsize=7, ncol=6)
-    files.append(_save(fig, d / "thrust.png"))
+            axs[0, k].set_ylabel(f"body {AX[k]} [m]")
+            axs[1, k].set_ylabel(f"{('roll', 'pitch', 'yaw')[k]} [deg]")
+            axs[1, k].set_xlabel("t [s]")
+        axs[0, 0].legend()
+        return fig
 
-    fig, ax = plt.subplots(figsize=(10, 4))
-    for (lab, p), ls in zip(plans.items(), styles):
-        for k in range(3):
-            ax.plot(p.t, p.base_acc[:, k], ls, label=f"{lab} a_{AX[k]}")
-    ax.set_ylabel("body acceleration [m/s^2]")
-    ax.set_xlabel("t [s]")
-    ax.legend(fontsize=7, ncol=3)
-    files.append(_save(fig, d / "body_acceleration.png"))
+    @figure("thrust.png")
+    def _thrust():
+        fig, axs = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+        for (lab, p), ls in zip(plans.items(), styles):
+            for k in range(3):
+                axs[0].plot(p.t, p.thrust_body[:, k], ls, label=f"{lab} u_{AX[k]}")
+            for k in range(6):
+                axs[1].plot(p.t, p.thrusters[:, k], ls, label=f"{lab} {('+x', '-x', '+y', '-y', '+z', '-z')[k]}")
+        axs[0].set_ylabel("net body thrust [N]")
+        axs[1].set_ylabel("thrusters [N]")
+        axs[1].set_xlabel("t [s]")
+        axs[0].legend(fontsize=7, ncol=3)
+        axs[1].legend(fontsize=7, ncol=6)
+        return fig
+
+    @figure("body_acceleration.png")
+    def _body_acceleration():
+        fig, ax = plt.subplots(figsize=(10, 4))
+        for (lab, p), ls in zip(plans.items(), styles):
+            for k in range(3):
+                ax.plot(p.t, p.base_acc[:, k], ls, label=f"{lab} a_{AX[k]}")
+        ax.set_ylabel("body acceleration [m/s^2]")
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7, ncol=3)
+        return fig
 
     Z = len(first.arm_names)
     for key, name, unit in (("ee_pos", "ee_positions", "m"), ("ee_force", "ee_forces", "N")):
-        fig, axs = plt.subplots(Z, 3, figsize=(12, 2.2 * Z), sharex=True, squeeze=False)
-        for (lab, p), ls in zip(plans.items(), styles):
-            arr = getattr(p, key)
+        @figure(f"{name}.png")
+        def _ee(key=key, unit=unit):
+            fig, axs = plt.subplots(Z, 3, figsize=(12, 2.2 * Z), sharex=True, squeeze=False)
+            for (lab, p), ls in zip(plans.items(), styles):
+                arr = getattr(p, key)
+                for i in range(Z):
+                    for k in range(3):
+                        axs[i, k].plot(p.t, arr[:, i, k], ls, label=lab)
             for i in range(Z):
                 for k in range(3):
-                    axs[i, k].plot(p.t, arr[:, i, k], ls, label=lab)
-        for i in range(Z):
+                    axs[i, k].set_ylabel(f"{first.arm_names[i]} {AX[k]} [{unit}]", fontsize=8)
             for k in range(3):
-                axs[i, k].set_ylabel(f"{first.arm_names[i]} {AX[k]} [{unit}]", fontsize=8)
-        for k in range(3):
-            axs[-1, k].set_xlabel("t [s]")
-        axs[0, 0].legend(fontsize=7)
-        files.append(_save(fig, d / f"{name}.png"))
+                axs[-1, k].set_xlabel("t [s]")
+            axs[0, 0].legend(fontsize=7)
+            return fig
 
-    fig, axs = plt.subplots(len(plans), 1, figsize=(10, 1.0 + 0.5 * Z * len(plans)), squeeze=False)
-    for ax, (lab, p) in zip(axs[:, 0], plans.items()):
-        for i in range(Z):
-            c = p.contact[:, i]
-            ax.fill_between(p.t, i + 0.1, i + 0.9, where=c, step="mid", color="tab:blue")
-        ax.set_yticks(np.arange(Z) + 0.5, p.arm_names)
-        ax.set_title(f"gait ({lab}): blue = docked", fontsize=9)
-        ax.set_xlim(p.t[0], p.t[-1])
-    axs[-1, 0].set_xlabel("t [s]")
-    files.append(_save(fig, d / "gait.png"))
-    return files
+    @figure("gait.png")
+    def _gait():
+        fig, axs = plt.subplots(len(plans), 1, figsize=(10, 1.0 + 0.5 * Z * len(plans)), squeeze=False)
+        for ax, (lab, p) in zip(axs[:, 0], plans.items()):
+            for i in range(Z):
+                c = p.contact[:, i]
+                ax.fill_between(p.t, i + 0.1, i + 0.9, where=c, step="mid", color="tab:blue")
+            ax.set_yticks(np.arange(Z) + 0.5, p.arm_names)
+            ax.set_title(f"gait ({lab}): blue = docked", fontsize=9)
+            ax.set_xlim(p.t[0], p.t[-1])
+        axs[-1, 0].set_xlabel("t [s]")
+        return fig
+
+    return draws
 
 
 def study_figure(plans: dict[str, Plan], out_path: str | Path, arm: int = 0, title: str = "") -> Path:

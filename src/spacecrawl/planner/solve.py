@@ -136,7 +136,7 @@ def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     opts = {**ipopt_options(sc, False), "iteration_callback": progress}
     if exact and not derivs:  # differentiate (what the disk cache saves)
         derivs = nlp_derivatives(form.prob)
-        solver_cache.store(disk_key, derivs)
+        solver_cache.store_in_background(disk_key, derivs)
     if derivs:
         solver = mx.solver("spacecrawl", {**opts, **derivs})
     else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian

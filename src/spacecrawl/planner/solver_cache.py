@@ -1,12 +1,14 @@
-"""On-disk cache of the NLP's derivative functions: the solver set-up, paid once per problem
-structure and machine instead of once per process.
+"""On-disk cache of the NLP's derivative functions, off unless SPACECRAWL_CACHE_DIR names a
+directory: since the derivatives are built per piece (planner/derivatives.py) they build faster
+than CasADi deserializes them (case1-x 1.4-1.7 s against 1.9-2.0 s, crawl-3m 3.7-4.0 s against
+4.7 s, docs/experiments.md "Planner, session 12"), so a cache entry no longer pays for itself.
 
 An entry holds IPOPT's gradient, constraint Jacobian and Lagrangian Hessian (CasADi functions,
 serialized and gzip-compressed, about 13 MB for case1-x). It is keyed by the problem structure (the
 scenario without its start and goal poses) and the versions of spacecrawl and CasADi, and carries a
 SHA-256 of every payload: a truncated, corrupt or foreign file is deleted and rebuilt, never
-deserialized. The directory is ~/.cache/spacecrawl/solvers, or $SPACECRAWL_CACHE_DIR/solvers; the
-least recently used entries beyond MAX_ENTRIES are removed. SPACECRAWL_CACHE_DIR=off disables it.
+deserialized. Entries live in $SPACECRAWL_CACHE_DIR/solvers, are written by a child process beside
+the solve (store_in_background), and the least recently used beyond MAX_ENTRIES are removed.
 """
 
 from __future__ import annotations
@@ -24,20 +26,21 @@ from typing import Any
 import casadi as ca
 
 import spacecrawl
+from spacecrawl import background
 
 CACHE_ENV = "SPACECRAWL_CACHE_DIR"
 FORMAT = 2  # bump when the stored content changes meaning
+_writing: dict[str, int] = {}  # key -> pid of the child writing that entry (store_in_background)
 MAX_ENTRIES = 16  # about 0.5 GB of the largest structures planned so far
 GZIP_LEVEL = 1  # 7x smaller than raw at 1 s per 130 MB; higher levels gain little on this text
 
 
 def cache_dir() -> Path | None:
-    """Where entries live, or None when caching is off."""
+    """Where entries live, or None when caching is off (the default)."""
     root = os.environ.get(CACHE_ENV)
-    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
+    if root is None or root.strip().lower() in ("off", "0", "none", ""):
         return None
-    base = Path(root) if root else Path.home() / ".cache" / "spacecrawl"
-    return base / "solvers"
+    return Path(root) / "solvers"
 
 
 def entry_key(structure: str, model: Any) -> str:
@@ -71,7 +74,11 @@ def _path(key: str) -> Path | None:
 def load(key: str) -> dict[str, Any] | None:
     """The cached functions for `key`, or None (missing, stale or corrupt: a bad file is removed)."""
     path = _path(key)
-    if path is None or not path.is_file():
+    if path is None:
+        return None
+    if key in _writing:  # this process is still writing the entry
+        background.wait([_writing.pop(key)])
+    if not path.is_file():
         return None
     try:
         with gzip.open(path, "rt", encoding="ascii") as fh:
@@ -112,6 +119,22 @@ def store(key: str, functions: dict[str, Any]) -> Path | None:
         return path
     except OSError:
         return None
+
+
+def store_in_background(key: str, functions: dict[str, Any]) -> None:
+    """store() in a forked child (background.py), so that serializing (about 3 s for case1-x, in
+    CasADi, holding the GIL) runs on the second core while IPOPT solves on the first."""
+    if _path(key) is None or not functions:
+        return
+    pid = background.start(lambda: store(key, functions))
+    if pid is not None:
+        _writing[key] = pid
+
+
+def wait() -> None:
+    """Wait until every entry this process started writing is on disk."""
+    background.wait(list(_writing.values()))
+    _writing.clear()
 
 
 def _evict(d: Path) -> None:
