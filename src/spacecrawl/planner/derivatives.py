@@ -49,11 +49,14 @@ def nlp_derivatives(prob: Problem) -> dict[str, Any]:
     for fam, rows in families.items():
         r = g[rows]
         mu = ca.SX.sym("mu", len(rows))
-        gs_e, J_e = ca.Function(f"{fam}_jac", [x], [r, ca.jacobian(r, x)])(X)
+        J = ca.jacobian(r, x)
+        gs_e, J_e = ca.Function(f"{fam}_jac", [x], [r, J])(X)
         gs.append(gs_e)
         Js.append(J_e)
-        Hf = ca.triu(ca.hessian(ca.dot(mu, r), x)[0])
-        if Hf.nnz():  # linear families add nothing
+        # a linear family (a Jacobian free of x: continuity, gait order, bounds) has no Hessian;
+        # asking is 3 ms where building its empty Hessian took 0.4 s on crawl-3m's continuity rows
+        Hf = ca.triu(ca.hessian(ca.dot(mu, r), x)[0]) if ca.depends_on(J, x) else None
+        if Hf is not None and Hf.nnz():
             H = H + ca.Function(f"{fam}_hess", [x, mu], [Hf])(X, lam_g[rows])
         order.append(np.asarray(rows))
     back = np.argsort(np.concatenate(order)).tolist() if order else []  # to the problem's row order

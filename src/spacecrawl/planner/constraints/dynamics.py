@@ -22,7 +22,7 @@ import numpy as np
 from spacecrawl.planner.kinematics import omega_casadi, rotation
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.splines import hermite
-from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs
+from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs, sx_column
 
 NAME = "dynamics"
 
@@ -61,7 +61,7 @@ def inputs(parts, k: int, s: float) -> ca.SX:
     vals = body_piece_inputs(bp, be) + [parts.thrust.at(t, 0)]
     for arm in parts.arms:
         vals += [arm.motion.at(t, 0), arm.force.at(t, 0)]
-    return ca.vertcat(*[ca.SX(v) for v in vals])
+    return sx_column(vals)
 
 
 def add(prob: Problem, parts) -> None:

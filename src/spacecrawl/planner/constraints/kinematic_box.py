@@ -11,7 +11,7 @@ import numpy as np
 from spacecrawl.planner.kinematics import rotation
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.splines import hermite
-from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs
+from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs, sx_column
 
 NAME = "kinematic_box"
 MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays inside between samples
@@ -40,7 +40,7 @@ def add(prob: Problem, parts) -> None:
         cols, lb, ub = [], [], []
         for t, k, i in samples:
             bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
-            cols.append(ca.vertcat(*[ca.SX(v) for v in body_piece_inputs(bp, be) + [arms[i].motion.at(t, 0)]]))
+            cols.append(sx_column(body_piece_inputs(bp, be) + [arms[i].motion.at(t, 0)]))
             pn, xi = parts.model.nominal_ee[i], parts.model.box_half_size[i]
             lb.append(pn - xi + MARGIN)
             ub.append(pn + xi - MARGIN)

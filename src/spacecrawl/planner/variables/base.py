@@ -7,6 +7,7 @@ first and last nodes.
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from spacecrawl.planner.nlp import Problem
@@ -53,6 +54,14 @@ BODY_PIECE_INPUTS = 25  # a body piece as function inputs: position and Euler no
 def body_piece_inputs(pos: Piece, euler: Piece) -> list:
     """The BODY_PIECE_INPUTS values of body piece pair (pos, euler), in body_piece's order."""
     return [pos.p0, pos.v0, pos.p1, pos.v1, euler.p0, euler.v0, euler.p1, euler.v1, pos.dur]
+
+
+def sx_column(values: list) -> ca.SX:
+    """The values (SX columns and numbers) stacked into one SX column. One vertcat and at most one
+    conversion: wrapping each value in ca.SX first costs about 6x as much (measured: 594 against 96
+    us per kinematic-box sample, 1.8 s of crawl-3m's build)."""
+    col = ca.vertcat(*values)
+    return col if isinstance(col, ca.SX) else ca.SX(col)
 
 
 def body_piece(z):
