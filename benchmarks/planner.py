@@ -3,7 +3,8 @@
     python benchmarks/planner.py --json [--cases case1-x ...] [--repeats 3] [--no-first-plan]
 
 first_plan_* is what a user waits for: `spacecrawl plan CASE` in a new process, wall time and peak
-memory (the largest of the process and the children it waited for): as a user runs it, with no
+memory (the largest of the process and the children it waited for; measured through a small
+launcher process, see LAUNCH): as a user runs it, with no
 solver cache (first_plan_default_s, the default), then with SPACECRAWL_CACHE_DIR set to an empty
 temporary directory (first_plan_cold_s: the entry is written beside the solve) and once more with
 the entry that run left (first_plan_warm_s).
@@ -55,8 +56,21 @@ def bench(name: str, repeats: int, thrusters: bool = True) -> dict:
             "rms_base_acc": med.plan.summary["rms_base_acc"]}
 
 
+# A small launcher between this process and `spacecrawl plan`: a child's peak RSS counts the memory
+# of the process it was forked from until it execs (Linux keeps the old image's high-water mark), so
+# timing the plan straight from this process, grown by its in-process solves, reported this
+# process's 1 GB as crawl-3m's peak. The launcher is small; it reports its child's peak.
+LAUNCH = ("import json, resource, subprocess, sys, time\n"
+          "t0 = time.perf_counter()\n"
+          "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)\n"
+          "wall = time.perf_counter() - t0\n"
+          "peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss\n"
+          "print(json.dumps({'rc': rc.returncode, 'wall': wall, 'peak_kb': peak, 'err': rc.stderr.decode()[-300:]}))\n")
+
+
 def first_plan(name: str, thrusters: bool) -> dict:
-    """Wall time and peak RSS of `spacecrawl plan` in a fresh process: no cache, empty cache, warm."""
+    """Wall time and peak RSS (the largest of the process and the children it waited for) of
+    `spacecrawl plan` in a fresh process: no cache, empty cache, warm."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for label in ("default", "cold", "warm"):
@@ -64,14 +78,12 @@ def first_plan(name: str, thrusters: bool) -> dict:
             cmd = [sys.executable, "-m", "spacecrawl", "plan", name, "--out", os.path.join(tmp, label), "--quiet"]
             if not thrusters:
                 cmd.append("--no-thrusters")
-            t0 = time.perf_counter()
-            proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-            _, status, usage = os.wait4(proc.pid, 0)
-            wall = time.perf_counter() - t0
-            if status != 0:
-                raise SystemExit(f"spacecrawl plan {name} failed: {proc.stderr.read().decode().strip()[-300:]}")
-            out[f"first_plan_{label}_s"] = round(wall, 2)
-            out[f"first_plan_{label}_peak_mb"] = round(usage.ru_maxrss / 1024, 1)  # KiB on Linux
+            res = json.loads(subprocess.run([sys.executable, "-c", LAUNCH, *cmd], env=env, capture_output=True,
+                                            text=True, check=True).stdout)
+            if res["rc"] != 0:
+                raise SystemExit(f"spacecrawl plan {name} failed: {res['err'].strip()}")
+            out[f"first_plan_{label}_s"] = round(res["wall"], 2)
+            out[f"first_plan_{label}_peak_mb"] = round(res["peak_kb"] / 1024, 1)  # KiB on Linux
     return out
 
 
