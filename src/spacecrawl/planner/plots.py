@@ -39,18 +39,18 @@ def plan_figures(plans: dict[str, Plan], out_dir: str | Path) -> list[Path]:
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     draws = _figure_draws(plans, d)
-    mine, theirs = draws[::2], draws[1::2]
+    theirs = draws[1::2]  # every second figure; without fork, start() draws them here
     pid = background.start(lambda: [draw() for draw in theirs]) if len(draws) > 1 else None
-    files = {i: draw() for i, draw in zip(range(0, len(draws), 2), mine)}
+    for draw in draws[::2]:
+        draw()
     if pid is not None and background.wait([pid]) != [0]:  # the child failed: draw its share here
-        pid = None
-    for i, draw in zip(range(1, len(draws), 2), theirs):
-        files[i] = draw.path if pid is not None else draw()
-    return [files[i] for i in range(len(draws))]
+        for draw in theirs:
+            draw()
+    return [draw.path for draw in draws]
 
 
 def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
-    """One function per figure; each draws and saves its file (its .path) and returns the path."""
+    """One function per figure; each draws the figure and saves it to its .path."""
     first = next(iter(plans.values()))
     styles = ["-", "--", ":", "-."]
     draws = []
