@@ -183,3 +183,19 @@ def test_direct_actions_train_and_deploy_on_the_nominal_stance(tmp_path):
     q_nom = np.tile(np.asarray(load_robot("reference").nominal_joints), 4)
     np.testing.assert_allclose(stance.series["cmd_joint_targets"], np.broadcast_to(q_nom, stance.series["cmd_joint_targets"].shape))
     assert np.all(stance.series["cmd_thrust"] == 0.0)
+
+
+def test_export_and_resume_find_the_library_the_run_trained_on(tmp_path):
+    """A run trained with --library DIR records DIR in its config.json; exporting or resuming it
+    reads those plans instead of solving a new library in OUT/library."""
+    from spacecrawl.learn.train import recorded_library
+
+    out, lib = tmp_path / "run", tmp_path / "lib"
+    out.mkdir()
+    assert recorded_library(out) is None  # no config.json
+    (out / "config.json").write_text(json.dumps({"env": {"library": {"directory": str(lib)}}}))
+    assert recorded_library(out) is None  # the directory is gone
+    lib.mkdir()
+    assert recorded_library(out) == lib
+    (out / "config.json").write_text("{not json")
+    assert recorded_library(out) is None

@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", help="Warp device of --backend warp: cpu or cuda:0 (default: the config's)")
     p.add_argument("--library", type=Path,
                    help="plan library directory to train on (targets = 'plans'; missing plans are solved there "
-                        "first; default: the config's, else OUT/library)")
+                        "first; default: with --resume or --export-only the run's own (OUT/config.json), "
+                        "else the config's, else OUT/library)")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/latest.pt")
     p.add_argument("--export-only", action="store_true",
@@ -56,10 +57,15 @@ def _train(args: argparse.Namespace) -> int:
 
         cfg = replace(cfg, sim=replace(cfg.sim, backend=args.backend or cfg.sim.backend,
                                        device=args.device or cfg.sim.device))
-    if args.library is not None:
+    library = args.library
+    if library is None and (args.export_only or args.resume):  # the library the run trained on
+        from spacecrawl.learn.train import recorded_library
+
+        library = recorded_library(args.out)
+    if library is not None:
         from dataclasses import replace
 
-        cfg = replace(cfg, env=replace(cfg.env, library=replace(cfg.env.library, directory=str(args.library))))
+        cfg = replace(cfg, env=replace(cfg.env, library=replace(cfg.env.library, directory=str(library))))
     if cfg.sim.backend == "warp":
         from spacecrawl.sim.warp_batch import require_warp, warp_device
 

@@ -176,6 +176,17 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
     return dest
 
 
+def recorded_library(out: Path) -> Path | None:
+    """The plan library directory a run in `out` trained on (its config.json), if it still exists:
+    exporting or resuming the run then reads those plans instead of solving a new library in
+    OUT/library (16 plans, about 2 minutes)."""
+    try:
+        d = json.loads((Path(out) / "config.json").read_text())["env"]["library"]["directory"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return Path(d) if d and Path(d).is_dir() else None
+
+
 def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, plans: list | None = None):
     """The training environment the config asks for: synthetic crawl targets or planner windows."""
     if cfg.env.targets == "plans":
