@@ -58,3 +58,18 @@ def test_plan_library_cli_refuses_bad_input(tmp_path, capsys):
     assert library_main([str(tmp_path / "lib"), "--plans", "0", "--seed", "1"]) == 1  # nothing to solve
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(e.startswith("error: ") for e in err)
+
+
+def test_validation_curves_group_exports_by_run(tmp_path):
+    """`spacecrawl validate --plot`: one curve per training run (RUN/export_itN and RUN/export are
+    the same run), samples on the x axis."""
+    from spacecrawl.evaluate.plots import plot_validation, run_label
+
+    assert run_label("runs/lr3/export_it60") == run_label("runs/lr3/export") == "lr3"
+    assert run_label("src/spacecrawl/learn/policy") == "policy"
+    rows = [{"policy": "runs/a/export_it60", "samples": 3.9e6, "rl_over_base_all": 1.0003},
+            {"policy": "runs/a/export", "samples": 8.4e6, "rl_over_base_all": 0.9857},
+            {"policy": "runs/b/export_it60", "samples": 3.9e6, "rl_over_base_all": 0.9942},
+            {"policy": "old", "rl_over_base_all": 0.99}]  # no samples recorded: left out
+    png = plot_validation(rows, tmp_path / "curves.png")
+    assert png.stat().st_size > 5000

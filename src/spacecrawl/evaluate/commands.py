@@ -64,6 +64,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--plans", type=int, default=16, help="how many of its plans (default 16)")
     v.add_argument("--out", type=Path, help="also append the JSON lines to this file")
     v.add_argument("--cache", type=Path, help="keep the baselines' errors in this JSON file between calls")
+    v.add_argument("--plot", type=Path, metavar="PNG",
+                   help="draw the held-out learning curves (rl / rl-base against samples, per run) of every "
+                        "line in --out, or of this call's policies without --out")
     v.set_defaults(func=_validate)
 
 
@@ -148,8 +151,12 @@ def _validate(args: argparse.Namespace) -> int:
 
     if args.plans < 1:
         raise SpacecrawlError(f"--plans must be >= 1 (got {args.plans})")
+    if args.plot is not None and not args.plot.parent.resolve().is_dir():  # before the long validation
+        raise SpacecrawlError(f"--plot {args.plot}: directory {args.plot.parent} does not exist")
+    results: list[dict] = []
 
     def emit(res: dict) -> None:
+        results.append(res)
         line = json.dumps(res)
         print(line, flush=True)
         if args.out is not None:
@@ -157,6 +164,11 @@ def _validate(args: argparse.Namespace) -> int:
                 f.write(line + "\n")
 
     validate_many(args.policies, args.library, args.plans, on_result=emit, cache=args.cache)
+    if args.plot is not None:
+        from spacecrawl.evaluate.plots import plot_validation
+
+        rows = [json.loads(ln) for ln in args.out.read_text().splitlines() if ln.strip()] if args.out else results
+        print(f"wrote {plot_validation(rows, args.plot)}")
     return 0
 
 

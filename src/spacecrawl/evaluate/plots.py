@@ -1,5 +1,6 @@
 """Tracking figures in the style of the paper's Figs. 9, 10 and 14: planned (dashed) vs achieved
-(solid) body position and orientation, and EE position per arm with the planned swings shaded."""
+(solid) body position and orientation, and EE position per arm with the planned swings shaded;
+and the held-out learning curves of `spacecrawl validate`."""
 
 from __future__ import annotations
 
@@ -65,3 +66,32 @@ def plot_ee(series: dict[str, np.ndarray], arm_names: tuple[str, ...], title: st
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def run_label(policy: str) -> str:
+    """The training run a validated export belongs to: RUN/export_itN and RUN/export -> RUN's name."""
+    p = Path(policy)
+    return p.parent.name if p.name.startswith("export") else p.name
+
+
+def plot_validation(rows: list[dict], path: Path, goal: float = 0.9) -> Path:
+    """Held-out learning curves: each run's rl / rl-base mean error ratio (`spacecrawl validate`
+    lines) against its training samples, with the base (1) and the goal ratio marked."""
+    runs: dict[str, list[tuple[float, float]]] = {}
+    for r in rows:
+        if r.get("samples") is not None and r.get("rl_over_base_all") is not None:
+            runs.setdefault(run_label(r["policy"]), []).append((r["samples"] / 1e6, r["rl_over_base_all"]))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, pts in sorted(runs.items()):
+        x, y = zip(*sorted(pts))
+        ax.plot(x, y, "o-", ms=4, label=label)
+    ax.axhline(1.0, color="0.4", lw=0.8, ls="--", label="rl-base")
+    ax.axhline(goal, color="tab:green", lw=0.8, ls=":", label=f"goal {goal:g}")
+    ax.set_xlabel("training samples (M)")
+    ax.set_ylabel("held-out error, rl / rl-base")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
