@@ -38,34 +38,26 @@ def plan_figures(plans: dict[str, Plan], out_dir: str | Path) -> list[Path]:
     the 34 panels' axes is most of a plan command's last seconds."""
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-    draws = _figure_draws(plans, d)
-    theirs = draws[1::2]  # every second figure; without fork, start() draws them here
-    pid = background.start(lambda: [draw() for draw in theirs]) if len(draws) > 1 else None
-    for draw in draws[::2]:
-        draw()
+    figures = [(d / name, make) for name, make in _figures(plans)]
+    theirs = figures[1::2]  # every second figure; without fork, start() draws them here
+    pid = background.start(lambda: _draw(theirs)) if len(figures) > 1 else None
+    _draw(figures[::2])
     if pid is not None and background.wait([pid]) != [0]:  # the child failed: draw its share here
-        for draw in theirs:
-            draw()
-    return [draw.path for draw in draws]
+        _draw(theirs)
+    return [path for path, _ in figures]
 
 
-def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
-    """One function per figure; each draws the figure and saves it to its .path."""
+def _draw(figures: list) -> None:
+    for path, make in figures:
+        _save(make(), path)
+
+
+def _figures(plans: dict[str, Plan]) -> list:
+    """(file name, function that draws the figure) for every figure of a plan."""
     first = next(iter(plans.values()))
     styles = ["-", "--", ":", "-."]
-    draws = []
 
-    def figure(name: str):
-        def register(fn):
-            def draw() -> Path:
-                return _save(fn(), d / name)
-            draw.path = d / name
-            draws.append(draw)
-            return fn
-        return register
-
-    @figure("body_pose.png")
-    def _body_pose():
+    def body_pose():
         fig, axs = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
         for (lab, p), ls in zip(plans.items(), styles):
             for k in range(3):
@@ -78,8 +70,7 @@ def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
         axs[0, 0].legend()
         return fig
 
-    @figure("thrust.png")
-    def _thrust():
+    def thrust():
         fig, axs = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
         for (lab, p), ls in zip(plans.items(), styles):
             for k in range(3):
@@ -93,8 +84,7 @@ def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
         axs[1].legend(fontsize=7, ncol=6)
         return fig
 
-    @figure("body_acceleration.png")
-    def _body_acceleration():
+    def body_acceleration():
         fig, ax = plt.subplots(figsize=(10, 4))
         for (lab, p), ls in zip(plans.items(), styles):
             for k in range(3):
@@ -105,25 +95,23 @@ def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
         return fig
 
     Z = len(first.arm_names)
-    for key, name, unit in (("ee_pos", "ee_positions", "m"), ("ee_force", "ee_forces", "N")):
-        @figure(f"{name}.png")
-        def _ee(key=key, unit=unit):
-            fig, axs = plt.subplots(Z, 3, figsize=(12, 2.2 * Z), sharex=True, squeeze=False)
-            for (lab, p), ls in zip(plans.items(), styles):
-                arr = getattr(p, key)
-                for i in range(Z):
-                    for k in range(3):
-                        axs[i, k].plot(p.t, arr[:, i, k], ls, label=lab)
+
+    def ee(key: str, unit: str):
+        fig, axs = plt.subplots(Z, 3, figsize=(12, 2.2 * Z), sharex=True, squeeze=False)
+        for (lab, p), ls in zip(plans.items(), styles):
+            arr = getattr(p, key)
             for i in range(Z):
                 for k in range(3):
-                    axs[i, k].set_ylabel(f"{first.arm_names[i]} {AX[k]} [{unit}]", fontsize=8)
+                    axs[i, k].plot(p.t, arr[:, i, k], ls, label=lab)
+        for i in range(Z):
             for k in range(3):
-                axs[-1, k].set_xlabel("t [s]")
-            axs[0, 0].legend(fontsize=7)
-            return fig
+                axs[i, k].set_ylabel(f"{first.arm_names[i]} {AX[k]} [{unit}]", fontsize=8)
+        for k in range(3):
+            axs[-1, k].set_xlabel("t [s]")
+        axs[0, 0].legend(fontsize=7)
+        return fig
 
-    @figure("gait.png")
-    def _gait():
+    def gait():
         fig, axs = plt.subplots(len(plans), 1, figsize=(10, 1.0 + 0.5 * Z * len(plans)), squeeze=False)
         for ax, (lab, p) in zip(axs[:, 0], plans.items()):
             for i in range(Z):
@@ -135,7 +123,9 @@ def _figure_draws(plans: dict[str, Plan], d: Path) -> list:
         axs[-1, 0].set_xlabel("t [s]")
         return fig
 
-    return draws
+    return [("body_pose.png", body_pose), ("thrust.png", thrust), ("body_acceleration.png", body_acceleration),
+            ("ee_positions.png", lambda: ee("ee_pos", "m")), ("ee_forces.png", lambda: ee("ee_force", "N")),
+            ("gait.png", gait)]
 
 
 def study_figure(plans: dict[str, Plan], out_path: str | Path, arm: int = 0, title: str = "") -> Path:

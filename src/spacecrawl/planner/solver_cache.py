@@ -30,9 +30,10 @@ from spacecrawl import background
 
 CACHE_ENV = "SPACECRAWL_CACHE_DIR"
 FORMAT = 2  # bump when the stored content changes meaning
-_writing: dict[str, int] = {}  # key -> pid of the child writing that entry (store_in_background)
 MAX_ENTRIES = 16  # about 0.5 GB of the largest structures planned so far
 GZIP_LEVEL = 1  # 7x smaller than raw at 1 s per 130 MB; higher levels gain little on this text
+
+_writing: dict[str, int] = {}  # key -> pid of the child writing that entry (store_in_background)
 
 
 def cache_dir() -> Path | None:

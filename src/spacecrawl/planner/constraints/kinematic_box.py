@@ -17,7 +17,7 @@ NAME = "kinematic_box"
 MARGIN = 0.005  # m: the sampled box is this much smaller, so the EE stays inside between samples
 
 
-def body_frame_offset(s: float, index: int = 0) -> ca.Function:
+def body_frame_offset(s: float, index: int) -> ca.Function:
     """R^T (p - d) at local time s of a body piece, as a function of one vector: the piece's
     position and Euler nodes (p0, v0, p1, v1 each), its duration and the EE position p. `index`
     names the function: a CasADi name cannot hold the digits of a fractional s."""
