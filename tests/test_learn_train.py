@@ -12,7 +12,6 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 
-from spacecrawl.learn.controller import PolicyController  # noqa: E402
 from spacecrawl.errors import ConfigError  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.train import train  # noqa: E402
@@ -121,7 +120,7 @@ def test_configs_load_and_reject_unknown_keys(tmp_path):
 
 
 def test_policy_runs_in_the_tracking_harness(tmp_path):
-    """A policy trained on synthetic crawl targets (targets = "crawl"), behind the harness, tracks a
+    """A policy trained on synthetic crawls (targets = "crawl"), behind the harness, tracks a
     synthetic crawl plan to its end (an untrained policy: only the plumbing is checked here)."""
     pytest.importorskip("spacecrawl.evaluate.runner")
     from spacecrawl.evaluate.runner import run_tracking
@@ -130,7 +129,11 @@ def test_policy_runs_in_the_tracking_harness(tmp_path):
     out = tmp_path / "run"
     train(tiny(1, targets="crawl"), out, log=lambda s: None)
     plan = crawl_plan(load_robot("reference"), T=2.0, dx=0.05)
-    res = run_tracking(plan, controller=PolicyController(out / "export"))
+    from spacecrawl.learn.controller import ResidualPolicyController, make_policy_controller
+
+    ctl = make_policy_controller(out / "export")
+    assert isinstance(ctl, ResidualPolicyController)
+    res = run_tracking(plan, controller=ctl)
     assert res.completed
     assert np.isfinite(res.series["achieved_base_pos"]).all()
 

@@ -1,5 +1,5 @@
 """Per-run domain randomization and observation noise of the paper's Appendix A.3: the one module
-for training (learn/plan_env.py, from a training config's [env.randomization] and [env.noise]) and
+for training (learn/env.py, from a training config's [env.randomization] and [env.noise]) and
 `track --randomize` (the A.3 values, PAPER_A3).
 
 Tables A.3: initial body position U(-0.2, 0.2) m per axis, initial joint positions U(-0.1, 0.1) rad,

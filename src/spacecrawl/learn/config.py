@@ -69,20 +69,16 @@ class LibraryConfig:  # the plan library that `targets = "plans"` trains on (lea
 @dataclass(frozen=True)
 class EnvConfig:
     episode_s: float = 15.0
-    joint_action_scale: float = 0.25  # rad per unit action, around the IK reference
+    joint_action_scale: float = 0.25  # rad per unit action, around the base's joint targets
     thrust_action_scale: float = 20.0  # N per unit action
-    residual: bool = True  # joint targets = IK reference + scaled action (False: nominal + action)
+    # the action mode: added to the base controller's command (learn/residual.py), or False: the
+    # paper's direct joint targets about the nominal stance
+    residual: bool = True
     preview_s: tuple[float, ...] = (0.2, 0.5)
-    thrust_feedforward: bool = True  # residual thrust around the plan's (or m a_target)
-    reference_feedback: bool = True  # IK reference from anchors / measured body (see observations.ik_targets)
-    thrust_kp: float = 100.0  # N/m, body position feedback in the thrust reference (0: feed-forward only)
-    thrust_kd: float = 300.0  # N s/m
-    reference_lead_s: float = 0.0  # IK reference for the targets this far ahead (PD lag compensation)
-    ik_iters: int = 3
-    # what the policy tracks: "crawl" (synthetic crawl targets around a numpy IK reference, learn/env.py)
-    # or "plans" (windows of planner trajectories, residual on the impedance baseline, learn/plan_env.py)
-    targets: str = "crawl"
-    randomize_share: float = 0.5  # "plans": share of episodes with the A.3 perturbation and noise
+    # the target source (learn/env.py): "plans" (windows of planner trajectories, learn/plan_library.py)
+    # or "crawl" (synthetic crawls with the distance curriculum, learn/crawl_library.py)
+    targets: str = "plans"
+    randomize_share: float = 0.5  # share of episodes with the A.3 perturbation and noise
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)
     reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_REWARD_WEIGHTS))
     # term -> bound on its weighted per-step value (learn/rewards.py `compute`); absent = unbounded (paper)

@@ -1,10 +1,11 @@
 """The learned tracking controller: an exported PPO policy (learn/train.py) behind the
 Controller protocol.
 
-It rebuilds exactly the training observation (learn/observations.py): the plan is sampled one
-policy step ahead (the state the action produces) and at the preview offsets the policy was
-trained with; the joint reference comes from the same IK; docks follow the plan's gait through
-the one dock gate (control/docking.py), as in training.
+It rebuilds exactly the training observation (learn/residual.py `observation`): the plan is
+sampled one policy step ahead (the state the action produces) and at the preview offsets the
+policy was trained with; the action is added to the same base controller as in training
+(impedance on previewed targets, or the nominal stance for direct actions), whose docks follow
+the plan's gait through the one dock gate (control/docking.py).
 
 Files: `policy.pt` (TorchScript: observation -> action, normalizer included) and `policy.json`
 beside it (action scales, preview offsets, sizes).
@@ -20,14 +21,10 @@ import torch
 
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.control.docking import DockGate
-from spacecrawl.robot.kinematics import NumpyArmKinematics as ArmKinematics
-from spacecrawl.learn.observations import ObsState, build_obs, ik_targets, obs_size, thrust_reference
-from spacecrawl.frames import euler_to_matrix, quat_to_matrix
-from spacecrawl.learn.targets import PlanTargets, TargetSample, thrust_feedforward
+from spacecrawl.learn.observations import obs_size
 
 
-PLAN_BASES = ("impedance", "nominal")  # policies trained on plan windows, and what their action adds to
+PLAN_BASES = ("impedance", "nominal")  # what a policy's action is added to (policy.json base_controller)
 
 # Where the shipped policy lives (a training run's export/ copied into the package).
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policy"
@@ -54,13 +51,15 @@ def paper_policy_path() -> Path:
 
 def make_policy_controller(policy: str | Path | None = None, **_ignored):
     """Factory for the tracking harness: `register_controller("rl", make_policy_controller)`.
-    A policy trained on plan windows (policy.json `base_controller = "impedance"`) runs as a
-    residual on the impedance baseline; one trained on synthetic targets on its IK reference."""
+    The policy's action is added to its base (policy.json `base_controller`: "impedance" for a
+    residual, "nominal" for direct actions)."""
     path = policy if policy is not None else default_policy_path()
     _, meta = resolve_policy(path)
-    if json.loads(meta.read_text()).get("base_controller") in PLAN_BASES:
-        return ResidualPolicyController(path)
-    return PolicyController(path)
+    base = json.loads(meta.read_text()).get("base_controller")
+    if base not in PLAN_BASES:
+        raise SpacecrawlError(f"{meta.parent} was exported by an older spacecrawl whose policies act about an IK "
+                              f"reference (base_controller {base!r}); retrain it with spacecrawl train")
+    return ResidualPolicyController(path)
 
 
 def make_base_controller(policy: str | Path | None = None, **_ignored):
@@ -111,76 +110,10 @@ def check_robot(meta: dict, desc) -> None:
                               f"action {meta['action_size']}); this robot needs obs {want}, action {desc.action_size}")
 
 
-class PolicyController:
-    """Controller protocol implementation for `--controller rl`."""
-
-    name = "rl"
-
-    def __init__(self, policy_path: str | Path, n_threads: int = 1):
-        self.meta, self.net = load_policy(policy_path, n_threads)
-        self.preview_s = tuple(self.meta["preview_s"])
-
-    def reset(self, sim, plan) -> None:
-        desc = sim.desc
-        self.sim_desc, self.surface, self.n = desc, sim.surface, sim.n
-        self.zeta, self.n_dof = desc.n_arms, desc.n_arms * desc.n_joints
-        check_robot(self.meta, desc)
-        self.dt = 1.0 / desc.policy_hz
-        self.kin = ArmKinematics(desc)
-        self.q_nominal = np.tile(self.kin.q_nominal, self.zeta)
-        self.plan = PlanTargets.from_plan(plan) if plan is not None else None
-        self.prev_action = np.zeros((self.n, desc.action_size))
-        self.q_ref = sim.joint_pos.copy()
-        self._ref_iters = 10  # converge from the start pose once, then warm-start
-        self.dock_gate = DockGate(self.n, self.zeta)
-        self.dock_gate.reset(np.arange(self.n), sim.docked)
-
-    def switch_plan(self, plan) -> None:
-        self.plan = PlanTargets.from_plan(plan)
-
-    def _sample(self, t: float, targets: Targets) -> TargetSample:
-        if self.plan is not None:
-            return self.plan.sample(np.full(self.n, t))
-        # No plan given: hold the current targets over the preview (the paper's one-target feed).
-        return TargetSample(targets.base_pos, euler_to_matrix(targets.base_euler), targets.base_vel, targets.ee_pos,
-                            np.asarray(targets.contact, bool), thrust_body=targets.thrust_body)
-
-    def act(self, state: RobotState, targets: Targets) -> Command:
-        m = self.meta
-        target = self._sample(state.t + self.dt, targets)
-        previews = [self._sample(state.t + self.dt + d, targets) for d in self.preview_s]
-        s = ObsState(state.base_pos, quat_to_matrix(state.base_quat), state.base_lin_vel, state.base_ang_vel,
-                     state.joint_pos, state.joint_vel, state.ee_pos, quat_to_matrix(state.ee_quat)[..., :, 2],
-                     state.docked)
-        feedback = m.get("reference_feedback", False)
-        if m["residual"]:
-            ee_b, nrm_b = ik_targets(target, self.surface, s if feedback else None)
-            q0 = self.q_ref.reshape(self.n, self.zeta, -1)
-            self.q_ref = self.kin.ik(q0, ee_b, nrm_b, iters=self._ref_iters).reshape(self.n, -1)
-            self._ref_iters = m["ik_iters"]
-        else:
-            self.q_ref = np.tile(self.q_nominal, (self.n, 1))
-        ff = (thrust_feedforward(target, self.sim_desc.total_mass) if m.get("thrust_feedforward", False)
-              else np.zeros((self.n, 3)))
-        if feedback:
-            ff = thrust_reference(target, ff, s, m["thrust_kp"], m["thrust_kd"])
-        obs = build_obs(s, target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, ff)
-        with torch.inference_mode():
-            a = self.net(obs).numpy().astype(float)
-        a = np.clip(a, -m["action_clip"], m["action_clip"])
-        self.prev_action = a
-        lo = np.tile(self.kin.lower, self.zeta)
-        hi = np.tile(self.kin.upper, self.zeta)
-        q_cmd = np.clip(self.q_ref + m["joint_action_scale"] * a[:, : self.n_dof], lo, hi)
-        dock = self.dock_gate.numpy(np.full(self.n, state.t + self.dt), target.contact, state.ee_pos, target.ee_pos,
-                              state.docked)
-        return Command(joint_targets=q_cmd, thrust=ff + m["thrust_action_scale"] * a[:, self.n_dof:], dock=dock)
-
-
 class ResidualPolicyController:
     """The learned controller of learn/residual.py: impedance baseline + policy residual.
 
-    Training (learn/plan_env.py) and this controller call the same `observation` and `compose`;
+    Training (learn/env.py) and this controller call the same `observation` and `compose`;
     the plan is indexed by the control step (the harness feeds it at 50 Hz, sample k at t_k)."""
 
     name = "rl"

@@ -1,206 +1,335 @@
-"""The RL tracking environment on the batched simulator, with rsl_rl's VecEnv contract.
+"""The RL training environment (rsl_rl VecEnv contract), one for every target source and action mode.
+
+Targets: a bank of plans, from either source of the config's `targets`:
+  - "plans": windows of planner trajectories (learn/plan_library.py), as deployed;
+  - "crawl": synthetic closed-form crawls (learn/crawl_library.py), one episode long each, with the
+    §5.1.2 curriculum: an episode draws only plans whose body range the curriculum has reached.
+Actions: with `residual = true` the action is added to a base controller, the impedance controller
+on previewed targets (learn/residual.py, control/lead.py), one batched controller for all N robots,
+each at its own plan, clock and docks; with `residual = false` it is the paper's direct action
+about the nominal stance. What the policy learns on is what `spacecrawl track --controller rl` (or
+`rl-paper`) runs. The physics may be a cheaper training model (`[sim]`, sim/engine.py SimModel).
 
 Contract (rsl_rl 5.5.1 `VecEnv`):
-- `get_observations() -> TensorDict` with groups "policy" (noisy, what the robot measures;
-  size `observations.obs_size`) and "critic" (noise-free policy observation plus privileged
-  state: mass scale and dock hold forces).
+- `get_observations() -> TensorDict` with groups "policy" (noisy in randomized episodes, what the
+  robot measures; size `observations.obs_size`) and "critic" (noise-free policy observation plus
+  privileged state: mass scale and dock hold forces).
 - `step(actions (N, 27))` -> (obs, rewards (N,), dones (N,), extras) with `extras["time_outs"]`
-  (N,) for bootstrapping at the 15 s limit and `extras["log"]` (name -> float) holding the mean
-  of every reward term as "/reward/<name>" and the tracking errors; `extras["episode"]` holds
-  the finished episodes' means (errors, return) for the progress line and the curriculum.
+  (N,) for bootstrapping at the episode limit and `extras["log"]` (name -> value) holding the mean
+  of every reward term as "/reward/<name>" and the tracking errors; `extras["episode"]` holds the
+  finished episodes' means (errors, return) for the progress line and the curriculum.
 - Environments that end are reset inside `step`; the returned observation is the new episode's.
 
-Action (27): joint position targets = IK reference + joint_action_scale * a[:24] (clipped to
-the joint ranges), thrust = feed-forward + thrust_action_scale * a[24:27] N per body axis, the
-feed-forward being the plan's thrust or, for synthetic targets, mass x target acceleration. The IK reference puts
-every EE on its target for the body at its target pose, so a zero action already crawls; the
-policy learns the corrections (momentum coupling, docking, mismatch). Docks follow the targets'
-gait every step through the one dock gate (control/docking.py): release at a
-swing start, engage once the EE has reached its touchdown target (or 0.5 s late), so what the
-policy learns about docking is what the plan-driven deployment does.
+Resets are batched: the unperturbed start pose of every plan sample is solved once (one batched
+IK), so a nominal episode start is a lookup; perturbed starts are placed together.
+
+Episodes: a window of `episode_s` (15 s) starting at a random plan sample (a crawl: at its start),
+clipped at the plan's end, which is a time-out, bootstrapped; from the plan's pose at that sample
+with the docks the plan has in contact there. A share `randomize_share` of episodes draws the
+Appendix A.3 perturbation (initial body offset, joint offsets, mass, observation noise) with the
+same code as `track --randomize` (control/randomize.py); the rest run clean, as the nominal
+evaluation does. Planner windows need no curriculum: every target is one the planner produced, so
+there is no target range to grow (documented choice).
+
+Rewards: named terms and weights of the config (learn/rewards.py); a body collision terminates
+the episode.
+
+Where it runs: every step-path quantity (the simulator state, the plan targets, the dock gate, the
+noise, the observation, the rewards) is a torch tensor on the simulator's device, so on the warp
+backend with a CUDA device the step stays on the GPU. Two things cross to the host: the residual's
+impedance base (its model terms are MuJoCo C calls: `residual = true` is a CPU formulation; the
+direct one is not) and the resets, which draw starts on the host from tables solved once (the clean
+start of every plan sample, and a pool of randomized starts) and write them back in one batch.
 """
 
 from __future__ import annotations
+
+import time
+from types import SimpleNamespace
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
-from spacecrawl.control.interface import RobotState
-from spacecrawl.control.randomize import add_noise
+from spacecrawl.control.initial_pose import initial_poses
+from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.errors import SpacecrawlError
+from spacecrawl.control import randomize as rnd
+from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
-from spacecrawl.control.docking import DockGate
+from spacecrawl.learn.observations import obs_groups, obs_size
+from spacecrawl.learn.residual import (ACTION_CLIP, make_base, PlanBank, ResidualSpec, compose, joint_vectors, obs_state,
+                                       observation, observation_targets)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
-from spacecrawl.robot.kinematics import NumpyArmKinematics as ArmKinematics
-from spacecrawl.learn.observations import (ObsState, build_obs, ik_targets, obs_groups, obs_size,
-                                           thrust_reference)
-from spacecrawl.learn.targets import CrawlTargets, TargetSample, thrust_feedforward
-from spacecrawl.robot import RobotDescription, load_robot
-from spacecrawl.frames import quat_to_matrix
-from spacecrawl.sim.engine import BatchSim
-from spacecrawl.surface import Surface
+from spacecrawl.robot.kinematics import ArmKinematics
+from spacecrawl.sim.engine import BatchSim, SimModel, SimTensors
 
-from spacecrawl.learn.residual import ACTION_CLIP  # noqa: E402  (one definition)
+# randomized starts solved once per run (one batched IK) and drawn from at every reset: an episode
+# start costs a lookup, on any device; the pool is larger than any batch of envs resetting together
+START_POOL = 4096
 
 
-class SpaceCrawlEnv:
-    """N robots tracking crawl targets; see the module docstring for the contract."""
+class TrackingEnv:
+    """N robots, each tracking a plan of the bank (see the module docstring)."""
 
-    def __init__(self, cfg: EnvConfig, n_envs: int, desc: RobotDescription | None = None,
-                 surface: Surface | None = None, n_threads: int = 1, seed: int = 0, device: str = "cpu",
-                 backend: str = "mujoco", sim_device: str = "cpu"):
-        self.cfg, self.device = cfg, device
-        self.desc = desc or load_robot("reference")
-        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads, backend=backend, device=sim_device)
-        self.surface = self.sim.surface
-        self.num_envs, self.n = n_envs, n_envs
-        self.zeta, self.n_dof = self.sim.zeta, self.sim.n_arm_dof
+    def __init__(self, cfg: EnvConfig, n_envs: int, plans: list[TrackPlan], n_threads: int = 1, seed: int = 0,
+                 device: str = "cpu", sim_model: SimModel | None = None, backend: str = "mujoco",
+                 sim_device: str = "cpu", levels: np.ndarray | None = None):
+        """levels (P,): each plan's body range for the curriculum (synthetic crawls, which
+        episodes then track from their first sample); None: plan windows, no curriculum."""
+        if not plans:
+            raise SpacecrawlError("training on plans needs at least one plan")
+        if levels is not None and len(levels) != len(plans):
+            raise SpacecrawlError(f"{len(levels)} curriculum levels for {len(plans)} plans")
+        self.cfg, self.device, self.plans = cfg, device, plans
+        self.desc, surface = plans[0].robot, plans[0].surface
+        self.sim = BatchSim(self.desc, surface, n_envs=n_envs, n_threads=n_threads, model=sim_model, backend=backend,
+                            device=sim_device)
+        sim = self.sim
+        self.dev, self.dtype = sim.device, sim.dtype  # where the step runs
+        self.surface = sim.surface
+        self.num_envs = self.n = n_envs
+        self.zeta, self.n_dof = sim.zeta, sim.n_arm_dof
         self.num_actions = self.desc.action_size
-        self.dt = self.sim.dt
+        self.dt = sim.dt
         self.max_episode_length = int(round(cfg.episode_s / self.dt))
         self.rng = np.random.default_rng(seed)
-        self.kin = ArmKinematics(self.desc, self.sim.model)
-        self.q_nominal = np.tile(self.kin.q_nominal, self.zeta)
-        ee_nom, _, _, _ = self.kin.forward(self.kin.q_nominal[None, None].repeat(self.zeta, 1))
-        self.targets = CrawlTargets(n_envs, ee_nom[0], self.surface, cfg.crawl, self.rng)
-        self.curriculum = BodyRangeCurriculum(cfg.curriculum, cfg.crawl.max_body_range)
-        self.dock_gate = DockGate(n_envs, self.zeta)
-        # per-world body mass and inertia, NumPy views (this environment's math is NumPy: the C backend)
-        self._mass = self.sim.model_field("body_mass").numpy()
-        self._inertia = self.sim.model_field("body_inertia").numpy()
-        self._mass0 = self._mass[0].copy()
-        self._inertia0 = self._inertia[0].copy()
-        self.mass_scale = np.ones(n_envs)
+        self.gen = torch.Generator(device=self.dev)  # the observation noise, drawn on the device
+        self.gen.manual_seed(seed)
+        self.bank = PlanBank(plans)
+        self.tbank = self.bank.on(self.dev, self.dtype)
+        self.kin = ArmKinematics(sim.model, self.desc)
+        self.spec = ResidualSpec(cfg.joint_action_scale, cfg.thrust_action_scale,
+                                 tuple(int(round(p / self.dt)) for p in cfg.preview_s))
+        self.q_nominal, self.lower, self.upper = joint_vectors(self.desc)
+        T = self._t
+        self.q_nominal_t, self.lower_t, self.upper_t = T(self.q_nominal), T(self.lower), T(self.upper)
+        rz = cfg.randomization
+        self.rand_spec = rz.spec(cfg.noise)
+        self._mass = sim.model_field("body_mass")
+        self._mass0 = self._mass[0].clone()
+        self._inertia = sim.model_field("body_inertia")
+        self._inertia0 = self._inertia[0].clone()
 
         N = n_envs
-        self.t = np.zeros(N)
-        self.episode_length_buf = torch.zeros(N, dtype=torch.long)
-        self.prev_action = np.zeros((N, self.num_actions))
-        self.joint_target = np.zeros((N, self.n_dof))
-        self.q_ref = np.zeros((N, self.n_dof))
-        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip)
-        self.ep_range = np.zeros(N)  # the curriculum's body range each episode started with
+        # one base controller for all N robots, each on its own plan, clock and docks
+        self.ctrl = make_base("impedance" if cfg.residual else "nominal", cfg.base)
+        self.ctrl.reset(sim, self.bank)
+        li = lambda: torch.zeros(N, dtype=torch.long, device=self.dev)  # noqa: E731
+        self.noisy = torch.zeros(N, dtype=torch.bool, device=self.dev)  # envs whose episode is randomized: noisy observations
+        self.plan_id, self.k0, self.k, self.k_end = li(), li(), li(), li()  # plan, window start, sample in it, last sample
+        self.mass_scale = torch.ones(N, dtype=self.dtype, device=self.dev)
+        self.episode_length_buf = li()
+        self.prev_action = torch.zeros((N, self.num_actions), dtype=self.dtype, device=self.dev)
+        self.prev_joint_target = torch.zeros((N, self.n_dof), dtype=self.dtype, device=self.dev)
+        self.acc = StepAccounting(N, self.n_dof, cfg.reward_weights, cfg.epsilon, self.dt, cfg.reward_clip,
+                                  self.dev, self.dtype)
+        self.levels = None if levels is None else np.asarray(levels, float)
+        self.curriculum = (None if levels is None
+                           else BodyRangeCurriculum(cfg.curriculum, float(self.levels.max())))
+        self.ep_range = np.zeros(N)  # the curriculum's range each episode started at
+        self.full = np.zeros(N, bool)  # episodes that may run their whole length (judge the curriculum)
+        self.reset_seconds = 0.0  # wall time spent in episode resets (benchmarks/train_throughput.py)
+        self._clean = self._clean_starts()
+        self._pool = self._start_pool(START_POOL) if self.rand_spec is not None and cfg.randomize_share > 0 else None
+        if rz.mass_per_world:  # one mass per world for the whole run (the randomized share of worlds)
+            rand = self.rng.uniform(size=N) < cfg.randomize_share
+            self._set_mass(np.arange(N), np.where(rand, 1.0 + self.rng.uniform(-rz.mass, rz.mass, N), 1.0))
         self._reset_envs(np.arange(N))
-        # Desynchronize the first episodes so resets (and the curriculum's evidence) spread out.
-        self.episode_length_buf[:] = torch.from_numpy(self.rng.integers(0, self.max_episode_length, N))
+        # Desynchronize the first episodes (cut them at random lengths; a time-out is bootstrapped):
+        # otherwise all envs stay in phase, and every rollout shows PPO one phase of an episode
+        # (e.g. only the recovery from randomized starts), a bias that the synchronized runs' curves
+        # show as a 15 s oscillation of the errors.
+        cut = torch.as_tensor(self.rng.integers(1, self.max_episode_length + 1, N), device=self.dev)
+        self.k_end = torch.minimum(self.k_end, cut)
+        self.full[:] = False  # cut short: no evidence for the curriculum
         self._obs = self._observe()
 
-    # ------------------------------------------------------------------ targets and reference
-    def _targets_ahead(self, ids: np.ndarray | None = None) -> tuple[TargetSample, list[TargetSample]]:
-        """Targets for the state the next action produces (t + dt) and the previews after it."""
-        ids = np.arange(self.n) if ids is None else ids
-        t = self.t[ids] + self.dt
-        return (self.targets.sample(t, ids), [self.targets.sample(t + d, ids) for d in self.cfg.preview_s])
-
-    def _update_reference(self, target: TargetSample, iters: int, ids: np.ndarray | None = None) -> None:
-        ids = np.arange(self.n) if ids is None else ids
-        if self.cfg.reference_lead_s > 0:  # aim the PD ahead by its lag (about kd / kp)
-            target = self.targets.sample(self.t[ids] + self.dt + self.cfg.reference_lead_s, ids)
-        if not self.cfg.residual:
-            self.q_ref[ids] = self.q_nominal
-            return
-        clean = self._measure(False) if self.cfg.reference_feedback else None
-        if clean is not None:
-            clean = ObsState(*(getattr(clean, f)[ids] for f in ObsState.__dataclass_fields__))
-        ee_b, nrm_b = ik_targets(target, self.surface, clean)
-        q0 = self.q_ref[ids].reshape(len(ids), self.zeta, -1)
-        self.q_ref[ids] = self.kin.ik(q0, ee_b, nrm_b, iters=iters).reshape(len(ids), -1)
+    def _t(self, x, dtype: torch.dtype | None = None) -> torch.Tensor:
+        return torch.as_tensor(x, device=self.dev).to(dtype or self.dtype)
 
     # ------------------------------------------------------------------ reset
-    def _reset_envs(self, ids: np.ndarray) -> None:
-        if len(ids) == 0:
-            return
-        rz, n, sim = self.cfg.randomization, len(ids), self.sim
-        # System mass +-10 % (fuel): scale the body (bus and tanks), inertia alike.
-        self.mass_scale[ids] = 1.0 + self.rng.uniform(-rz.mass, rz.mass, n) * self.desc.total_mass / self._mass0[
-            sim.body_id]
-        self._mass[ids, sim.body_id] = self._mass0[sim.body_id] * self.mass_scale[ids]
-        self._inertia[ids, sim.body_id] = self._inertia0[sim.body_id] * self.mass_scale[ids, None]
-        sim.set_const(ids)
+    def _place(self, p: np.ndarray, k0: np.ndarray, perts: list | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Start poses at samples k0 of plans p (batched IK): qpos, docks, whether the docked arms
+        reach their anchors; perts: the perturbations (None: the clean starts)."""
+        n = len(p)
+        g = {key: self.bank.gather(key, p, k0) for key in ("base_pos", "base_euler", "ee_pos", "contact")}
+        base = np.zeros((n, 3)) if perts is None else np.array([x.base_offset for x in perts])
+        joints = np.zeros((n, self.n_dof)) if perts is None else np.array([x.joint_offset for x in perts])
+        q, d, ok, _ = initial_poses(self.kin, self.sim.q_nominal, self.sim.arm_qadr, self.surface, g["base_pos"],
+                                    g["base_euler"], g["ee_pos"], g["contact"], base, joints)
+        return q, d, ok
 
-        qpos = np.tile(sim.q_nominal, (n, 1))
-        qj = self.q_nominal * (1.0 + self.rng.uniform(-rz.init_joint_scale, rz.init_joint_scale, (n, self.n_dof)))
-        qpos[:, sim.arm_qadr] = qj + self.rng.uniform(-rz.init_joint, rz.init_joint, (n, self.n_dof))
-        qpos[:, 0:3] += self.rng.uniform(-1, 1, (n, 3)) * np.array(rz.init_body_pos)
-        self.targets.approach[ids] = self.rng.uniform(size=n) < self.cfg.crawl.approach_share
-        appr = self.targets.approach[ids]
-        qpos[appr, 2] += self.cfg.crawl.approach_height
-        # Joint noise varies the arm postures; for a docked start the feet are then put back on
-        # the surface by IK (body frame = target frame at the reset pose, which is unrotated),
-        # so that the randomized stance is one the robot could actually stand in.
-        qa = qpos[:, sim.arm_qadr].reshape(n, self.zeta, -1)
-        ee_b, _, _, _ = self.kin.forward(qa)
-        base = qpos[:, None, 0:3]
-        foot = ee_b + base
-        ee_b[..., 2] = self.surface.height(foot[..., 0], foot[..., 1]) - base[..., 2]
-        down = np.broadcast_to(np.array([0.0, 0.0, -1.0]), ee_b.shape)
-        qs = self.kin.ik(qa, ee_b, down, iters=10).reshape(n, -1)
-        land = qpos[:, sim.arm_qadr]
-        land[~appr] = qs[~appr]
-        qpos[:, sim.arm_qadr] = land
-        sim.reset(ids, qpos=qpos)
-        ee = sim.ee_pos[ids]
-        gap = ee[..., 2] - self.surface.height(ee[..., 0], ee[..., 1])
-        # No EE may start inside the surface (an IK miss): lift the body by the deepest penetration.
-        lift = np.maximum(0.0, -gap.min(axis=1))
-        qpos[:, 2] += lift
-        docked = (gap + lift[:, None] <= self.desc.capture_distance) & ~appr[:, None]
-        sim.reset(ids, qpos=qpos, docked=docked)
+    def _clean_starts(self, chunk: int = 4096) -> dict[str, np.ndarray]:
+        """The unperturbed start pose at every sample of every plan where an episode may start
+        (a crawl's first), solved once (batched IK), so that a nominal episode start costs a lookup: (P, K_max, nq) qpos, (P, K_max, zeta) docks,
+        (P, K_max) whether the docked arms reach their anchors there."""
+        P, K = len(self.plans), int(self.bank.lengths.max())
+        pid, k = np.divmod(np.arange(P * K), K)
+        valid = k < self.bank.lengths[pid] - 1
+        if self.curriculum is not None:  # crawls are tracked from their first sample only
+            valid &= k == 0
+        out = {"qpos": np.zeros((P * K, self.sim.model.nq)), "docked": np.zeros((P * K, self.zeta), bool),
+               "ok": np.zeros(P * K, bool)}
+        idx = np.nonzero(valid)[0]
+        for s in range(0, len(idx), chunk):
+            sel = idx[s:s + chunk]
+            out["qpos"][sel], out["docked"][sel], out["ok"][sel] = self._place(pid[sel], k[sel], None)
+        return {key: v.reshape((P, K) + v.shape[1:]) for key, v in out.items()}
 
-        ee = sim.ee_pos[ids]
-        ee_surf = ee.copy()
-        ee_surf[..., 2] = self.surface.height(ee[..., 0], ee[..., 1])
-        self.targets.reset(ids, sim.base_pos[ids], self._yaw(sim.base_rotation[ids]), ee_surf,
-                           self.curriculum.body_range, approach=appr)
-        self.t[ids] = 0.0
-        self.episode_length_buf[torch.from_numpy(ids)] = 0
-        self.prev_action[ids] = 0.0
-        self.joint_target[ids] = sim.joint_pos[ids]
-        self.q_ref[ids] = sim.joint_pos[ids]
-        self.acc.reset(ids)
-        self.ep_range[ids] = self.curriculum.body_range
-        target, _ = self._targets_ahead(ids)
-        self.dock_gate.reset(ids, sim.docked[ids])
-        self._update_reference(target, 10, ids)  # converge from the reset pose
+    def _eligible(self) -> np.ndarray:
+        """The plans an episode may draw now: all, or those within the curriculum's range."""
+        if self.curriculum is None:
+            return np.arange(len(self.plans))
+        return np.nonzero(self.levels <= self.curriculum.body_range + 1e-9)[0]
 
-    @staticmethod
-    def _yaw(Rm: np.ndarray) -> np.ndarray:
-        return np.arctan2(Rm[:, 1, 0], Rm[:, 0, 0])
+    def _draw_clean(self, n: int, plans: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """n (plan, start sample) pairs whose clean start is placeable: a plan uniformly (among
+        `plans`, default the eligible ones), a sample uniformly in it, or a crawl's first
+        (redrawn where the docked arms cannot reach their anchors)."""
+        plans = self._eligible() if plans is None else plans
+        p, k0 = np.zeros(n, int), np.zeros(n, int)
+        todo = np.arange(n)
+        for _ in range(20):
+            p[todo] = plans[self.rng.integers(len(plans), size=len(todo))]
+            if self.curriculum is None:
+                k0[todo] = (self.rng.uniform(size=len(todo)) * np.maximum(1, self.bank.lengths[p[todo]] - 2)).astype(int)
+            todo = todo[~self._clean["ok"][p[todo], k0[todo]]]
+            if not len(todo):
+                return p, k0
+        raise SpacecrawlError("could not place a robot at any plan window start")
+
+    def _start_pool(self, size: int) -> dict[str, np.ndarray]:
+        """`size` randomized starts (the A.3 draws of `rand_spec`), placed together once."""
+        out: dict[str, list] = {"p": [], "k0": [], "qpos": [], "docked": [], "mass_scale": []}
+        have = 0
+        for _ in range(20):  # a randomized start can be out of reach of a docked stance: draw more
+            n = size - have
+            p, k0 = self._draw_clean(n, np.arange(len(self.plans)))  # every plan: the curriculum filters at reset
+            perts = [rnd.draw(self.rng, self.n_dof, self.rand_spec, self.q_nominal) for _ in range(n)]
+            q, d, ok = self._place(p, k0, perts)
+            for key, v in (("p", p), ("k0", k0), ("qpos", q), ("docked", d),
+                           ("mass_scale", np.array([x.mass_scale for x in perts]))):
+                out[key].append(v[ok])
+            have += int(ok.sum())
+            if have >= size:
+                break
+        if have == 0:
+            raise SpacecrawlError("could not place a randomized robot at any plan window start")
+        return {key: np.concatenate(v) for key, v in out.items()}
+
+    def _reset_envs(self, ids) -> None:
+        """New episodes for envs `ids`: a share `randomize_share` from the randomized pool, the rest
+        clean starts, all written to the simulator in one batch."""
+        t0 = time.perf_counter()
+        sim, bank = self.sim, self.bank
+        ids = np.asarray(ids.cpu() if torch.is_tensor(ids) else ids, int)
+        n = len(ids)
+        p, k0 = self._draw_clean(n)
+        qpos, docked = self._clean["qpos"][p, k0], self._clean["docked"][p, k0]
+        mass = np.ones(n)
+        rand = (self.rng.uniform(size=n) < self.cfg.randomize_share) if self._pool is not None else np.zeros(n, bool)
+        if rand.any():
+            pool = self._pool
+            usable = (np.arange(len(pool["p"])) if self.curriculum is None
+                      else np.nonzero(np.isin(pool["p"], self._eligible()))[0])
+            rand &= len(usable) > 0
+        if rand.any():
+            j = usable[self.rng.integers(len(usable), size=int(rand.sum()))]
+            p[rand], k0[rand], qpos[rand], docked[rand], mass[rand] = (pool["p"][j], pool["k0"][j], pool["qpos"][j],
+                                                                       pool["docked"][j], pool["mass_scale"][j])
+        ids_t = torch.as_tensor(ids, device=self.dev)
+        self.noisy[ids_t] = self._t(rand, torch.bool)
+        if not self.cfg.randomization.mass_per_world:
+            self._set_mass(ids, mass)
+        sim.reset(ids_t, qpos=qpos, docked=docked)
+        self.plan_id[ids_t], self.k0[ids_t] = self._t(p, torch.long), self._t(k0, torch.long)
+        self.k[ids_t] = 0
+        self.k_end[ids_t] = torch.clamp(self.tbank.lengths[self.plan_id[ids_t]] - self.k0[ids_t] - 1,
+                                        max=self.max_episode_length)
+        self.acc.reset(ids_t)
+        if self.curriculum is not None:
+            self.ep_range[ids] = self.curriculum.body_range
+            self.full[ids] = (self.k_end[ids_t] >= self.max_episode_length).cpu().numpy()
+        joints = sim.tensors().joint_pos[ids_t]
+        self.ctrl.reset_envs(ids, joints.cpu().numpy())
+        self.episode_length_buf[ids_t] = 0
+        self.prev_action[ids_t] = 0.0
+        self.prev_joint_target[ids_t] = joints
+        self.reset_seconds += time.perf_counter() - t0
+
+    def _judge(self, ids: torch.Tensor, terminated: torch.Tensor, body_err) -> None:
+        """Feed the curriculum the mean body errors of the episodes that ran their whole length at
+        the current range (crashes and the desynchronized first episodes end early, with errors
+        that have had no time to grow; an episode started at a smaller range is old evidence)."""
+        i = ids.cpu().numpy()
+        full = self.full[i] & ~terminated[ids].cpu().numpy() & np.isclose(self.ep_range[i], self.curriculum.body_range)
+        err = body_err.cpu().numpy() if torch.is_tensor(body_err) else np.asarray(body_err)
+        self.curriculum.observe(err[full])
+
+    def _set_mass(self, ids: np.ndarray, mass: np.ndarray) -> None:
+        """System mass scale `mass` for worlds `ids`. The change goes to the body (the fuel), as
+        control/randomize.py does, inertia alike; the mass-derived constants are recomputed."""
+        ids_t, b = torch.as_tensor(ids, device=self.dev), self.sim.body_id
+        scale = self._t(1.0 + (mass - 1.0) * self.desc.total_mass / float(self._mass0[b]))
+        self.mass_scale[ids_t] = scale
+        self._mass[ids_t, b] = self._mass0[b] * scale.to(self._mass.dtype)
+        self._inertia[ids_t, b] = self._inertia0[b] * scale.to(self._inertia.dtype)[:, None]
+        self.sim.set_const(ids)
 
     # ------------------------------------------------------------------ observation
-    def _measure(self, noisy: bool) -> ObsState:
-        """What the robot measures: the A.3 sensor noise of control/randomize.py (the one noise
-        model) when noisy; EE positions follow the noisy base estimate (they come from it and the joints)."""
-        sim = self.sim
-        pos, quat = sim.base_pos, sim.base_quat
-        v, w, q, qd = sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel
-        ee = sim.ee_pos
-        normal = quat_to_matrix(sim.ee_quat)[..., :, 2]
-        if noisy:
-            def u(width: float, shape: tuple) -> torch.Tensor:
-                return torch.from_numpy(self.rng.uniform(-width, width, shape))
+    def _states(self, st: SimTensors) -> tuple[RobotState, RobotState]:
+        """The measured state and what the policy observes of it (noisy in randomized envs)."""
+        s = RobotState(0.0, st.base_pos, st.base_quat, st.base_lin_vel, st.base_ang_vel, st.joint_pos, st.joint_vel,
+                       st.ee_pos, st.ee_quat, st.docked)
+        if self.rand_spec is None or self.cfg.randomize_share <= 0:
+            return s, s
+        gen = self.gen
 
-            T = torch.from_numpy
-            state = RobotState(0.0, T(pos), T(quat), T(v), T(w), T(q), T(qd), ee, sim.ee_quat, sim.docked)
-            ns = add_noise(state, self.cfg.noise, u)
-            ee = ee + (ns.base_pos.numpy() - pos)[:, None]
-            pos, quat = ns.base_pos.numpy(), ns.base_quat.numpy()
-            v, w, q, qd = ns.base_lin_vel.numpy(), ns.base_ang_vel.numpy(), ns.joint_pos.numpy(), ns.joint_vel.numpy()
-        return ObsState(pos, quat_to_matrix(quat), v, w, q, qd, ee, normal, sim.docked)
+        def u(width: float, shape: tuple) -> torch.Tensor:
+            return (2 * torch.rand(shape, generator=gen, device=self.dev, dtype=self.dtype) - 1) * width
 
-    def _observe(self) -> TensorDict:
-        target, previews = self._targets_ahead()
-        self._target_next = target
-        ff = (thrust_feedforward(target, self.desc.total_mass) if self.cfg.thrust_feedforward
-              else np.zeros((self.n, 3)))
-        if self.cfg.reference_feedback:
-            ff = thrust_reference(target, ff, self._measure(False), self.cfg.thrust_kp, self.cfg.thrust_kd)
-        self._thrust_ff = ff
-        args = (target, previews, self.q_ref, self.q_nominal, self.prev_action, self.surface, self._thrust_ff)
-        actor = build_obs(self._measure(True), *args)
-        clean = build_obs(self._measure(False), *args)
-        return obs_groups(actor, clean, self.mass_scale, self.sim.dock_force_norm())
+        ns = rnd.add_noise(s, self.rand_spec.noise, u)
+        m = self.noisy[:, None]
+        w = lambda a, b: torch.where(m, a, b)  # noqa: E731
+        return s, RobotState(0.0, w(ns.base_pos, s.base_pos), w(ns.base_quat, s.base_quat),
+                             w(ns.base_lin_vel, s.base_lin_vel), w(ns.base_ang_vel, s.base_ang_vel),
+                             w(ns.joint_pos, s.joint_pos), w(ns.joint_vel, s.joint_vel), s.ee_pos, s.ee_quat, s.docked)
+
+    def _base(self, noisy: RobotState, k_plan: torch.Tensor) -> Command:
+        """The base controller's command (from the noisy state, as deployed), as tensors."""
+        if not self.cfg.residual:  # the nominal stance and the dock gate: on the device
+            return self.ctrl.act(noisy, self._gait_targets(k_plan))
+        # the impedance base: NumPy on the host (its model terms are MuJoCo C calls)
+        f = lambda x: x.detach().cpu().numpy().astype(float) if x.dtype.is_floating_point else x.cpu().numpy()  # noqa: E731
+        host = RobotState(0.0, *(f(getattr(noisy, k)) for k in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel",
+                                                                "joint_pos", "joint_vel", "ee_pos", "ee_quat", "docked")))
+        targets = self.bank.targets(self.plan_id.cpu().numpy(), k_plan.cpu().numpy())
+        host.t = targets.t
+        cmd = self.ctrl.act(host, targets)
+        T = self._t
+        return Command(joint_targets=T(cmd.joint_targets), thrust=T(cmd.thrust), dock=T(cmd.dock, torch.bool),
+                       joint_torque=None if cmd.joint_torque is None else T(cmd.joint_torque))
+
+    def _gait_targets(self, k_plan: torch.Tensor) -> SimpleNamespace:
+        """What the nominal base reads of the plan at sample k_plan: the clock, the gait and the EE targets."""
+        g = self.tbank.gather
+        return SimpleNamespace(t=self.tbank.t0[self.plan_id] + k_plan.to(self.dtype) * self.tbank.dt,
+                               contact=g("contact", self.plan_id, k_plan), ee_pos=g("ee_pos", self.plan_id, k_plan))
+
+    def _observe(self, st: SimTensors | None = None) -> TensorDict:
+        """Baseline commands for every env and the observations, from the state `st` (read here if
+        not given: after resets)."""
+        st = self.sim.tensors() if st is None else st
+        state, noisy = self._states(st)
+        k_plan = self.k0 + self.k
+        self._base_cmd = self._base(noisy, k_plan)
+        args = (self.tbank, self.plan_id, k_plan, self.spec, self._base_cmd, self.q_nominal_t, self.prev_action,
+                self.surface, observation_targets(self.tbank, self.plan_id, k_plan, self.spec))  # sampled once for both
+        actor = observation(obs_state(noisy), *args)
+        clean = observation(obs_state(state), *args)
+        return obs_groups(actor, clean, self.mass_scale, st.dock_force_norm)
 
     def get_observations(self) -> TensorDict:
         return self._obs
@@ -211,48 +340,32 @@ class SpaceCrawlEnv:
 
     # ------------------------------------------------------------------ step
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        sim, cfg = self.sim, self.cfg
-        a = np.clip(actions.detach().cpu().numpy().astype(float), -ACTION_CLIP, ACTION_CLIP)
-        target = self._target_next
-        prev_target = self.joint_target.copy()
-        lo, hi = self.kin.lower, self.kin.upper
-        self.joint_target = np.clip(self.q_ref + cfg.joint_action_scale * a[:, : self.n_dof],
-                                    np.tile(lo, self.zeta), np.tile(hi, self.zeta))
-        thrust = self._thrust_ff + cfg.thrust_action_scale * a[:, self.n_dof:]
-        dock = self.dock_gate.numpy(self.t + self.dt, target.contact, sim.ee_pos, target.ee_pos, sim.docked)
-        ev = sim.step(self.joint_target, thrust, dock)
-        self.t += self.dt
+        sim = self.sim
+        a = torch.clamp(self._t(actions.detach()), -ACTION_CLIP, ACTION_CLIP)
+        cmd = compose(self._base_cmd, a, self.spec, self.lower_t, self.upper_t)
+        ev = sim.step_tensors(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
+        self.k += 1
         self.episode_length_buf += 1
+        target = self.tbank.sample(self.plan_id, self.k0 + self.k)
 
-        # Tracking errors against the targets this step aimed for.
-        st, ev_t = sim.tensors(), sim.events_tensors
+        st = sim.tensors()
         tr = tracking(st, target, self.surface)
-        reward, terms = self.acc.reward(st, tr, ev_t, self.joint_target, prev_target, thrust, a)
-        reward = reward.numpy()
+        reward, terms = self.acc.reward(st, tr, ev, cmd.joint_targets, self.prev_joint_target, cmd.thrust, a)
+        self.prev_joint_target = cmd.joint_targets
         self.prev_action = a
 
-        terminated = ev.body_collision.copy()
-        time_out = self.episode_length_buf.numpy() >= self.max_episode_length
+        terminated = ev.body_collision
+        time_out = self.k >= self.k_end
         done = terminated | time_out
-        log = StepAccounting.log(st, tr, terms, ev_t, torch.from_numpy(terminated))
-        log["/curriculum/body_range"] = self.curriculum.body_range
-        extras: dict = {"time_outs": torch.from_numpy(time_out & ~terminated), "log": log}
-        ids = np.nonzero(done)[0]
+        log = StepAccounting.log(st, tr, terms, ev, terminated)
+        if self.curriculum is not None:
+            log["/curriculum/body_range"] = self.curriculum.body_range
+        extras: dict = {"time_outs": time_out & ~terminated, "log": log}
+        ids = torch.nonzero(done).flatten()  # the one wait for the device per step: which envs end
         if len(ids):
-            # steps actually simulated (episode_length_buf starts desynchronized)
-            steps = np.maximum(self.acc.steps[ids].numpy(), 1)
             extras["episode"] = self.acc.episode(ids)
-            mean_body = extras["episode"]["body_err"]
-            # Only full-length episodes judge the curriculum (crashes and the desynchronized first
-            # episodes end early, with errors that have had no time to grow).
-            # Only episodes run at the current range count: an episode lasts 15 s, so without this
-            # the range would keep growing on evidence gathered at the smaller ranges before it.
-            full = (steps >= self.max_episode_length) & ~terminated[ids]
-            full &= np.isclose(self.ep_range[ids], self.curriculum.body_range)
-            self.curriculum.observe(mean_body[full])
+            if self.curriculum is not None:
+                self._judge(ids, terminated, extras["episode"]["body_err"])
             self._reset_envs(ids)
-        target_next, _ = self._targets_ahead()
-        self._update_reference(target_next, cfg.ik_iters)
-        self._obs = self._observe()
-        return (self._obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras)
-
+        self._obs = self._observe(None if len(ids) else st)  # the state read once, unless resets changed it
+        return self._obs, reward.to(torch.float32), done, extras

@@ -14,7 +14,7 @@ which makes the policy invariant to where on the hull it stands and which way it
 | p_i (EE pose)                 | EE positions; docking-face normals                             | 12+12|
 | p_i* (desired EE pose)        | EE position errors p_i* - p_i                                  | 12   |
 | added: gait, docks            | target contact flags; dock engaged flags                       | 4+4  |
-| added: IK reference           | q_ref - q (the residual action's origin)                       | 24   |
+| added: base joint targets     | q_ref - q (the residual action's origin: the base's targets)   | 24   |
 | added: preview (per offset)   | body and EE position errors to the targets delta s ahead;      | 19 each |
 |                               | contact flags then                                             |      |
 | added: target body velocity   | planned base velocity                                          | 3    |
@@ -116,37 +116,6 @@ def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q
     parts.append(to_b(target.base_vel))
     parts.append(F(thrust_ff).expand(n, 3))
     return torch.cat(parts, -1).to(torch.float32)
-
-
-def ik_targets(target: TargetSample, surface: Surface, state: ObsState | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """EE position and docking-face normal goals (N, zeta, 3) for the IK reference, in the frame
-    the IK works in (the body frame).
-
-    Without `state`: every EE on its target, for the body at its target pose, face into the surface.
-    With `state` (feedback reference, as the diff-IK baseline does): a docked arm holds its EE where
-    the dock holds it (the measured EE), posed from the *target* body pose, so that the closed
-    chains push the body onto its target; a free arm goes to its world target from the *measured*
-    body pose, so that a body error does not displace the touchdown point.
-    """
-    RT = target.base_rot.swapaxes(-1, -2)
-    ee_b = np.einsum("nij,nkj->nki", RT, target.ee_pos - target.base_pos[:, None])
-    nrm = -surface_normal(surface, target.ee_pos[..., 0], target.ee_pos[..., 1])
-    nrm_b = np.einsum("nij,nkj->nki", RT, nrm)
-    if state is None:
-        return ee_b, nrm_b
-    RmT = state.base_rot.swapaxes(-1, -2)
-    free_b = np.einsum("nij,nkj->nki", RmT, target.ee_pos - state.base_pos[:, None])
-    free_n = np.einsum("nij,nkj->nki", RmT, nrm)
-    dock_b = np.einsum("nij,nkj->nki", RT, state.ee_pos - target.base_pos[:, None])
-    dock_n = np.einsum("nij,nkj->nki", RT, state.ee_normal)
-    d = np.asarray(state.docked, bool)[..., None]
-    return np.where(d, dock_b, free_b), np.where(d, dock_n, free_n)
-
-
-def thrust_reference(target: TargetSample, ff: np.ndarray, state: ObsState, kp: float, kd: float) -> np.ndarray:
-    """(N, 3) body-frame thrust: feed-forward plus PD on the body position and velocity errors."""
-    f = kp * (target.base_pos - state.base_pos) + kd * (target.base_vel - state.lin_vel)
-    return ff + np.einsum("nji,nj->ni", state.base_rot, f)
 
 
 def obs_groups(actor: torch.Tensor, clean: torch.Tensor, mass_scale, dock_force_norm):

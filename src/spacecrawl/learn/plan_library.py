@@ -8,7 +8,7 @@ goal direction, distance and duration (`LibraryConfig`). Plans are solved once a
 directory (`DIR/plan_NNN/plan.npz`), so training runs and resumes reuse them.
 
 Windows: an episode tracks `episode_s` seconds of a plan starting at a random sample (see
-`learn/plan_env.py`), so every phase of the gait (lead-in, swings, touch-downs, approach) is seen.
+`learn/env.py`), so every phase of the gait (lead-in, swings, touch-downs, approach) is seen.
 """
 
 from __future__ import annotations

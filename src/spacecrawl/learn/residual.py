@@ -1,5 +1,5 @@
 """The learned controller as a residual on a base controller: one definition for training
-(learn/plan_env.py) and deployment (learn/controller.py). The base is the impedance baseline fed
+(learn/env.py) and deployment (learn/controller.py). The base is the impedance baseline fed
 previewed targets (control/lead.py, `[env.base]` of the training config, "base" in policy.json);
 `track --controller rl-base` runs it alone, to show what the network adds.
 

@@ -1,4 +1,4 @@
-"""What both training environments (env.py, plan_env.py) do after a physics step, written once:
+"""What the training environment (env.py) does after a physics step, written once:
 the tracking errors against the targets the step aimed for, the reward inputs, the per-step
 log, and the per-episode sums reported when episodes end. Torch tensors on the simulator's device
 (`BatchSim.tensors()`, `step_tensors` events), so that the warp backend keeps them on the GPU."""

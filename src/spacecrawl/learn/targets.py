@@ -1,9 +1,8 @@
 """What the policy tracks: body pose and EE positions over time, with the gait (which EEs dock).
 
-Two sources share one interface, `sample(t) -> TargetSample`, so training and deployment
-feed the policy the same thing:
-
-- `CrawlTargets` (training): synthetic crawl motions generated in closed form per environment,
+- `TargetSample`: the targets at one time, as the observation (learn/observations.py) reads them.
+- `CrawlTargets`: synthetic crawl motions generated in closed form, written into plans by
+  learn/crawl_library.py (the training environment's "crawl" target source),
   shaped like the planner's output: the body glides by a minimum-jerk profile towards a goal
   displaced by up to the curriculum's range, and the arms step one at a time (three docked, one
   swinging, the paper's gait) to footholds near their nominal position under the future body
@@ -12,8 +11,6 @@ feed the policy the same thing:
   The paper trained on piecewise-constant random targets instead because its planner took 10 s
   per plan; continuous crawl targets with a gait are what deployment feeds, which removes the
   train/deploy mismatch the paper reports as lag.
-- `PlanTargets` (deployment, or training on planner windows): a plan's sampled arrays,
-  interpolated at any time.
 """
 
 from __future__ import annotations
@@ -37,17 +34,6 @@ class TargetSample:
     thrust_body: np.ndarray | None = None  # (N, 3) N, a plan's net thrust in the body frame
 
 
-def thrust_feedforward(target: TargetSample, mass: float) -> np.ndarray:
-    """(N, 3) body-frame thrust the residual thrust action is added to: the plan's own thrust when
-    it has one, else the force that gives the target body acceleration (m a, in the target body
-    frame); zero without either."""
-    if target.thrust_body is not None:
-        return np.asarray(target.thrust_body, float)
-    if target.base_acc is None:
-        return np.zeros_like(target.base_pos)
-    return mass * np.einsum("nji,nj->ni", target.base_rot, target.base_acc)
-
-
 def _minjerk(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk blend 0 -> 1 on s in [0, 1] (clipped) and its first and second d/ds."""
     inside = (s > 0) & (s < 1)
@@ -69,6 +55,8 @@ class CrawlParams:
     approach_share: float = 0.0  # episodes that start above the surface, docks open (case 2)
     approach_height: float = 0.5
     approach_s: float = 7.0  # 0.5 m descent within the 20 N -z thruster (m a_peak = 250 * 5.77 * 0.5 / 7^2 = 15 N)
+    robot: str = "reference"  # the robot config the crawls are drawn for (learn/crawl_library.py)
+    plans_per_level: int = 32  # crawls drawn per curriculum level, once per run (learn/crawl_library.py)
 
 
 class CrawlTargets:
@@ -187,35 +175,3 @@ class CrawlTargets:
             ee = np.where(flying[:, None, None], nom, ee)
             contact = contact & ~flying[:, None]
         return TargetSample(pos, rot, vel, ee, contact, base_acc=acc)
-
-
-class PlanTargets:
-    """A plan's sampled arrays (the plan file's arrays, docs/plan_file.md: t, base_pos, base_euler, base_vel, ee_pos, contact)
-    interpolated linearly at any time; held at the last sample after the end."""
-
-    def __init__(self, t: np.ndarray, base_pos: np.ndarray, base_euler: np.ndarray, base_vel: np.ndarray,
-                 ee_pos: np.ndarray, contact: np.ndarray, base_acc: np.ndarray | None = None,
-                 thrust_body: np.ndarray | None = None):
-        self.t, self.base_pos, self.base_euler = np.asarray(t, float), np.asarray(base_pos), np.asarray(base_euler)
-        self.base_vel, self.ee_pos, self.contact = np.asarray(base_vel), np.asarray(ee_pos), np.asarray(contact, bool)
-        self.base_acc = None if base_acc is None else np.asarray(base_acc, float)
-        self.thrust_body = None if thrust_body is None else np.asarray(thrust_body, float)
-
-    @classmethod
-    def from_plan(cls, plan) -> "PlanTargets":
-        """From a loaded plan: an object with these attributes or a mapping with these keys."""
-        if hasattr(plan, "__getitem__") and not hasattr(plan, "t"):
-            get = lambda k: plan[k] if k in plan else None  # noqa: E731
-        else:
-            get = lambda k: getattr(plan, k, None)  # noqa: E731
-        return cls(get("t"), get("base_pos"), get("base_euler"), get("base_vel"), get("ee_pos"), get("contact"),
-                   get("base_acc"), get("thrust_body"))
-
-    def sample(self, t: np.ndarray, ids: np.ndarray | None = None) -> TargetSample:
-        t = np.clip(np.asarray(t, float), self.t[0], self.t[-1])
-        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
-        w = ((t - self.t[i]) / (self.t[i + 1] - self.t[i]))[:, None]
-        lerp = lambda a: a[i] + (w.reshape((-1,) + (1,) * (a.ndim - 1))) * (a[i + 1] - a[i])  # noqa: E731
-        opt = lambda a: None if a is None else lerp(a)  # noqa: E731
-        return TargetSample(lerp(self.base_pos), euler_to_matrix(lerp(self.base_euler)), lerp(self.base_vel),
-                            lerp(self.ee_pos), self.contact[i], opt(self.base_acc), opt(self.thrust_body))

@@ -26,7 +26,7 @@ import torch
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.config import TrainConfig
-from spacecrawl.learn.env import ACTION_CLIP, SpaceCrawlEnv
+from spacecrawl.learn.residual import ACTION_CLIP
 from spacecrawl.learn.rsl_adapter import build_ppo
 
 KEEP_CHECKPOINTS = 1000  # every checkpoint: the shipped one is picked among them on held-out plans
@@ -188,22 +188,30 @@ def recorded_library(out: Path) -> Path | None:
 
 
 def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, plans: list | None = None):
-    """The training environment the config asks for: synthetic crawl targets or planner windows."""
-    if cfg.env.targets == "plans":
-        from spacecrawl.learn.plan_env import PlanTrackingEnv
+    """The training environment on the config's target source: planner windows (a plan library,
+    solved once into its directory) or synthetic crawls (drawn from the run's seed)."""
+    from spacecrawl.learn.env import TrackingEnv
 
-        if plans is None:
-            from spacecrawl.learn.plan_library import build_library, load_library
+    levels = None
+    if cfg.env.targets == "crawl":
+        from spacecrawl.learn.crawl_library import crawl_levels, crawl_plans
+        from spacecrawl.robot import load_robot
 
-            lib = cfg.env.library
-            plans = load_library(build_library(Path(lib.directory) if lib.directory else out / "library", lib, log))
-            log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
-                "of motion)")
-        return PlanTrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,
-                               sim_model=cfg.sim.model(), backend=cfg.sim.backend, sim_device=cfg.sim.device,
-                               device=_torch_device(cfg))
-    return SpaceCrawlEnv(cfg.env, cfg.envs, n_threads=cfg.n_threads, seed=cfg.seed, backend=cfg.sim.backend,
-                         sim_device=cfg.sim.device)
+        steps = crawl_levels(cfg.env.crawl, cfg.env.curriculum.step)
+        plans, levels = crawl_plans(load_robot(cfg.env.crawl.robot), None, cfg.env.crawl, steps,
+                                    cfg.env.crawl.plans_per_level, cfg.seed)
+        log(f"training on {len(plans)} synthetic crawls, {len(steps)} curriculum levels up to "
+            f"{steps[-1]:.1f} m")
+    elif plans is None:
+        from spacecrawl.learn.plan_library import build_library, load_library
+
+        lib = cfg.env.library
+        plans = load_library(build_library(Path(lib.directory) if lib.directory else out / "library", lib, log))
+        log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
+            "of motion)")
+    return TrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,
+                       sim_model=cfg.sim.model(), backend=cfg.sim.backend, sim_device=cfg.sim.device,
+                       device=_torch_device(cfg), levels=levels)
 
 
 def _torch_device(cfg: TrainConfig) -> str:
@@ -278,12 +286,9 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
         policy.train()
     meta = {"obs_size": env.obs_size, "action_size": env.num_actions, "robot": env.desc.name,
             "joint_action_scale": cfg.env.joint_action_scale, "thrust_action_scale": cfg.env.thrust_action_scale,
-            "residual": cfg.env.residual, "thrust_feedforward": cfg.env.thrust_feedforward,
-            "reference_feedback": cfg.env.reference_feedback, "thrust_kp": cfg.env.thrust_kp,
-            "thrust_kd": cfg.env.thrust_kd, "preview_s": list(cfg.env.preview_s), "ik_iters": cfg.env.ik_iters,
+            "residual": cfg.env.residual, "preview_s": list(cfg.env.preview_s),
             "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name,
-            "targets": cfg.env.targets, "base_controller": (("impedance" if cfg.env.residual else "nominal") if cfg.env.targets == "plans"
-                                else "ik"),
+            "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.residual else "nominal",
             "base": dataclasses.asdict(cfg.env.base), "iteration": iteration, "samples": samples}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
 
@@ -331,7 +336,7 @@ def plot_runs(runs: dict[str, list[dict]], png: Path, validation: list[dict] | N
         ax[2].set_ylabel("mean tracking error ratio, held-out plans")
         ax[2].legend(fontsize="small")
     rows = next(iter(runs.values()))
-    if len(runs) == 1 and "curriculum/body_range" in rows[0]:  # synthetic targets only (plan windows have none)
+    if len(runs) == 1 and "curriculum/body_range" in rows[0]:  # synthetic crawls only (plan windows have none)
         s = np.array([r["samples"] for r in rows]) / 1e6
         ax2 = ax[1].twinx()
         ax2.plot(s, [r["curriculum/body_range"] for r in rows], "k:", lw=1)

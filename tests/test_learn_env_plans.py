@@ -1,4 +1,4 @@
-"""The plan-window RL environment and the residual controller: a zero action is exactly the
+"""The RL environment on planner windows and the residual controller: a zero action is exactly the
 impedance baseline (in training and in deployment), the VecEnv contract holds, windows start on
 the plan, and a body collision ends the episode with its penalty."""
 
@@ -21,7 +21,7 @@ from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa
 from spacecrawl.evaluate.runner import make_controller, run_tracking  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
-from spacecrawl.learn.plan_env import PlanTrackingEnv  # noqa: E402
+from spacecrawl.learn.env import TrackingEnv  # noqa: E402
 from spacecrawl.learn.plan_library import draw_scenarios  # noqa: E402
 from spacecrawl.learn.residual import PlanBank  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
@@ -37,9 +37,9 @@ def plans():
 
 
 @pytest.fixture(scope="module")
-def env(plans) -> PlanTrackingEnv:
+def env(plans) -> TrackingEnv:
     cfg = replace(load_train_config("cpu").env, randomize_share=0.5)
-    return PlanTrackingEnv(cfg, N, plans, n_threads=1, seed=2)
+    return TrackingEnv(cfg, N, plans, n_threads=1, seed=2)
 
 
 def test_plan_bank_gathers_each_env_at_its_own_sample(plans):
@@ -51,7 +51,7 @@ def test_plan_bank_gathers_each_env_at_its_own_sample(plans):
     np.testing.assert_array_equal(s.contact[1], plans[1].contact[10])
 
 
-def test_shapes_and_no_nan_under_random_actions(env: PlanTrackingEnv):
+def test_shapes_and_no_nan_under_random_actions(env: TrackingEnv):
     obs = env.get_observations()
     size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s))
     assert obs["policy"].shape == (N, size) and obs["critic"].shape == (N, size + 1 + env.zeta)
@@ -64,7 +64,7 @@ def test_shapes_and_no_nan_under_random_actions(env: PlanTrackingEnv):
     assert "/reward/ee_pos" in extras["log"] and "/track/body_err" in extras["log"]
 
 
-def test_windows_start_on_the_plan_and_end_with_it(env: PlanTrackingEnv):
+def test_windows_start_on_the_plan_and_end_with_it(env: TrackingEnv):
     env._reset_envs(np.arange(N))  # all together: one batched placement
     for e in range(N):
         plan, k0 = env.plans[int(env.plan_id[e])], int(env.k0[e])
@@ -77,7 +77,7 @@ def test_windows_start_on_the_plan_and_end_with_it(env: PlanTrackingEnv):
     assert done.all() and extras["time_outs"].all() and (env.k == 0).all()
 
 
-def test_zero_action_is_the_impedance_baseline(env: PlanTrackingEnv):
+def test_zero_action_is_the_impedance_baseline(env: TrackingEnv):
     """The residual's origin: with a zero action the robot gets the baseline's command unchanged."""
     sent = {}
     step = env.sim.step_tensors
@@ -98,7 +98,7 @@ def test_zero_action_is_the_impedance_baseline(env: PlanTrackingEnv):
     np.testing.assert_array_equal(sent["tau"], base.joint_torque)
 
 
-def test_body_collision_penalized_and_terminates(env: PlanTrackingEnv):
+def test_body_collision_penalized_and_terminates(env: TrackingEnv):
     qpos = env.sim.qpos
     qpos[0, 2] = env.desc.body_half_size[2] - 0.01  # body box pressed into the surface
     env.sim.reset(np.array([0]), qpos=qpos[[0]])
@@ -160,8 +160,8 @@ def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
     base = load_train_config("paper").env
     assert base.randomization.mass_per_world
     rz = base.randomization
-    kept = PlanTrackingEnv(replace(base, episode_s=0.5), N, plans, n_threads=1, seed=3)
-    fresh = PlanTrackingEnv(replace(base, episode_s=0.5, randomization=replace(rz, mass_per_world=False)), N, plans,
+    kept = TrackingEnv(replace(base, episode_s=0.5), N, plans, n_threads=1, seed=3)
+    fresh = TrackingEnv(replace(base, episode_s=0.5, randomization=replace(rz, mass_per_world=False)), N, plans,
                             n_threads=1, seed=3)
     m_kept, m_fresh = kept.mass_scale.clone(), fresh.mass_scale.clone()
     assert m_kept.std() > 0.01  # the worlds differ
