@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.planner import solve as _solve
+from spacecrawl.planner import heap, solve as _solve
 from spacecrawl.planner.constraints import body_continuity
 from spacecrawl.planner.plan_io import Plan
 from spacecrawl.planner.scenario import Scenario
@@ -216,7 +216,8 @@ class Replanner:
 
         solver = self._solver(rows)
         try:
-            sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            with heap.kept():
+                sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         except RuntimeError as e:
             raise SpacecrawlError(f"IPOPT could not run the replan at {tk:.1f} s: "
                                   f"{str(e).strip().splitlines()[-1]}") from None

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.planner import solver_cache
+from spacecrawl.planner import heap, solver_cache
 from spacecrawl.planner.derivatives import nlp_derivatives
 from spacecrawl.planner.formulation import Formulation, build
 from spacecrawl.planner.kinematics import omega_np
@@ -262,7 +262,8 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
     comp.progress.start(label or sc.name, arr["lbg"], arr["ubg"], progress)
     t0 = time.perf_counter()
     try:
-        sol = solver(**args)
+        with heap.kept():
+            sol = solver(**args)
     except RuntimeError as e:  # IPOPT / CasADi evaluation errors: one line, not a traceback
         raise SpacecrawlError(f"IPOPT could not run on {sc.name}: {str(e).strip().splitlines()[-1]}") from None
     finally:
