@@ -129,7 +129,6 @@ class TrackingEnv:
         self.curriculum = (None if levels is None
                            else BodyRangeCurriculum(cfg.curriculum, float(self.levels.max())))
         self.ep_range = np.zeros(N)  # the curriculum's range each episode started at
-        self.full = np.zeros(N, bool)  # episodes that may run their whole length (judge the curriculum)
         self.reset_seconds = 0.0  # wall time spent in episode resets (benchmarks/train_throughput.py)
         self._clean = self._clean_starts()
         self._pool = self._start_pool(START_POOL) if self.rand_spec is not None and cfg.randomize_share > 0 else None
@@ -143,7 +142,6 @@ class TrackingEnv:
         # show as a 15 s oscillation of the errors.
         cut = torch.as_tensor(self.rng.integers(1, self.max_episode_length + 1, N), device=self.dev)
         self.k_end = torch.minimum(self.k_end, cut)
-        self.full[:] = False  # cut short: no evidence for the curriculum
         self._obs = self._observe()
 
     def _t(self, x, dtype: torch.dtype | None = None) -> torch.Tensor:
@@ -251,7 +249,6 @@ class TrackingEnv:
         self.acc.reset(ids_t)
         if self.curriculum is not None:
             self.ep_range[ids] = self.curriculum.body_range
-            self.full[ids] = (self.k_end[ids_t] >= self.max_episode_length).cpu().numpy()
         joints = sim.tensors().joint_pos[ids_t]
         self.ctrl.reset_envs(ids, joints.cpu().numpy())
         self.episode_length_buf[ids_t] = 0
@@ -259,14 +256,18 @@ class TrackingEnv:
         self.prev_joint_target[ids_t] = joints
         self.reset_seconds += time.perf_counter() - t0
 
-    def _judge(self, ids: torch.Tensor, terminated: torch.Tensor, body_err) -> None:
+    @property
+    def full(self) -> np.ndarray:
+        """(N,) episodes that may run their whole length: they judge the curriculum when they end."""
+        return (self.k_end >= self.max_episode_length).cpu().numpy()
+
+    def _judge(self, ids: torch.Tensor, terminated: torch.Tensor, body_err: np.ndarray) -> None:
         """Feed the curriculum the mean body errors of the episodes that ran their whole length at
         the current range (crashes and the desynchronized first episodes end early, with errors
         that have had no time to grow; an episode started at a smaller range is old evidence)."""
         i = ids.cpu().numpy()
         full = self.full[i] & ~terminated[ids].cpu().numpy() & np.isclose(self.ep_range[i], self.curriculum.body_range)
-        err = body_err.cpu().numpy() if torch.is_tensor(body_err) else np.asarray(body_err)
-        self.curriculum.observe(err[full])
+        self.curriculum.observe(body_err[full])
 
     def _set_mass(self, ids: np.ndarray, mass: np.ndarray) -> None:
         """System mass scale `mass` for worlds `ids`. The change goes to the body (the fuel), as
