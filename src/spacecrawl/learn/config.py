@@ -71,6 +71,8 @@ class EnvConfig:
     episode_s: float = 15.0
     joint_action_scale: float = 0.25  # rad per unit action, around the base's joint targets
     thrust_action_scale: float = 20.0  # N per unit action
+    # m, rad per unit of the residual's 6-D body-offset action (learn/residual.py `body_map`); 0, 0: none
+    body_action_scale: tuple[float, float] = (0.0, 0.0)
     # the action mode: added to the base controller's command (learn/residual.py), or False: the
     # paper's direct joint targets about the nominal stance
     residual: bool = True
@@ -184,7 +186,8 @@ def _read(cls, sec: Section, **nested):
         elif isinstance(default, str):
             kw[name] = sec.string(name)
         elif isinstance(default, tuple):
-            v = sec.vector(name, len(default) if name.startswith("init_body") else None)
+            fixed = name.startswith("init_body") or name == "body_action_scale"
+            v = sec.vector(name, len(default) if fixed else None)
             kw[name] = tuple(int(x) for x in v) if default and isinstance(default[0], int) else v
     sec.done()
     return cls(**kw)
@@ -235,4 +238,8 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
         root.fail("sim.contacts", f"must be one of {', '.join(CONTACTS)} (got {cfg.sim.contacts!r})")
     if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:
         root.fail("envs/steps_per_env/ppo.mini_batches", "must be >= 1")
+    if min(cfg.env.body_action_scale) < 0:
+        env_sec.fail("env.body_action_scale", "must be >= 0 (m, rad per unit action)")
+    if any(cfg.env.body_action_scale) and cfg.ppo.symmetry:
+        root.fail("ppo.symmetry", "has no mirror for the body action yet: set env.body_action_scale = [0.0, 0.0]")
     return cfg

@@ -22,6 +22,7 @@ import torch
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.observations import obs_size
+from spacecrawl.robot.kinematics import ArmKinematics
 
 
 PLAN_BASES = ("impedance", "nominal")  # what a policy's action is added to (policy.json base_controller)
@@ -104,10 +105,12 @@ def load_policy(policy_path: str | Path, n_threads: int = 1) -> tuple[dict, torc
 
 def check_robot(meta: dict, desc) -> None:
     """One-line error when the policy was trained for a robot of other observation/action sizes."""
-    want = obs_size(desc.n_arms, desc.n_arms * desc.n_joints, len(meta["preview_s"]))
-    if want != meta["obs_size"] or desc.action_size != meta["action_size"]:
+    body = 6 if any(meta.get("body_action_scale", (0.0, 0.0))) else 0
+    want = obs_size(desc.n_arms, desc.n_arms * desc.n_joints, len(meta["preview_s"]), body)
+    if want != meta["obs_size"] or desc.action_size + body != meta["action_size"]:
         raise SpacecrawlError(f"policy was trained for robot '{meta['robot']}' (obs {meta['obs_size']}, "
-                              f"action {meta['action_size']}); this robot needs obs {want}, action {desc.action_size}")
+                              f"action {meta['action_size']}); this robot needs obs {want}, "
+                              f"action {desc.action_size + body}")
 
 
 class ResidualPolicyController:
@@ -134,9 +137,11 @@ class ResidualPolicyController:
         self.t0 = float(plan.t[0])
         self.bank = PlanBank([plan])
         self.spec = ResidualSpec(m["joint_action_scale"], m["thrust_action_scale"],
-                                 tuple(int(round(p * m["policy_hz"])) for p in m["preview_s"]))
+                                 tuple(int(round(p * m["policy_hz"])) for p in m["preview_s"]),
+                                 tuple(m.get("body_action_scale", (0.0, 0.0))))
         self.q_nominal, self.lower, self.upper = joint_vectors(desc)
-        self.prev_action = np.zeros((self.n, desc.action_size))
+        self.prev_action = np.zeros((self.n, m["action_size"]))
+        self.kin = ArmKinematics(sim.model, desc) if self.spec.body_actions else None
         self.base.reset(sim, plan)
 
     def switch_plan(self, plan) -> None:
@@ -146,7 +151,7 @@ class ResidualPolicyController:
         self.base.switch_plan(plan)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
-        from spacecrawl.learn.residual import compose, obs_state, observation
+        from spacecrawl.learn.residual import body_map, compose, obs_state, observation
 
         base = self.base.act(state, targets)
         k = np.full(self.n, int(round((state.t - self.t0) / self.dt)))
@@ -156,4 +161,5 @@ class ResidualPolicyController:
             a = self.net(obs).numpy().astype(float)
         a = np.clip(a, -self.meta["action_clip"], self.meta["action_clip"])
         self.prev_action = a
-        return compose(base, a, self.spec, self.lower, self.upper)
+        body = body_map(self.kin, base.joint_targets, state.docked) if self.spec.body_actions else None
+        return compose(base, a, self.spec, self.lower, self.upper, body)

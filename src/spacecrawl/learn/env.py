@@ -59,8 +59,8 @@ from spacecrawl.control.track_plan import TrackPlan
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
 from spacecrawl.learn.observations import obs_groups, obs_size
-from spacecrawl.learn.residual import (ACTION_CLIP, make_base, PlanBank, ResidualSpec, compose, joint_vectors, obs_state,
-                                       observation, observation_targets)
+from spacecrawl.learn.residual import (ACTION_CLIP, body_map, make_base, PlanBank, ResidualSpec, compose, joint_vectors,
+                                       obs_state, observation, observation_targets)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim, SimModel, SimTensors
@@ -91,7 +91,6 @@ class TrackingEnv:
         self.surface = sim.surface
         self.num_envs = self.n = n_envs
         self.zeta, self.n_dof = sim.zeta, sim.n_arm_dof
-        self.num_actions = self.desc.action_size
         self.dt = sim.dt
         self.max_episode_length = int(round(cfg.episode_s / self.dt))
         self.rng = np.random.default_rng(seed)
@@ -101,7 +100,8 @@ class TrackingEnv:
         self.tbank = self.bank.on(self.dev, self.dtype)
         self.kin = ArmKinematics(sim.model, self.desc)
         self.spec = ResidualSpec(cfg.joint_action_scale, cfg.thrust_action_scale,
-                                 tuple(int(round(p / self.dt)) for p in cfg.preview_s))
+                                 tuple(int(round(p / self.dt)) for p in cfg.preview_s), tuple(cfg.body_action_scale))
+        self.num_actions = self.desc.action_size + self.spec.body_actions
         self.q_nominal, self.lower, self.upper = joint_vectors(self.desc)
         T = self._t
         self.q_nominal_t, self.lower_t, self.upper_t = T(self.q_nominal), T(self.lower), T(self.upper)
@@ -326,6 +326,7 @@ class TrackingEnv:
         state, noisy = self._states(st)
         k_plan = self.k0 + self.k
         self._base_cmd = self._base(noisy, k_plan)
+        self._body_map = body_map(self.kin, self._base_cmd.joint_targets, st.docked) if self.spec.body_actions else None
         args = (self.tbank, self.plan_id, k_plan, self.spec, self._base_cmd, self.q_nominal_t, self.prev_action,
                 self.surface, observation_targets(self.tbank, self.plan_id, k_plan, self.spec))  # sampled once for both
         actor = observation(obs_state(noisy), *args)
@@ -337,13 +338,13 @@ class TrackingEnv:
 
     @property
     def obs_size(self) -> int:
-        return obs_size(self.zeta, self.n_dof, len(self.cfg.preview_s))
+        return obs_size(self.zeta, self.n_dof, len(self.cfg.preview_s), self.spec.body_actions)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         sim = self.sim
         a = torch.clamp(self._t(actions.detach()), -ACTION_CLIP, ACTION_CLIP)
-        cmd = compose(self._base_cmd, a, self.spec, self.lower_t, self.upper_t)
+        cmd = compose(self._base_cmd, a, self.spec, self.lower_t, self.upper_t, self._body_map)
         ev = sim.step_tensors(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
         self.k += 1
         self.episode_length_buf += 1

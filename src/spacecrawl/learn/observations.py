@@ -10,7 +10,7 @@ which makes the policy invariant to where on the hull it stands and which way it
 | v_b, omega_b                  | base linear and angular velocity                               | 3+3  |
 | d_b*, phi_b* (desired pose)   | base position error d_b* - d_b; rotation error (axis-angle)    | 3+3  |
 | q, qdot                       | q - q_nominal, qdot                                            | 24+24|
-| a_{t-1}                       | previous action (raw, clipped)                                 | 27   |
+| a_{t-1}                       | previous action (raw, clipped; + 6 with the body action)       | 27   |
 | p_i (EE pose)                 | EE positions; docking-face normals                             | 12+12|
 | p_i* (desired EE pose)        | EE position errors p_i* - p_i                                  | 12   |
 | added: gait, docks            | target contact flags; dock engaged flags                       | 4+4  |
@@ -78,8 +78,8 @@ def surface_normal(surface: Surface, x, y):
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
-def obs_size(zeta: int, n_dof: int, n_preview: int) -> int:
-    return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3 + 3
+def obs_size(zeta: int, n_dof: int, n_preview: int, body_actions: int = 0) -> int:
+    return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3 + body_actions) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3 + 3
 
 
 def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q_ref, q_nominal, prev_action,

@@ -4,7 +4,8 @@ previewed targets (control/lead.py, `[env.base]` of the training config, "base" 
 `track --controller rl-base` runs it alone, to show what the network adds.
 
     joint targets = baseline joint targets + joint_action_scale * a[:n_dof]   (clipped to the limits)
-    thrust        = baseline thrust        + thrust_action_scale * a[n_dof:]   (N, body axes)
+    thrust        = baseline thrust        + thrust_action_scale * a[n_dof:n_dof+3]   (N, body axes)
+    body offset   = body_action_scale * a[n_dof+3:]   (optional, 6-D: m and rad, body axes)
     joint torque  = the baseline's feed-forward (model terms and planned contact forces)
     docks         = the baseline's arrival-gated dock commands (the plan's gait)
 
@@ -13,6 +14,12 @@ paper's. A zero action reproduces the impedance baseline exactly, so PPO starts 
 that already tracks and only has to learn corrections (the momentum coupling the baseline's
 per-arm IK ignores, the lag of the PD servos, mass mismatch, noise). The policy sees the plan one
 step ahead and at preview offsets (`PlanBank.sample`), removing the lag the paper reports.
+
+The optional body action (`body_action_scale` > 0) moves the body by a small pose offset the way
+the base moves it: every docked arm's joints shift by J_i(q)^-1 times the change of its anchor's
+pose in the body frame (`body_map`). Moving the body with joint residuals alone needs every docked
+joint to move in concert; independent Gaussian exploration of 24 joints mostly squeezes the docks
+against each other instead, which is why no run has learned to reduce the body's error.
 """
 
 from __future__ import annotations
@@ -132,6 +139,39 @@ class ResidualSpec:
     joint_action_scale: float
     thrust_action_scale: float
     preview_steps: tuple[int, ...]  # preview offsets in control steps after the next sample
+    body_action_scale: tuple[float, float] = (0.0, 0.0)  # m, rad per unit of the body action; 0: none
+
+    @property
+    def body_actions(self) -> int:
+        """Size of the body action: 6 (offset, rotation vector) when enabled, else 0."""
+        return 6 if any(self.body_action_scale) else 0
+
+
+BODY_MAP_DAMPING = 0.01  # m: the damped inverse of the arm Jacobian, so that a stretched arm's map stays bounded
+
+
+def body_map(kin, joint_targets, docked) -> torch.Tensor:
+    """(N, zeta*nj, 6): the joint offsets per unit body offset (translation, rotation vector, body
+    frame) that keep every docked arm's EE where it is in the world; zero for free arms.
+
+    An anchor at x (body frame) seen from a body moved by (dp, dtheta) lies at x - dp - dtheta x x
+    and turns by -dtheta; the arm follows with dq = J(q)^-1 of that twist (damped least squares at
+    the joint targets, the pose the base commands). torch tensors or NumPy arrays in, a tensor out."""
+    q = torch.as_tensor(joint_targets).to(torch.float64)
+    N, zeta = q.shape[0], kin.zeta
+    q = q.reshape(N, zeta, -1).to(kin.device)
+    x, _, J = kin.jacobian(q)  # (N, zeta, 3), (N, zeta, 6, nj)
+    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(N, zeta, 3, 3)
+    skew = torch.zeros((N, zeta, 3, 3), dtype=q.dtype, device=q.device)
+    skew[..., 0, 1], skew[..., 0, 2], skew[..., 1, 2] = -x[..., 2], x[..., 1], -x[..., 0]
+    skew = skew - skew.transpose(-1, -2)
+    twist = torch.cat([torch.cat([-eye, skew], -1), torch.cat([torch.zeros_like(eye), -eye], -1)], -2)  # (N, zeta, 6, 6)
+    JT = J.transpose(-1, -2)
+    reg = BODY_MAP_DAMPING ** 2 * torch.eye(J.shape[-1], dtype=q.dtype, device=q.device)
+    dq = torch.linalg.solve(JT @ J + reg, JT @ twist)  # (N, zeta, nj, 6)
+    d = torch.as_tensor(docked, device=q.device).to(torch.bool)
+    dq = torch.where(d[..., None, None], dq, 0.0)
+    return dq.reshape(N, -1, 6)
 
 
 def joint_vectors(desc) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -162,15 +202,21 @@ def observation(s: ObsState, bank: PlanBank, plan_id, k, spec: ResidualSpec, bas
     return build_obs(s, target, previews, base.joint_targets, q_nominal, prev_action, surface, base.thrust)
 
 
-def compose(base: Command, action, spec: ResidualSpec, lower, upper) -> Command:
+def compose(base: Command, action, spec: ResidualSpec, lower, upper, body: torch.Tensor | None = None) -> Command:
     """The command sent to the robot: baseline plus the scaled (clipped) action. A NumPy base gives
-    a NumPy command (deployment); a tensor base gives tensors on its device (training)."""
+    a NumPy command (deployment); a tensor base gives tensors on its device (training).
+    body: `body_map` at the base's joint targets, required when the spec has a body action."""
     host = not torch.is_tensor(base.joint_targets)
     q0 = torch.as_tensor(base.joint_targets)
     T = lambda x: torch.as_tensor(x, device=q0.device).to(q0.dtype)  # noqa: E731
     a = torch.clamp(T(action), -ACTION_CLIP, ACTION_CLIP)
     n_dof = q0.shape[1]
-    q = torch.clamp(q0 + spec.joint_action_scale * a[:, :n_dof], T(lower), T(upper))
-    thrust = T(base.thrust) + spec.thrust_action_scale * a[:, n_dof:]
+    dq = spec.joint_action_scale * a[:, :n_dof]
+    if spec.body_actions:
+        lin, ang = spec.body_action_scale
+        offset = a[:, n_dof + 3:n_dof + 9] * T([lin] * 3 + [ang] * 3)
+        dq = dq + (T(body) @ offset[..., None])[..., 0]
+    q = torch.clamp(q0 + dq, T(lower), T(upper))
+    thrust = T(base.thrust) + spec.thrust_action_scale * a[:, n_dof:n_dof + 3]
     cmd = Command(joint_targets=q, thrust=thrust, dock=base.dock, joint_torque=base.joint_torque)
     return _numpy_command(cmd) if host else cmd

@@ -286,6 +286,7 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
         policy.train()
     meta = {"obs_size": env.obs_size, "action_size": env.num_actions, "robot": env.desc.name,
             "joint_action_scale": cfg.env.joint_action_scale, "thrust_action_scale": cfg.env.thrust_action_scale,
+            "body_action_scale": list(cfg.env.body_action_scale),
             "residual": cfg.env.residual, "preview_s": list(cfg.env.preview_s),
             "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name,
             "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.residual else "nominal",
