@@ -79,3 +79,62 @@ def test_plane_surface_is_the_plates_top_face(robot):
             assert not ev.body_collision.any()
         assert pads[0].all()
     np.testing.assert_allclose(flat.base_pos, box.base_pos, atol=1e-4)
+
+
+def test_self_contacts_stop_a_folding_arm_as_the_evaluation_model_does(robot):
+    """SimModel(contacts="self"): an elbow driven past the arm's base or into the body is stopped
+    there, as in the evaluation model ("all"), and a folding-back elbow by its own upper arm;
+    "surface" lets the links pass through (the jam that "surface" training never saw)."""
+    from spacecrawl.sim.engine import SimModel
+
+    reached = {}
+    for contacts in ("surface", "self", "all"):
+        sim = BatchSim(robot, n_envs=3, n_threads=1, model=SimModel(contacts=contacts))
+        sim.reset(docked=np.ones((3, 4), bool))
+        q = sim.joint_pos.copy()
+        q[0, 2], q[1, 2], q[2, 1] = 3.0, -3.0, 2.5  # LF elbow forward, LF elbow back, LF shoulder lift
+        for _ in range(100):
+            sim.step(q, np.zeros((3, 3)))
+        reached[contacts] = sim.joint_pos[[0, 1, 2], [2, 2, 1]]
+        links = sim.events.link_contacts
+        assert (links > 0).all() if contacts != "surface" else (links == 0).all()
+    np.testing.assert_allclose(reached["surface"], [3.0, -3.0, 2.5], atol=0.02)
+    np.testing.assert_allclose(reached["self"], reached["all"], atol=1e-3)
+    assert (np.abs(reached["self"] - [3.0, -3.0, 2.5]) > 0.2).all()
+
+
+def test_self_contacts_leave_one_arm_against_another_out(robot):
+    """"self" drops exactly the pairs of two different arms' moving links: every other pair filter
+    of the evaluation model is kept (the arm bases are fixed to the body, part of it)."""
+    from spacecrawl.robot.model_builder import build_model
+
+    full, self_ = build_model(robot, contacts="all"), build_model(robot, contacts="self")
+
+    def collides(m, a, b):
+        return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a]))
+
+    body = full.body("body").id
+
+    def arm(m, g):  # the arm of a moving link; None for the body, its fixed arm bases, the surface
+        b = m.geom_bodyid[g]
+        if m.body_weldid[b] == m.body_weldid[body]:
+            return None
+        name = m.body(b).name
+        return next((a for a in robot.arm_names if name.startswith(f"{a}_")), None)
+
+    def adjacent(m, a, b):  # never tested by MuJoCo: one rigid body, or a parent and its child
+        ba, bb = m.body_weldid[m.geom_bodyid[a]], m.body_weldid[m.geom_bodyid[b]]
+        return ba == bb or m.body_parentid[ba] == bb or m.body_parentid[bb] == ba
+
+    dropped = kept = 0
+    for a in range(full.ngeom):
+        for b in range(a + 1, full.ngeom):
+            if adjacent(full, a, b):
+                continue
+            if not collides(full, a, b):
+                assert not collides(self_, a, b)
+                continue
+            other_arm = arm(full, a) is not None and arm(full, b) is not None and arm(full, a) != arm(full, b)
+            assert collides(self_, a, b) != other_arm, (full.geom(a).name, full.geom(b).name)
+            dropped, kept = dropped + other_arm, kept + (not other_arm)
+    assert dropped > 0 and kept > 0

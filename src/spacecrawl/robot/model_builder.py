@@ -177,13 +177,17 @@ def _add_sensors(spec: mujoco.MjSpec, desc: RobotDescription) -> None:
                             objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"{arm}_{link.name}", intprm=[1, 0, 1])
 
 
-CONTACTS = ("all", "surface", "body")
+CONTACTS = ("all", "self", "surface", "body")
 
 
 def build_model(desc: RobotDescription, surface: Surface | None = None, contacts: str = "all",
                 plane: bool = False) -> mujoco.MjModel:
     """The compiled model. contacts, for cheaper training models:
     - "all": every geom pair (the evaluation model);
+    - "self": every pair but one arm against another: the surface against the robot, the arm links
+      against the body, the arm bases and their own arm's other links. A folded arm jams against
+      its own base or the body in the evaluation model; without these pairs it passes through and
+      the body tracks as if nothing were there;
     - "surface": robot geoms collide with the surface only, not with each other (the body-collision,
       pad and link-contact sensors keep working, except for link-link touches);
     - "body": only the body box and the arm bases fixed to it collide, with the surface: the
@@ -202,20 +206,43 @@ def build_model(desc: RobotDescription, surface: Surface | None = None, contacts
     model = spec.compile()
     if contacts not in CONTACTS:
         raise ValueError(f"contacts must be one of {CONTACTS}, got {contacts!r}")
-    if contacts in ("surface", "body"):
+    if contacts != "all":
         # collide iff (contype_a & conaffinity_b) or (contype_b & conaffinity_a): robot 2/1, surface 1/2
         surface_id = model.geom("surface").id
         robot = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
         model.geom_contype[robot], model.geom_conaffinity[robot] = 2, 1
         model.geom_contype[surface_id], model.geom_conaffinity[surface_id] = 1, 2
-    if contacts == "body":
         body_id = model.body("body").id
         fixed = (model.geom_bodyid == body_id) | ((model.body_jntnum[model.geom_bodyid] == 0)
                                                    & (model.body_parentid[model.geom_bodyid] == body_id))
         moving = robot & ~fixed
         moving[surface_id] = False
+    if contacts == "self":  # bit 4: fixed -> moving, bit 8: moving -> fixed, bit 16 << arm: within an arm
+        model.geom_contype[robot & fixed] |= 4
+        model.geom_conaffinity[robot & fixed] |= 8
+        arm = _arm_of_geoms(model, body_id)
+        for a in np.unique(arm[moving]):
+            own = moving & (arm == a)
+            model.geom_contype[own] |= 8 | (16 << int(a))
+            model.geom_conaffinity[own] |= 4 | (16 << int(a))
+    if contacts == "body":
         model.geom_contype[moving], model.geom_conaffinity[moving] = 0, 0
     return model
+
+
+def _arm_of_geoms(model: mujoco.MjModel, body_id: int) -> np.ndarray:
+    """(ngeom,) index of the body's child subtree each geom belongs to (-1: the body, the world)."""
+    roots = [b for b in range(model.nbody) if model.body_parentid[b] == body_id and b != body_id]
+    out = np.full(model.ngeom, -1)
+    for g in range(model.ngeom):
+        b = int(model.geom_bodyid[g])
+        while b not in (0, body_id) and model.body_parentid[b] != body_id:
+            b = int(model.body_parentid[b])
+        if b in roots:
+            out[g] = roots.index(b)
+    if len(roots) > 27:  # 16 << arm must stay within MuJoCo's 32 contype bits
+        raise ValueError(f"contacts = 'self' supports at most 27 arms (the model has {len(roots)})")
+    return out
 
 
 def nominal_qpos(model: mujoco.MjModel, desc: RobotDescription) -> np.ndarray:

@@ -43,7 +43,7 @@ class SimModel:
 
     integrator: str | None = None  # None: the robot config's (RK4)
     timestep: float | None = None  # s; None: the robot config's (5 ms). Must divide the policy period.
-    contacts: str = "all"  # "all", "surface" or "body" (robot/model_builder.py build_model)
+    contacts: str = "all"  # "all", "self", "surface" or "body" (robot/model_builder.py build_model)
     # MuJoCo's multi-point convex collision: off, a pad docked flat on the surface reports one
     # contact instead of several (measured: 1.3x faster, tracking errors within 0.5 % of with it)
     multiccd: bool = True
