@@ -10,6 +10,7 @@ Checks and limits (docs/plan_file.md):
   swing_above_surface  EE height above the surface >= -1 mm throughout each swing
   swing_mid_clearance  height - delta >= -2 mm in mid-swing (the middle half of each swing)
   kinematic_box      |R^T (p - d) - p_n| <= xi + 1 mm
+  arm_reach          |(R^T (p - d) - m)_xy| >= min_reach - 1 mm (arms whose mount sets one)
   thrusters          every thruster in [0, max] (1 % slack), thrust_body = pairs' differences
   final_pose         |d_b(T) - goal| <= 1 cm (when the plan records its goal)
 """
@@ -125,6 +126,11 @@ def check_plan(plan: Plan, model: CentroidalModel, surface: Surface | None = Non
     rel = np.einsum("kji,kaj->kai", R, plan.ee_pos - plan.base_pos[:, None]) - model.nominal_ee[None]
     excess = (np.abs(rel) - model.box_half_size[None]).max()
     out.append(Check("kinematic_box", 1e3 * excess, 1.0, "mm", excess <= 1e-3))
+    limited = model.min_reach > 0
+    if limited.any():  # the shortfall below each arm's least reach, the worst over time
+        reach = np.linalg.norm((rel + model.nominal_ee[None] - model.mount_pos[None])[..., :2], axis=-1)
+        short = (model.min_reach[None, limited] - reach[:, limited]).max()
+        out.append(Check("arm_reach", 1e3 * short, 1.0, "mm", short <= 1e-3))
 
     th, tm = plan.thrusters, np.asarray(model.thrust_max)
     diff = np.stack([th[:, 0] - th[:, 1], th[:, 2] - th[:, 3], th[:, 4] - th[:, 5]], -1)

@@ -6,6 +6,7 @@ Where each constraint is sampled (the one place that says it):
   body continuity at every interior knot: equal second derivatives from both sides (C2 body
                   splines), so m a matches the (smooth) forces between the samples too
   kinematic box   every disc.box_dt s (default 0.1 s), shrunk by kinematic_box.MARGIN
+  least reach     at the box's times, for arms whose mount sets min_reach (grown by the same margin)
   thruster bounds at the nodes (bounds) and every disc.thrust_dt s (default 0.5 s)
   swing clearance disc.swing_samples per swing piece, in phase-local time
   on surface      once per contact phase (the EE is constant there)
@@ -25,8 +26,8 @@ import numpy as np
 
 from spacecrawl.errors import ConfigError
 from spacecrawl.planner import constraints as _c  # noqa: F401
-from spacecrawl.planner.constraints import (body_continuity, contact_surface, dynamics, gait_order, kinematic_box,
-                                             surface_extent, swing_clearance, thrusters)
+from spacecrawl.planner.constraints import (arm_reach, body_continuity, contact_surface, dynamics, gait_order,
+                                             kinematic_box, surface_extent, swing_clearance, thrusters)
 from spacecrawl.planner.costs import (base_rate, base_velocity, body_reference, contact_force, force_rate,
                                       swing_velocity, thrust)
 from spacecrawl.planner.kinematics import rotation_np
@@ -44,7 +45,7 @@ from spacecrawl.robot.centroidal import CentroidalModel, centroidal_model
 from spacecrawl.surface import Surface
 
 CONSTRAINTS = (dynamics, body_continuity, kinematic_box, contact_surface, surface_extent, swing_clearance, thrusters,
-               gait_order)
+               gait_order, arm_reach)
 # (term, Costs field holding its weight); None: the weight is a variable of its own (body_reference)
 COSTS = ((contact_force, "force"), (base_velocity, "base_vel"), (thrust, "thrust"), (base_rate, "base_rate"),
          (swing_velocity, "swing_vel"), (force_rate, "force_rate"), (body_reference, None))

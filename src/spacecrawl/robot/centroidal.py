@@ -24,6 +24,8 @@ class CentroidalModel:
     com_offset: np.ndarray  # (3,) whole-robot CoM in the body frame at the nominal stance
     nominal_ee: np.ndarray  # (zeta, 3) nominal EE (docking face) positions in the body frame, p_ni
     box_half_size: np.ndarray  # (zeta, 3) kinematic box half sizes xi_i
+    mount_pos: np.ndarray  # (zeta, 3) arm base positions in the body frame
+    min_reach: np.ndarray  # (zeta,) m, least horizontal EE distance from the arm base (0: none)
     thrust_max: np.ndarray  # (6,) N, order +x, -x, +y, -y, +z, -z
     initial_height: float  # m, body origin above the surface at the nominal stance
 
@@ -51,4 +53,5 @@ def centroidal_model(desc: RobotDescription) -> CentroidalModel:
     return CentroidalModel(
         arm_names=desc.arm_names, mass=mass, inertia=R.T @ inertia @ R, com_offset=R.T @ (com - p0),
         nominal_ee=ee, box_half_size=np.array([m.box_half_size for m in desc.mounts]),
+        mount_pos=np.array([m.position for m in desc.mounts], float), min_reach=np.array([m.min_reach for m in desc.mounts]),
         thrust_max=np.array(desc.thrust_max), initial_height=desc.initial_height)

@@ -37,6 +37,9 @@ class Mount:
     yaw_deg: float  # rotation of the arm base about body z
     box_half_size: tuple[float, float, float]  # planner's kinematic box xi_i
     roll_deg: float = 0.0  # then about the arm's own x (its reach): 180 hangs the arm base downward
+    # m: the planner keeps the EE at least this far from `position` across the body's x-y plane,
+    # where a box corner would fold the arm into its base or the body; 0: no such limit
+    min_reach: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -161,7 +164,8 @@ def parse_robot(data: dict, source: str = "<robot>") -> RobotDescription:
     mounts = []
     for ms in top.sections("mounts"):
         mounts.append(Mount(ms.string("name"), ms.vector("position", 3), ms.number("yaw_deg"),
-                            ms.vector("box_half_size", 3, positive=True), ms.number("roll_deg", 0.0)))
+                            ms.vector("box_half_size", 3, positive=True), ms.number("roll_deg", 0.0),
+                            ms.number("min_reach", 0.0, nonneg=True)))
         ms.done()
     names = [m.name for m in mounts]
     if len(set(names)) != len(names):
