@@ -160,10 +160,11 @@ def test_deployed_body_action_policy(tmp_path, desc):
 def test_body_action_config_is_checked(tmp_path):
     text = (load_train_config.__globals__["resolve_config"]("cpu", "training")).read_text()
     bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace("thrust_action_scale = 4.0", "thrust_action_scale = 4.0\nbody_action_scale = [-1.0, 0.0]"))
+    line = next(ln for ln in text.splitlines() if ln.startswith("body_action_scale = "))
+    bad.write_text(text.replace(line, "body_action_scale = [-1.0, 0.0]"))
     with pytest.raises(ConfigError, match="body_action_scale"):
         load_train_config(bad)
     short = tmp_path / "short.toml"
-    short.write_text(text.replace("thrust_action_scale = 4.0", "thrust_action_scale = 4.0\nbody_action_scale = [0.01]"))
+    short.write_text(text.replace(line, "body_action_scale = [0.01]"))
     with pytest.raises(ConfigError, match="body_action_scale"):
         load_train_config(short)

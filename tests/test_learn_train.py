@@ -12,7 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 
-from spacecrawl.errors import ConfigError  # noqa: E402
+from spacecrawl.errors import ConfigError, SpacecrawlError  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.train import train  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
@@ -157,7 +157,10 @@ def test_symmetry_augmentation_trains(tmp_path, monkeypatch):
 
     monkeypatch.setattr(sym, "augmentation", counting)
     cfg = tiny(1)
-    cfg = replace(cfg, ppo=replace(cfg.ppo, symmetry=True))
+    with pytest.raises(SpacecrawlError, match="body action"):  # no mirror for cpu's body action
+        train(replace(cfg, ppo=replace(cfg.ppo, symmetry=True)), tmp_path / "refused", log=lambda s: None,
+              plans=synthetic_plans())
+    cfg = replace(cfg, ppo=replace(cfg.ppo, symmetry=True), env=replace(cfg.env, body_action_scale=(0.0, 0.0)))
     m = train(cfg, tmp_path / "run", log=lambda s: None, plans=synthetic_plans())
     assert m["iteration"] == 0 and np.isfinite(m["loss/value"])
     # one epoch, two mini-batches of 4 envs x 8 steps / 2, each doubled

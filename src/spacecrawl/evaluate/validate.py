@@ -8,7 +8,7 @@ tracking errors per body, < 1 is better; mean and worst over the plans; and the 
 
 Prints one JSON line per policy (and writes them to --out). Used to pick a run's checkpoint
 (exported with `spacecrawl train --export-only --checkpoint ...`) on a held-out library
-(`python -m spacecrawl.learn.plan_library out/library_val --seed 1`), never on the training
+(`python -m spacecrawl.learn.plan_library out/library_val --seed 1 --plans 16`), never on the training
 plans nor on the evaluation cases.
 """
 

@@ -54,6 +54,10 @@ def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
     if cfg.ppo.symmetry:
         from spacecrawl.learn.symmetry import augmentation
 
+        if any(cfg.env.body_action_scale):
+            raise SpacecrawlError("ppo.symmetry has no mirror for the body action yet: "
+                                  "set env.body_action_scale = [0.0, 0.0]")
+
         rcfg["algorithm"]["symmetry_cfg"] = {
             "data_augmentation_func": augmentation(env.desc, len(cfg.env.preview_s)),
             "use_data_augmentation": True, "use_mirror_loss": False, "mirror_loss_coeff": 0.0}

@@ -179,7 +179,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
 def recorded_library(out: Path) -> Path | None:
     """The plan library directory a run in `out` trained on (its config.json), if it still exists:
     exporting or resuming the run then reads those plans instead of solving a new library in
-    OUT/library (16 plans, about 2 minutes)."""
+    OUT/library (the config's plans: 64 for `cpu`, about 8 minutes)."""
     try:
         d = json.loads((Path(out) / "config.json").read_text())["env"]["library"]["directory"]
     except (OSError, ValueError, KeyError, TypeError):
