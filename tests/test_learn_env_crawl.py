@@ -144,12 +144,12 @@ def test_crawl_plans_hold_the_closed_form_rates(crawls):
 
 def test_shapes_and_no_nan_under_random_actions(env: TrackingEnv):
     obs = env.get_observations()
-    size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s))
+    size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s), env.spec.body_actions)
     assert obs["policy"].shape == (N, size) and obs["critic"].shape == (N, size + 1 + env.zeta)
-    assert env.num_actions == 27
+    assert env.num_actions == env.desc.action_size + 6  # cpu's 27 plus its body action
     rng = torch.Generator().manual_seed(0)
     for _ in range(150):  # 3 s: every crawl episode ends and resets once or more
-        obs, rew, done, extras = env.step(torch.randn(N, 27, generator=rng))
+        obs, rew, done, extras = env.step(torch.randn(N, env.num_actions, generator=rng))
         assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
         assert torch.isfinite(rew).all()
     assert extras["log"]["/curriculum/body_range"] == env.curriculum.body_range
@@ -171,7 +171,7 @@ def test_curriculum_grows_on_small_errors_and_holds_on_large(crawls):
         assert e.curriculum.body_range == 0.0
         e._reset_envs(np.arange(N))  # full-length episodes, all at the start range
         for _ in range(e.max_episode_length):
-            e.step(torch.zeros(N, 27))
+            e.step(torch.zeros(N, e.num_actions))
     assert grow.curriculum.body_range == pytest.approx(0.5)
     assert hold.curriculum.body_range == 0.0
     # the grown range draws from the next level's plans too

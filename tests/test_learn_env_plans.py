@@ -53,11 +53,11 @@ def test_plan_bank_gathers_each_env_at_its_own_sample(plans):
 
 def test_shapes_and_no_nan_under_random_actions(env: TrackingEnv):
     obs = env.get_observations()
-    size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s))
+    size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s), env.spec.body_actions)
     assert obs["policy"].shape == (N, size) and obs["critic"].shape == (N, size + 1 + env.zeta)
     rng = torch.Generator().manual_seed(0)
     for _ in range(250):  # 5 s: longer than either plan, so windows end and reset
-        obs, rew, done, extras = env.step(torch.randn(N, 27, generator=rng))
+        obs, rew, done, extras = env.step(torch.randn(N, env.num_actions, generator=rng))
         assert rew.shape == (N,) and done.shape == (N,) and extras["time_outs"].shape == (N,)
         assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
         assert torch.isfinite(rew).all()
@@ -73,7 +73,7 @@ def test_windows_start_on_the_plan_and_end_with_it(env: TrackingEnv):
         np.testing.assert_array_equal(env.sim.docked[e], plan.contact[k0])
         assert env.k_end[e] == min(plan.n_samples - k0 - 1, env.max_episode_length)
     env.k[:] = env.k_end - 1
-    _, _, done, extras = env.step(torch.zeros(N, 27))
+    _, _, done, extras = env.step(torch.zeros(N, env.num_actions))
     assert done.all() and extras["time_outs"].all() and (env.k == 0).all()
 
 
@@ -89,7 +89,7 @@ def test_zero_action_is_the_impedance_baseline(env: TrackingEnv):
     base = env._base_cmd
     env.sim.step_tensors = spy
     try:
-        env.step(torch.zeros(N, 27))
+        env.step(torch.zeros(N, env.num_actions))
     finally:
         env.sim.step_tensors = step
     np.testing.assert_array_equal(sent["q"], np.clip(base.joint_targets, env.lower, env.upper))
@@ -103,7 +103,7 @@ def test_body_collision_penalized_and_terminates(env: TrackingEnv):
     qpos[0, 2] = env.desc.body_half_size[2] - 0.01  # body box pressed into the surface
     env.sim.reset(np.array([0]), qpos=qpos[[0]])
     env.k[:] = 0
-    _, rew, done, extras = env.step(torch.zeros(N, 27))
+    _, rew, done, extras = env.step(torch.zeros(N, env.num_actions))
     assert done[0] and not extras["time_outs"][0]
     assert extras["log"]["/reward/body_collision"] <= -200.0 * env.dt / N + 1e-9
 
@@ -167,8 +167,8 @@ def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
     assert m_kept.std() > 0.01  # the worlds differ
     body = kept.sim.body_id
     for _ in range(40):  # 0.8 s: every window of 0.5 s ends at least once
-        kept.step(torch.zeros(N, 27))
-        fresh.step(torch.zeros(N, 27))
+        kept.step(torch.zeros(N, kept.num_actions))
+        fresh.step(torch.zeros(N, fresh.num_actions))
     assert torch.equal(kept.mass_scale, m_kept) and not torch.equal(fresh.mass_scale, m_fresh)
     np.testing.assert_allclose(kept.sim.model_field("body_mass")[:, body].numpy(),
                                kept._mass0[body].item() * m_kept.numpy())
