@@ -14,7 +14,7 @@ Contract (rsl_rl 5.5.1 `VecEnv`):
 - `get_observations() -> TensorDict` with groups "policy" (noisy in randomized episodes, what the
   robot measures; size `observations.obs_size`) and "critic" (noise-free policy observation plus
   privileged state: mass scale and dock hold forces).
-- `step(actions (N, 27))` -> (obs, rewards (N,), dones (N,), extras) with `extras["time_outs"]`
+- `step(actions (N, num_actions))` (27; 33 with the body action) -> (obs, rewards (N,), dones (N,), extras) with `extras["time_outs"]`
   (N,) for bootstrapping at the episode limit and `extras["log"]` (name -> value) holding the mean
   of every reward term as "/reward/<name>" and the tracking errors; `extras["episode"]` holds the
   finished episodes' means (errors, return) for the progress line and the curriculum.
