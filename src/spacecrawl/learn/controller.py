@@ -105,7 +105,9 @@ def load_policy(policy_path: str | Path, n_threads: int = 1) -> tuple[dict, torc
 
 def check_robot(meta: dict, desc) -> None:
     """One-line error when the policy was trained for a robot of other observation/action sizes."""
-    body = 6 if any(meta.get("body_action_scale", (0.0, 0.0))) else 0
+    from spacecrawl.learn.residual import body_action_size
+
+    body = body_action_size(meta.get("body_action_scale", (0.0, 0.0)))
     want = obs_size(desc.n_arms, desc.n_arms * desc.n_joints, len(meta["preview_s"]), body)
     if want != meta["obs_size"] or desc.action_size + body != meta["action_size"]:
         raise SpacecrawlError(f"policy was trained for robot '{meta['robot']}' (obs {meta['obs_size']}, "

@@ -143,8 +143,12 @@ class ResidualSpec:
 
     @property
     def body_actions(self) -> int:
-        """Size of the body action: 6 (offset, rotation vector) when enabled, else 0."""
-        return 6 if any(self.body_action_scale) else 0
+        return body_action_size(self.body_action_scale)
+
+
+def body_action_size(body_action_scale) -> int:
+    """Size of the body action: 6 (offset, rotation vector) when either scale is set, else 0."""
+    return 6 if any(body_action_scale) else 0
 
 
 BODY_MAP_DAMPING = 0.01  # m: the damped inverse of the arm Jacobian, so that a stretched arm's map stays bounded

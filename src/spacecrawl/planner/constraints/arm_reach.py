@@ -13,7 +13,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from spacecrawl.planner.constraints.kinematic_box import MARGIN, body_frame_offset
+from spacecrawl.planner.constraints.kinematic_box import MARGIN, body_frame_offset, sample_groups
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece_inputs, sx_column
 
@@ -30,17 +30,11 @@ def squared_reach(s: float, index: int) -> ca.Function:
 
 
 def add(prob: Problem, parts) -> None:
-    knots, arms, model = parts.knots, parts.arms, parts.model
+    arms, model = parts.arms, parts.model
     limited = [i for i in range(len(arms)) if model.min_reach[i] > 0]
     if not limited:
         return
-    n = len(knots) - 1
-    groups: dict[float, list[tuple[float, int, int]]] = {}  # local time -> (t, piece, arm), one function each
-    for t in parts.box_times:
-        k = min(int(np.searchsorted(knots, t, side="right")) - 1, n - 1)
-        s = round(float((t - knots[k]) / (knots[k + 1] - knots[k])), 9)
-        groups.setdefault(s, []).extend((float(t), k, i) for i in limited)
-    for j, (s, samples) in enumerate(groups.items()):
+    for j, (s, samples) in enumerate(sample_groups(parts, limited).items()):
         cols, lb = [], []
         for t, k, i in samples:
             bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]

@@ -28,15 +28,21 @@ def body_frame_offset(s: float, index: int) -> ca.Function:
     return ca.Function(f"{NAME}_at_{index}", [z], [rotation(e).T @ (p - d)])
 
 
-def add(prob: Problem, parts) -> None:
-    knots, arms = parts.knots, parts.arms
-    n = len(knots) - 1
-    groups: dict[float, list[tuple[float, int, int]]] = {}  # local time -> (t, piece, arm), one function each
+def sample_groups(parts, arm_ids) -> dict[float, list[tuple[float, int, int]]]:
+    """The box's sample times grouped by their local time in a body piece: local time ->
+    (t, piece, arm) for every arm in `arm_ids`, one sampled function per local time."""
+    knots, n = parts.knots, len(parts.knots) - 1
+    groups: dict[float, list[tuple[float, int, int]]] = {}
     for t in parts.box_times:
         k = min(int(np.searchsorted(knots, t, side="right")) - 1, n - 1)
         s = round(float((t - knots[k]) / (knots[k + 1] - knots[k])), 9)
-        groups.setdefault(s, []).extend((float(t), k, i) for i in range(len(arms)))
-    for j, (s, samples) in enumerate(groups.items()):
+        groups.setdefault(s, []).extend((float(t), k, i) for i in arm_ids)
+    return groups
+
+
+def add(prob: Problem, parts) -> None:
+    arms = parts.arms
+    for j, (s, samples) in enumerate(sample_groups(parts, range(len(arms))).items()):
         cols, lb, ub = [], [], []
         for t, k, i in samples:
             bp, be = parts.base_pos.pieces[k], parts.base_euler.pieces[k]
