@@ -1,10 +1,12 @@
 """The least-reach constraint (planner/constraints/arm_reach.py): absent unless a mount sets
-`min_reach`; its rows are the squared horizontal EE distance from the arm base; a plan solved
-with it keeps every EE that far out, and the checker flags a plan that does not."""
+`min_reach` (the reference robot does); its rows are the squared horizontal EE distance from the
+arm base; a plan solved with it keeps every EE that far out, and the checker flags a plan that
+does not."""
 
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -26,20 +28,25 @@ def reach(plan, model) -> np.ndarray:
     return np.linalg.norm((rel - model.mount_pos[None])[..., :2], axis=-1)
 
 
-def robot_with_reach(tmp_path, r: float) -> str:
-    """The reference robot's config with min_reach = r on every mount, as a file."""
-    text = resolve_config("reference", "robots").read_text()
+def robot_with_reach(tmp_path, r: float | None) -> str:
+    """The reference robot's config with min_reach = r on every mount (None: no min_reach), as a file."""
+    text = re.sub(r"\nmin_reach = [^\n]*", "", resolve_config("reference", "robots").read_text())
     assert text.count("\nbox_half_size = ") == 4
-    path = tmp_path / f"reach_{r:.4f}.toml"
-    path.write_text(text.replace("\nbox_half_size = ", f"\nmin_reach = {float(r)!r}\nbox_half_size = "))
-    assert all(m["min_reach"] == r for m in load_toml(path)["mounts"])
+    path = tmp_path / f"reach_{r}.toml"
+    if r is not None:
+        text = text.replace("\nbox_half_size = ", f"\nmin_reach = {float(r)!r}\nbox_half_size = ")
+    path.write_text(text)
+    assert all(m.get("min_reach") == r for m in load_toml(path)["mounts"])
     return str(path)
 
 
-def test_no_rows_without_min_reach():
-    f = build(small_scenario(dx=0.0))
-    assert not any(fam == arm_reach.NAME for fam, _, _ in f.prob.g_names)
-    assert (robot_model("reference").min_reach == 0).all()
+def test_no_rows_without_min_reach(tmp_path):
+    sc = dataclasses.replace(small_scenario(dx=0.0), robot=robot_with_reach(tmp_path, None))
+    assert not any(fam == arm_reach.NAME for fam, _, _ in build(sc).prob.g_names)
+    assert (robot_model(sc.robot).min_reach == 0).all()
+    # the reference robot sets it on every mount
+    assert any(fam == arm_reach.NAME for fam, _, _ in build(small_scenario(dx=0.0)).prob.g_names)
+    assert (robot_model("reference").min_reach > 0).all()
 
 
 def test_rows_are_the_squared_reach(tmp_path):
@@ -61,10 +68,10 @@ def test_rows_are_the_squared_reach(tmp_path):
 
 
 def test_solved_plan_keeps_its_reach_and_the_checker_flags_one_that_does_not(tmp_path):
-    free = solved(True).plan  # the same small problem without the limit
+    free = solved(True).plan  # the same small problem with the reference robot's (smaller) limit
     model0 = robot_model("reference")
     r_free = reach(free, model0).min()
-    limit = r_free + 0.03  # above what the unconstrained plan does: the constraint must act
+    limit = r_free + 0.03  # above what that plan does: the constraint must act
     sc = dataclasses.replace(small_scenario(), robot=robot_with_reach(tmp_path, limit))
     res = solve(sc)
     assert res.status == "solved", res.worst

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from spacecrawl.planner.constraints import dynamics, kinematic_box
+from spacecrawl.planner.constraints import arm_reach, dynamics, kinematic_box
 from spacecrawl.planner.derivatives import nlp_derivatives
 from spacecrawl.planner.formulation import build
 from test_planner_common import small_scenario
@@ -22,7 +22,7 @@ def problem():
 
 def test_dynamics_and_box_are_sampled(problem):
     fams = {s.family for s in problem.sampled}
-    assert fams == {dynamics.NAME, kinematic_box.NAME}
+    assert fams == {dynamics.NAME, kinematic_box.NAME, arm_reach.NAME}  # the reference robot sets min_reach
     rows = sum(len(s.rows) for s in problem.sampled)
     assert rows == sum(n for fam, _, n in problem.g_names if fam in fams)
     for s in problem.sampled:  # every input is a variable of x or a constant
