@@ -33,6 +33,8 @@ def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp
         assert out["rl_over_impedance"][k] == pytest.approx(rl[k] / imp[k], abs=1e-3)
         assert out["rl_over_base"][k] == pytest.approx(rl[k] / base[k], abs=1e-3)
     assert out["cells_above_impedance"] == sum(rl[k] > imp[k] for k in rl)
+    assert out["above_impedance"] == [{"plan": "plan_000", "body": k, "rl_over_impedance": round(rl[k] / imp[k], 3)}
+                                      for k in rl if rl[k] > imp[k]]
     with pytest.raises(SpacecrawlError, match="no library plans"):
         validate(SHIPPED_POLICY, tmp_path / "empty")
     with pytest.raises(SpacecrawlError, match="no exported policy"):

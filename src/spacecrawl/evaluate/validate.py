@@ -60,13 +60,16 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
         key = json.dumps(json.loads(resolve_policy(policy)[1].read_text()).get("base"), sort_keys=True)
         if key not in bases:
             bases[key] = [tracked(d, f"base {key}", lambda: make_base_controller(policy)) for d in dirs]
-        over_imp, over_base, above = [], [], 0
-        for plan, i, b in zip(plans, imp, bases[key]):
+        over_imp, over_base, above = [], [], []
+        for plan_dir, plan, i, b in zip(dirs, plans, imp, bases[key]):
             rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
             over_imp.append({k: rl[k] / i[k] for k in rl})
             over_base.append({k: rl[k] / b[k] for k in rl})
-            above += sum(rl[k] > i[k] for k in rl)
-        res = {"policy": str(policy), "plans": len(dirs), "cells_above_impedance": int(above),
+            # which cells, so that a failing one can be tracked again and looked at
+            above += [{"plan": plan_dir.name, "body": k, "rl_over_impedance": round(rl[k] / i[k], 3)}
+                      for k in rl if rl[k] > i[k]]
+        res = {"policy": str(policy), "plans": len(dirs), "cells_above_impedance": len(above),
+               "above_impedance": above,
                "cells": len(dirs) * len(over_imp[0]),
                "rl_over_impedance": _stats(over_imp, np.mean), "rl_over_impedance_worst": _stats(over_imp, np.max),
                "rl_over_base": _stats(over_base, np.mean), "rl_over_base_worst": _stats(over_base, np.max),
