@@ -37,6 +37,7 @@ def test_ship_a_picked_checkpoint_with_its_validation(run, tmp_path, capsys):
                  "--dest", str(dest)]) == 0
     info = json.loads((dest / "training.json").read_text())
     assert info["iterations"] == 1 and info["samples"] == 32 and info["seed"] == 1
+    assert info["command"].startswith(f"spacecrawl train --config {info['config']} --out {run} --seed 1")
     for f in ("policy.pt", "policy.json", "config.json", "metrics.csv", "curve.png", "validation.jsonl"):
         assert (dest / f).is_file(), f
     assert len((dest / "metrics.csv").read_text().splitlines()) == 2  # header + the picked iteration

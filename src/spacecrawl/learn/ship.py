@@ -71,9 +71,21 @@ def _record(run: Path, exp: Path, dest: Path, validation: list[dict] | None = No
     cfg = json.loads((run / "config.json").read_text())
     info = {"config": cfg["name"], "seed": cfg["seed"], "envs": cfg["envs"], "iterations": rows[-1]["iteration"] + 1,
             "samples": rows[-1]["samples"], "wall_s": round(rows[-1]["wall_s"], 1),
-            "command": f"spacecrawl train --config {cfg['name']} --seed {cfg['seed']} --out {run}",
+            "command": _command(cfg, run),
             "shipped_export": str(exp)}
     return info, rows
+
+
+def _command(cfg: dict, run: Path) -> str:
+    """The train command that reproduces the run: the library and the threads are in it, since a
+    run on another library, or with other threads, is another run."""
+    cmd = f"spacecrawl train --config {cfg['name']} --out {run} --seed {cfg['seed']}"
+    library = cfg.get("env", {}).get("library", {}).get("directory")
+    if library:
+        cmd += f" --library {library}"
+    if cfg.get("n_threads"):
+        cmd += f" --threads {cfg['n_threads']}"
+    return cmd
 
 
 def _commit() -> str | None:
