@@ -71,10 +71,39 @@ def test_windows_start_on_the_plan_and_end_with_it(env: TrackingEnv):
         if not env.noisy[e]:  # clean starts sit on the plan's pose at the window start
             np.testing.assert_allclose(env.sim.base_pos[e], plan.base_pos[k0], atol=1e-9)
         np.testing.assert_array_equal(env.sim.docked[e], plan.contact[k0])
-        assert env.k_end[e] == min(plan.n_samples - k0 - 1, env.max_episode_length)
+        full = min(plan.n_samples - k0 - 1, env.max_episode_length)
+        if k0 > 0:  # a window that begins before the plan's start (window_lead_s) starts at it, shorter
+            assert env.k_end[e] == full
+        else:
+            assert 1 <= env.k_end[e] <= full
     env.k[:] = env.k_end - 1
     _, _, done, extras = env.step(torch.zeros(N, env.num_actions))
     assert done.all() and extras["time_outs"].all() and (env.k == 0).all()
+
+
+@pytest.mark.parametrize("lead_s", [0.0, 15.0])
+def test_windows_cover_every_plan_time_alike_with_a_lead(env: TrackingEnv, lead_s: float):
+    """With window_lead_s = episode_s every sample of a plan lies in as many windows (its start as
+    often as its middle); without a lead a plan's first samples are in fewer windows."""
+    saved = env.cfg
+    env.cfg = replace(saved, window_lead_s=lead_s)
+    try:
+        p, k0, cut = env._draw_clean(20_000, np.array([0]))
+    finally:
+        env.cfg = saved
+    n = env.bank.lengths[0]
+    end = np.minimum(n - 1, k0 + env.max_episode_length - cut)  # the last sample + 1 of each window
+    assert (p == 0).all() and (k0 >= 0).all() and (end > k0).all() and (cut[k0 > 0] == 0).all()
+    cover = np.zeros(n + 1)
+    np.add.at(cover, k0, 1.0)
+    np.add.at(cover, end, -1.0)
+    cover = np.cumsum(cover)[: n - 2]  # windows holding each sample where a window may start
+    spread = cover.std() / cover.mean()
+    if lead_s:
+        assert spread < 0.02, spread  # uniform up to sampling noise
+        assert 0.7 < (k0 == 0).mean() < 0.85  # a 4 s plan, a 15 s lead: 750 of 947 starts are at 0
+    else:
+        assert cover[0] < 0.05 * cover.mean() and spread > 0.3  # windows rarely hold the plan's start
 
 
 def test_zero_action_is_the_impedance_baseline(env: TrackingEnv):
@@ -172,3 +201,15 @@ def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
     assert torch.equal(kept.mass_scale, m_kept) and not torch.equal(fresh.mass_scale, m_fresh)
     np.testing.assert_allclose(kept.sim.model_field("body_mass")[:, body].numpy(),
                                kept._mass0[body].item() * m_kept.numpy())
+
+
+@pytest.mark.parametrize("value", ["-1.0", "16.0"])
+def test_window_lead_is_checked(tmp_path, value):
+    from spacecrawl.config import ConfigError, resolve_config
+
+    text = resolve_config("cpu", "training").read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("window_lead_s = "))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(line, f"window_lead_s = {value}"))
+    with pytest.raises(ConfigError, match="window_lead_s"):
+        load_train_config(bad)

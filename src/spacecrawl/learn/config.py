@@ -69,6 +69,9 @@ class LibraryConfig:  # the plan library that `targets = "plans"` trains on (lea
 @dataclass(frozen=True)
 class EnvConfig:
     episode_s: float = 15.0
+    # s before a plan's start at which a window may begin (learn/env.py `_draw_clean`): such a window
+    # starts at the plan's start and is shorter by its lead; 0 = a start uniform over the plan's samples
+    window_lead_s: float = 0.0
     joint_action_scale: float = 0.25  # rad per unit action, around the base's joint targets
     thrust_action_scale: float = 20.0  # N per unit action
     # m, rad per unit of the residual's 6-D body-offset action (learn/residual.py `body_map`); 0, 0: none
@@ -238,6 +241,8 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
         root.fail("sim.contacts", f"must be one of {', '.join(CONTACTS)} (got {cfg.sim.contacts!r})")
     if cfg.envs < 1 or cfg.steps_per_env < 1 or cfg.ppo.mini_batches < 1:
         root.fail("envs/steps_per_env/ppo.mini_batches", "must be >= 1")
+    if not 0.0 <= cfg.env.window_lead_s <= cfg.env.episode_s:
+        env_sec.fail("env.window_lead_s", f"must be >= 0 and <= episode_s ({cfg.env.episode_s} s)")
     if min(cfg.env.body_action_scale) < 0:
         env_sec.fail("env.body_action_scale", "must be >= 0 (m, rad per unit action)")
     if any(cfg.env.body_action_scale) and cfg.ppo.symmetry:

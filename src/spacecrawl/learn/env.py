@@ -24,7 +24,8 @@ Resets are batched: the unperturbed start pose of every plan sample is solved on
 IK), so a nominal episode start is a lookup; perturbed starts are placed together.
 
 Episodes: a window of `episode_s` (15 s) starting at a random plan sample (a crawl: at its start),
-clipped at the plan's end, which is a time-out, bootstrapped; from the plan's pose at that sample
+clipped at the plan's end, which is a time-out, bootstrapped (with `window_lead_s` a window may
+begin before the plan's start: it starts there, shorter, so that each plan time is in as many windows); from the plan's pose at that sample
 with the docks the plan has in contact there. A share `randomize_share` of episodes draws the
 Appendix A.3 perturbation (initial body offset, joint offsets, mass, observation noise) with the
 same code as `track --randomize` (control/randomize.py); the rest run clean, as the nominal
@@ -182,32 +183,38 @@ class TrackingEnv:
             return np.arange(len(self.plans))
         return np.nonzero(self.levels <= self.curriculum.body_range + 1e-9)[0]
 
-    def _draw_clean(self, n: int, plans: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """n (plan, start sample) pairs whose clean start is placeable: a plan uniformly (among
-        `plans`, default the eligible ones), a sample uniformly in it, or a crawl's first
-        (redrawn where the docked arms cannot reach their anchors)."""
+    def _draw_clean(self, n: int, plans: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """n windows whose clean start is placeable: (plan, start sample, samples cut off the window's
+        length). A plan uniformly (among `plans`, default the eligible ones); a start uniformly in
+        [-lead, plan end], where lead is `window_lead_s` in samples, and one before the plan's start
+        begins at its start, shorter by as much, so that every plan time lies in as many windows
+        (the plan's start, as `track` runs it, included); or a crawl's first. Redrawn where the
+        docked arms cannot reach their anchors."""
         plans = self._eligible() if plans is None else plans
-        p, k0 = np.zeros(n, int), np.zeros(n, int)
+        p, k0, cut = np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
+        lead = min(int(round(self.cfg.window_lead_s / self.dt)), self.max_episode_length - 1)
         todo = np.arange(n)
         for _ in range(20):
             p[todo] = plans[self.rng.integers(len(plans), size=len(todo))]
             if self.curriculum is None:
-                k0[todo] = (self.rng.uniform(size=len(todo)) * np.maximum(1, self.bank.lengths[p[todo]] - 2)).astype(int)
+                span = np.maximum(1, self.bank.lengths[p[todo]] - 2) + lead
+                v = (self.rng.uniform(size=len(todo)) * span).astype(int) - lead
+                k0[todo], cut[todo] = np.maximum(v, 0), np.maximum(-v, 0)
             todo = todo[~self._clean["ok"][p[todo], k0[todo]]]
             if not len(todo):
-                return p, k0
+                return p, k0, cut
         raise SpacecrawlError("could not place a robot at any plan window start")
 
     def _start_pool(self, size: int) -> dict[str, np.ndarray]:
         """`size` randomized starts (the A.3 draws of `rand_spec`), placed together once."""
-        out: dict[str, list] = {"p": [], "k0": [], "qpos": [], "docked": [], "mass_scale": []}
+        out: dict[str, list] = {"p": [], "k0": [], "cut": [], "qpos": [], "docked": [], "mass_scale": []}
         have = 0
         for _ in range(20):  # a randomized start can be out of reach of a docked stance: draw more
             n = size - have
-            p, k0 = self._draw_clean(n, np.arange(len(self.plans)))  # every plan: the curriculum filters at reset
+            p, k0, cut = self._draw_clean(n, np.arange(len(self.plans)))  # every plan: the curriculum filters at reset
             perts = [rnd.draw(self.rng, self.n_dof, self.rand_spec, self.q_nominal) for _ in range(n)]
             q, d, ok = self._place(p, k0, perts)
-            for key, v in (("p", p), ("k0", k0), ("qpos", q), ("docked", d),
+            for key, v in (("p", p), ("k0", k0), ("cut", cut), ("qpos", q), ("docked", d),
                            ("mass_scale", np.array([x.mass_scale for x in perts]))):
                 out[key].append(v[ok])
             have += int(ok.sum())
@@ -224,7 +231,7 @@ class TrackingEnv:
         sim, bank = self.sim, self.bank
         ids = np.asarray(ids.cpu() if torch.is_tensor(ids) else ids, int)
         n = len(ids)
-        p, k0 = self._draw_clean(n)
+        p, k0, cut = self._draw_clean(n)
         qpos, docked = self._clean["qpos"][p, k0], self._clean["docked"][p, k0]
         mass = np.ones(n)
         rand = (self.rng.uniform(size=n) < self.cfg.randomize_share) if self._pool is not None else np.zeros(n, bool)
@@ -235,8 +242,8 @@ class TrackingEnv:
             rand &= len(usable) > 0
         if rand.any():
             j = usable[self.rng.integers(len(usable), size=int(rand.sum()))]
-            p[rand], k0[rand], qpos[rand], docked[rand], mass[rand] = (pool["p"][j], pool["k0"][j], pool["qpos"][j],
-                                                                       pool["docked"][j], pool["mass_scale"][j])
+            p[rand], k0[rand], cut[rand], qpos[rand], docked[rand], mass[rand] = (
+                pool["p"][j], pool["k0"][j], pool["cut"][j], pool["qpos"][j], pool["docked"][j], pool["mass_scale"][j])
         ids_t = torch.as_tensor(ids, device=self.dev)
         self.noisy[ids_t] = self._t(rand, torch.bool)
         if not self.cfg.randomization.mass_per_world:
@@ -244,8 +251,8 @@ class TrackingEnv:
         sim.reset(ids_t, qpos=qpos, docked=docked)
         self.plan_id[ids_t], self.k0[ids_t] = self._t(p, torch.long), self._t(k0, torch.long)
         self.k[ids_t] = 0
-        self.k_end[ids_t] = torch.clamp(self.tbank.lengths[self.plan_id[ids_t]] - self.k0[ids_t] - 1,
-                                        max=self.max_episode_length)
+        self.k_end[ids_t] = torch.minimum(self.tbank.lengths[self.plan_id[ids_t]] - self.k0[ids_t] - 1,
+                                          self.max_episode_length - self._t(cut, torch.long))
         self.acc.reset(ids_t)
         if self.curriculum is not None:
             self.ep_range[ids] = self.curriculum.body_range
