@@ -208,8 +208,8 @@ def test_window_lead_is_checked(tmp_path, value):
     from spacecrawl.config import ConfigError, resolve_config
 
     text = resolve_config("cpu", "training").read_text()
-    line = next(ln for ln in text.splitlines() if ln.startswith("window_lead_s = "))
+    line = next(ln for ln in text.splitlines() if ln.startswith("episode_s = "))
     bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace(line, f"window_lead_s = {value}"))
+    bad.write_text(text.replace(line, f"{line}\nwindow_lead_s = {value}"))
     with pytest.raises(ConfigError, match="window_lead_s"):
         load_train_config(bad)
