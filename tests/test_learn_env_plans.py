@@ -15,6 +15,7 @@ pytest.importorskip("rsl_rl")
 
 from synthetic_plans import crawl_plan  # noqa: E402
 
+from spacecrawl.config import ConfigError, resolve_config  # noqa: E402
 from spacecrawl.control.impedance import ImpedanceController  # noqa: E402
 from spacecrawl.learn.controller import ResidualPolicyController, make_policy_controller  # noqa: E402
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa: E402
@@ -72,9 +73,9 @@ def test_windows_start_on_the_plan_and_end_with_it(env: TrackingEnv):
             np.testing.assert_allclose(env.sim.base_pos[e], plan.base_pos[k0], atol=1e-9)
         np.testing.assert_array_equal(env.sim.docked[e], plan.contact[k0])
         full = min(plan.n_samples - k0 - 1, env.max_episode_length)
-        if k0 > 0:  # a window that begins before the plan's start (window_lead_s) starts at it, shorter
+        if k0 > 0:
             assert env.k_end[e] == full
-        else:
+        else:  # a window drawn before the plan's start (window_lead_s) starts at it, shorter
             assert 1 <= env.k_end[e] <= full
     env.k[:] = env.k_end - 1
     _, _, done, extras = env.step(torch.zeros(N, env.num_actions))
@@ -205,8 +206,6 @@ def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
 
 @pytest.mark.parametrize("value", ["-1.0", "16.0"])
 def test_window_lead_is_checked(tmp_path, value):
-    from spacecrawl.config import ConfigError, resolve_config
-
     text = resolve_config("cpu", "training").read_text()
     line = next(ln for ln in text.splitlines() if ln.startswith("episode_s = "))
     bad = tmp_path / "bad.toml"

@@ -24,9 +24,9 @@ Resets are batched: the unperturbed start pose of every plan sample is solved on
 IK), so a nominal episode start is a lookup; perturbed starts are placed together.
 
 Episodes: a window of `episode_s` (15 s) starting at a random plan sample (a crawl: at its start),
-clipped at the plan's end, which is a time-out, bootstrapped (with `window_lead_s` a window may
-begin before the plan's start: it starts there, shorter, so that each plan time is in as many windows); from the plan's pose at that sample
-with the docks the plan has in contact there. A share `randomize_share` of episodes draws the
+clipped at the plan's end, which is a time-out, bootstrapped; from the plan's pose at that sample
+with the docks the plan has in contact there. With `window_lead_s` a window may begin before the
+plan's start: it starts there, shorter, so that each plan time lies in as many windows. A share `randomize_share` of episodes draws the
 Appendix A.3 perturbation (initial body offset, joint offsets, mass, observation noise) with the
 same code as `track --randomize` (control/randomize.py); the rest run clean, as the nominal
 evaluation does. Planner windows need no curriculum: every target is one the planner produced, so
