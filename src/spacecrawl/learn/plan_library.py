@@ -14,9 +14,14 @@ Windows: an episode tracks `episode_s` seconds of a plan starting at a random sa
 from __future__ import annotations
 
 import copy
-import json
-import time
 import dataclasses
+import functools
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -53,35 +58,56 @@ def draw_scenarios(spec: LibraryConfig) -> list[tuple[str, dict]]:
     return out
 
 
-def build_library(out_dir: str | Path, spec: LibraryConfig, log=print) -> list[Path]:
-    """Solve every library scenario that is not cached in `out_dir` yet; returns the plan dirs."""
-    from spacecrawl.planner.plan_io import save_plan
-    from spacecrawl.planner.scenario import parse_scenario
-    from spacecrawl.planner.solve import solve
+def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int = 1) -> list[Path]:
+    """Solve every library scenario that is not cached in `out_dir` yet; returns the plan dirs.
+    jobs > 1 solves plans in that many processes at once (forked workers, one core each): each
+    worker claims the next unsolved plan, so long and short plans balance across them."""
+    from spacecrawl import background
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "spec.json").write_text(json.dumps(dataclasses.asdict(spec), indent=1))
-    dirs, t0 = [], time.perf_counter()
-    todo = draw_scenarios(spec)
-    for k, (name, data) in enumerate(todo):
-        d = out / name
-        if (d / "plan.npz").is_file():
-            dirs.append(d)
-            continue
-        sc = parse_scenario(data, source=f"library {name}", name=name)
-        r = solve(sc)
-        if not r.success:
-            log(f"plan library: {name} failed ({r.status}); skipped")
-            continue
-        save_plan(r.plan, d)
-        dirs.append(d)
-        el = time.perf_counter() - t0
-        log(f"plan library: {k + 1}/{len(todo)} {name} solved in {r.solve_s:.1f} s "
-            f"(elapsed {el:.0f} s, ETA {el / (k + 1) * (len(todo) - k - 1):.0f} s)")
+    drawn = draw_scenarios(spec)
+    todo = [(name, data) for name, data in drawn if not (out / name / "plan.npz").is_file()]
+    if todo:
+        t0 = time.perf_counter()
+        claims = Path(tempfile.mkdtemp(prefix=".claims-", dir=out))  # this build's only: a crashed build's claims die with it
+        try:
+            workers = [background.start(functools.partial(_solve_claimed, out, claims, todo, len(drawn), t0, log))
+                       for _ in range(max(1, min(jobs, len(todo))) - 1)]
+            _solve_claimed(out, claims, todo, len(drawn), t0, log)
+            if any(code != 0 for code in background.wait(workers)):
+                log("plan library: a worker stopped early; run the command again to solve the plans it left")
+        finally:
+            shutil.rmtree(claims, ignore_errors=True)
+    dirs = [out / name for name, _ in drawn if (out / name / "plan.npz").is_file()]
     if not dirs:
         raise SpacecrawlError(f"plan library in {out} is empty: no scenario solved")
     return dirs
+
+
+def _solve_claimed(out: Path, claims: Path, todo: list[tuple[str, dict]], n_drawn: int, t0: float, log) -> None:
+    """Solve, one after another, the plans of `todo` that no other worker has claimed yet."""
+    from spacecrawl.planner.plan_io import save_plan
+    from spacecrawl.planner.scenario import parse_scenario
+    from spacecrawl.planner.solve import solve
+
+    for name, data in todo:
+        try:  # an exclusive create: exactly one worker gets each plan
+            os.close(os.open(claims / name, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue
+        r = solve(parse_scenario(data, source=f"library {name}", name=name))
+        if not r.success:
+            log(f"plan library: {name} failed ({r.status}); skipped")
+            sys.stdout.flush()
+            continue
+        save_plan(r.plan, out / name)
+        done = sum((out / n / "plan.npz").is_file() for n, _ in todo)
+        el = time.perf_counter() - t0
+        log(f"plan library: {name} solved in {r.solve_s:.1f} s, {done}/{len(todo)} new of {n_drawn} "
+            f"(elapsed {el:.0f} s, ETA {el / done * (len(todo) - done):.0f} s)")
+        sys.stdout.flush()  # a forked worker leaves by os._exit, which flushes nothing
 
 
 def load_library(dirs: list[Path]) -> list[TrackPlan]:
@@ -94,7 +120,6 @@ def main(argv: list[str] | None = None) -> int:
     """python -m spacecrawl.learn.plan_library DIR [--config cpu] [--plans N] [--seed S]: solve a
     library, e.g. a held-out one (another seed) to pick checkpoints on plans the policy never saw."""
     import argparse
-    import sys
 
     from spacecrawl.learn.config import load_train_config
 
@@ -103,12 +128,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default="cpu")
     ap.add_argument("--plans", type=int, default=None)
     ap.add_argument("--seed", type=int, default=None, help="other than the config's: a held-out library")
+    ap.add_argument("--jobs", type=int, default=1, help="plans solved at once, one process (core) each")
     a = ap.parse_args(argv)
     try:
         spec = load_train_config(a.config).env.library
         spec = dataclasses.replace(spec, n_plans=a.plans if a.plans is not None else spec.n_plans,
                                    seed=a.seed if a.seed is not None else spec.seed)
-        build_library(a.dir, spec)
+        if a.jobs < 1:
+            raise SpacecrawlError(f"--jobs must be at least 1, got {a.jobs}")
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per worker (as `spacecrawl plan` sets)
+        build_library(a.dir, spec, jobs=a.jobs)
     except SpacecrawlError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

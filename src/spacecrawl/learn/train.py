@@ -206,7 +206,8 @@ def make_env(cfg: TrainConfig, out: Path, log: Callable[[str], None] = print, pl
         from spacecrawl.learn.plan_library import build_library, load_library
 
         lib = cfg.env.library
-        plans = load_library(build_library(Path(lib.directory) if lib.directory else out / "library", lib, log))
+        plans = load_library(build_library(Path(lib.directory) if lib.directory else out / "library", lib, log,
+                                           jobs=cfg.n_threads))  # one plan per core
         log(f"training on {len(plans)} library plans ({sum(p.n_samples for p in plans) * plans[0].dt:.0f} s "
             "of motion)")
     return TrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed,

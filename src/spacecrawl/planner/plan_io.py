@@ -18,6 +18,7 @@ max_constraint_violation, thrusters, final_base_pos_error_m, peak_contact_force_
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -77,10 +78,15 @@ def save_plan(plan: Plan, out_dir: str | Path) -> Path:
     arrays.update({f"switch/{k}": v for k, v in plan.switch.items()})
     arrays.update({f"phase_contact/{k}": v for k, v in plan.phase_contact.items()})
     arrays.update({f"solution/{k}": v for k, v in plan.solution.items()})
-    np.savez_compressed(d / "plan.npz", **arrays)
     summary = {k: plan.summary.get(k) for k in SUMMARY_KEYS}
     summary.update({k: v for k, v in plan.summary.items() if k not in summary})
     (d / "plan.json").write_text(json.dumps(summary, indent=2, default=_jsonable) + "\n")
+    # plan.npz last and whole (written aside, then renamed): a plan library counts a plan as solved
+    # when its plan.npz exists, so an interrupted save must not leave a truncated one
+    tmp = d / "plan.npz.part"
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    os.replace(tmp, d / "plan.npz")
     return d
 
 
