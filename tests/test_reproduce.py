@@ -25,3 +25,23 @@ def test_summary_collects_plans_and_tracking(tmp_path):
     assert "paper RL (Table 5) | 1.5e-02" in md
     plot_tracking_errors(s, tmp_path / "fig.png")
     assert (tmp_path / "fig.png").stat().st_size > 5000
+
+
+def test_commands_run_side_by_side_with_their_logs_and_failures_reported_together(tmp_path):
+    """`reproduce --jobs 2`: every command runs even when one fails, each writes its own log, and
+    the failure comes back as one error naming the command."""
+    from pathlib import Path
+
+    import pytest
+
+    from spacecrawl.errors import SpacecrawlError
+    from spacecrawl.reproduce import _run_all
+
+    plan = str(Path(__file__).parent / "data" / "case1-x")
+    todo = [["check", plan], ["robot", "show"], ["check", str(tmp_path / "no-such-plan")]]
+    with pytest.raises(SpacecrawlError, match=r"1 of 3 commands failed: 'spacecrawl check .*no-such-plan'"):
+        _run_all(todo, 2, tmp_path / "logs")
+    logs = {p.name: p.read_text() for p in (tmp_path / "logs").glob("*.log")}
+    assert len(logs) == 3
+    assert "LF" in logs["robot_show.log"]  # the robot's arms, printed by the child
+    assert "error" in logs["check_no-such-plan.log"]

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -37,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--reuse", action="store_true",
                      help="keep what an earlier run in --out already wrote (plans, studies, tracking runs) and "
                           "only do what is missing, e.g. after adding a controller or a trained policy")
+    rep.add_argument("--jobs", type=int, default=None,
+                     help="commands run at once, each in its own process with its log in OUT/logs "
+                          f"(default: the machine's cores, at most {MAX_JOBS}; 1: one after another, output shown)")
     rep.add_argument("--seeds", type=int, default=0,
                      help="also track each case with --randomize (Appendix A.3) for seeds 1..N and tabulate "
                           "mean and worst errors (default 0: skip)")
@@ -55,6 +61,63 @@ def _run(argv: list[str]) -> None:
     rc = main(argv)
     if rc != 0:
         raise SpacecrawlError(f"'spacecrawl {' '.join(argv)}' failed (exit {rc}); see its message above")
+
+
+MAX_JOBS = 4  # a plan takes up to about 1 GB; four at once fit the smallest machine we run on
+
+
+def _run_all(todo: list[list[str]], jobs: int, logs: Path) -> None:
+    """Run independent spacecrawl commands: in this process one after another (jobs = 1), or up to
+    `jobs` at once in child processes, each writing its output to a log in `logs`. A failed command
+    does not stop the others (what they write is kept); the failures are reported together."""
+    if jobs == 1 or len(todo) <= 1:
+        for argv in todo:
+            _run(argv)
+        return
+    logs.mkdir(parents=True, exist_ok=True)
+    pending, running, failed, t0, n = list(todo), {}, [], time.perf_counter(), len(todo)
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                argv = pending.pop(0)
+                log = logs / f"{_log_name(argv, logs.parent)}.log"
+                fh = open(log, "w")
+                proc = subprocess.Popen([sys.executable, "-m", "spacecrawl", *argv], stdout=fh, stderr=subprocess.STDOUT)
+                running[proc] = (argv, log, fh)
+            time.sleep(0.2)
+            for proc in [p for p in running if p.poll() is not None]:
+                argv, log, fh = running.pop(proc)
+                fh.close()
+                done = n - len(pending) - len(running)
+                el = time.perf_counter() - t0
+                line = f"[{done}/{n}] spacecrawl {' '.join(argv)}"
+                if proc.returncode != 0:
+                    failed.append(f"'spacecrawl {' '.join(argv)}' (exit {proc.returncode}, log {log})")
+                    tail = log.read_text().strip().splitlines()[-3:]
+                    print(f"{line}: FAILED, exit {proc.returncode}; its log ends:\n    " + "\n    ".join(tail), flush=True)
+                else:
+                    print(f"{line}: done (elapsed {el:.0f} s, ETA {el / done * (n - done):.0f} s)", flush=True)
+    finally:
+        for proc, (_, _, fh) in running.items():  # interrupted: stop what still runs
+            proc.terminate()
+            proc.wait()
+            fh.close()
+    if failed:
+        raise SpacecrawlError(f"{len(failed)} of {n} commands failed: " + "; ".join(failed))
+
+
+def _log_name(argv: list[str], root: Path) -> str:
+    """A command's log name: its output folder below `root` (tracking/case1-x/rl -> tracking_case1-x_rl),
+    else the command and its arguments."""
+    if "--out" in argv[:-1]:
+        d = Path(argv[argv.index("--out") + 1]).resolve()
+        if d.is_relative_to(root.resolve()):
+            return "_".join(d.relative_to(root.resolve()).parts)
+    return "_".join(Path(a).name for a in argv)
+
+
+def _default_jobs() -> int:
+    return max(1, min(MAX_JOBS, os.cpu_count() or 1))
 
 
 def _default_controllers() -> list[str]:
@@ -102,31 +165,44 @@ def _reproduce(args: argparse.Namespace) -> int:
     controllers = args.controllers or _default_controllers()
     plans = out / "plans"
 
-    def run(argv: list[str], result: Path) -> None:
-        if args.reuse and result.is_file():
-            print(f"\n(reusing {result})")
-            return
-        _run(argv)
+    jobs = args.jobs if args.jobs is not None else _default_jobs()
+    if jobs < 1:
+        raise SpacecrawlError(f"--jobs must be at least 1 (got {jobs})")
 
-    for case in args.cases:
-        run(["plan", case, "--out", str(plans / case)], plans / case / "plan.npz")
-        _run(["check", str(plans / case)])
+    def needed(cmds: list[tuple[list[str], Path]]) -> list[list[str]]:
+        """The commands whose result is missing (all of them unless --reuse)."""
+        out_cmds = []
+        for argv, result in cmds:
+            if args.reuse and result.is_file():
+                print(f"(reusing {result})")
+            else:
+                out_cmds.append(argv)
+        return out_cmds
+
+    # stage 1: the plans and the studies, independent of each other
+    first = [(["plan", case, "--out", str(plans / case)], plans / case / "plan.npz") for case in args.cases]
     if "case1-x" in args.cases:
         d = plans / "case1-x-no-thrusters"
-        run(["plan", "case1-x", "--no-thrusters", "--out", str(d)], d / "plan.npz")
+        first.append((["plan", "case1-x", "--no-thrusters", "--out", str(d)], d / "plan.npz"))
     if not args.no_studies:
         for kind in ("polys", "contacts"):
             d = out / "studies" / kind
-            run(["study", kind, "--out", str(d)], d / f"study_{kind}.json")
+            first.append((["study", kind, "--out", str(d)], d / f"study_{kind}.json"))
+    _run_all(needed(first), jobs, out / "logs")
+    for case in args.cases:
+        _run(["check", str(plans / case)])
+    # stage 2: every tracking run, each on a plan of stage 1
+    second = []
     for case in args.cases:
         for ctrl in controllers:
             d = out / "tracking" / case / ctrl
-            run(["track", str(plans / case), "--controller", ctrl, "--out", str(d)] + (["--video"] if args.video else []),
-                d / "tracking.json")
+            second.append((["track", str(plans / case), "--controller", ctrl, "--out", str(d)]
+                           + (["--video"] if args.video else []), d / "tracking.json"))
             for seed in range(1, args.seeds + 1):
                 d = out / "randomized" / case / ctrl / f"seed{seed}"
-                run(["track", str(plans / case), "--controller", ctrl, "--randomize", "--seed", str(seed),
-                     "--no-plots", "--out", str(d)], d / "tracking.json")
+                second.append((["track", str(plans / case), "--controller", ctrl, "--randomize", "--seed", str(seed),
+                                "--no-plots", "--out", str(d)], d / "tracking.json"))
+    _run_all(needed(second), jobs, out / "logs")
     summary = summarize(out, args.cases, controllers)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "summary.md").write_text(summary_markdown(summary))
