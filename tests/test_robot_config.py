@@ -102,3 +102,15 @@ def test_every_corner_of_the_kinematic_box_is_reachable_face_down(name):
     p, R = kin.forward(q)[:2]
     assert (R[..., :, 2] - R0[..., :, 2]).abs().max() < 1e-2  # face still down
     assert np.linalg.norm((p - target).numpy(), axis=-1).max() < 2e-3
+
+
+def test_a_closed_output_pipe_ends_the_command_quietly():
+    """`spacecrawl robot show | head -1`: the reader closes the pipe early; no traceback, exit 141."""
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "spacecrawl", "robot", "show"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()  # the reader is gone before the first line
+    err = p.stderr.read().decode()
+    assert p.wait() == 141 and "Traceback" not in err and err == ""
