@@ -24,6 +24,8 @@ def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp
     (tmp_path / "plan_000").symlink_to(PLAN.resolve())
     cache = tmp_path / "cache.json"
     out = validate_many([SHIPPED_POLICY], tmp_path, 3, cache=cache)[0]
+    # the same three runs in two worker processes give the same scores
+    assert validate_many([SHIPPED_POLICY], tmp_path, 3, jobs=2)[0] == out
     plan = load_track_plan(PLAN)
     imp = run_tracking(plan, "impedance").summary["mean_error_m"]
     base = run_tracking(plan, make_base_controller(SHIPPED_POLICY)).summary["mean_error_m"]

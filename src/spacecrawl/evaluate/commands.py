@@ -64,6 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--plans", type=int, default=16, help="how many of its plans (default 16)")
     v.add_argument("--out", type=Path, help="also append the JSON lines to this file")
     v.add_argument("--cache", type=Path, help="keep the baselines' errors in this JSON file between calls")
+    v.add_argument("--jobs", type=int, default=1,
+                   help="tracking runs at once, one process (core) each (default 1: beside a training)")
     v.add_argument("--plot", type=Path, metavar="PNG",
                    help="draw the held-out learning curves (rl / rl-base against samples, per run) of every "
                         "line in --out, or of this call's policies without --out")
@@ -151,6 +153,8 @@ def _validate(args: argparse.Namespace) -> int:
 
     if args.plans < 1:
         raise SpacecrawlError(f"--plans must be >= 1 (got {args.plans})")
+    if args.jobs < 1:
+        raise SpacecrawlError(f"--jobs must be >= 1 (got {args.jobs})")
     if args.plot is not None and not args.plot.parent.resolve().is_dir():  # before the long validation
         raise SpacecrawlError(f"--plot {args.plot}: directory {args.plot.parent} does not exist")
     results: list[dict] = []
@@ -163,7 +167,7 @@ def _validate(args: argparse.Namespace) -> int:
             with open(args.out, "a") as f:
                 f.write(line + "\n")
 
-    validate_many(args.policies, args.library, args.plans, on_result=emit, cache=args.cache)
+    validate_many(args.policies, args.library, args.plans, on_result=emit, cache=args.cache, jobs=args.jobs)
     if args.plot is not None:
         from spacecrawl.evaluate.plots import plot_validation
 

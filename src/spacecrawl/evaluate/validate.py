@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spacecrawl.control.track_plan import load_track_plan
 from spacecrawl.errors import SpacecrawlError
 
 
@@ -28,47 +29,54 @@ def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
 
 
 def validate_many(policies: list[str | Path], library: str | Path, n_plans: int = 8,
-                  on_result=None, cache: str | Path | None = None) -> list[dict]:
+                  on_result=None, cache: str | Path | None = None, jobs: int = 1) -> list[dict]:
     """Several policies (e.g. one run's checkpoints) on the same plans: impedance is tracked once
     per plan, and each distinct base (policy.json "base") once per plan. on_result(dict) sees
     each policy's scores as they come. cache: a JSON file that keeps the baselines' errors between
-    calls (keyed by plan and base; delete it when the simulator or the controllers change)."""
-    from spacecrawl.control.track_plan import load_track_plan
-    from spacecrawl.evaluate.runner import run_tracking
-    from spacecrawl.learn.controller import make_base_controller, make_policy_controller, resolve_policy
+    calls (keyed by plan and base; delete it when the simulator or the controllers change).
+    jobs > 1 runs that many tracking runs at once, each in its own process."""
+    from spacecrawl.learn.controller import resolve_policy
 
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]
     if not dirs:
         raise SpacecrawlError(f"no library plans in {library}")
     for policy in policies:  # every policy is readable before any work starts
         resolve_policy(policy)
-    plans = [load_track_plan(d) for d in dirs]
+    for d in dirs:  # and every plan
+        load_track_plan(d)
     store = json.loads(Path(cache).read_text()) if cache and Path(cache).is_file() else {}
+    base_key = {str(p): json.dumps(json.loads(resolve_policy(p)[1].read_text()).get("base"), sort_keys=True)
+                for p in policies}
 
-    def tracked(plan_dir: Path, key: str, make) -> dict:
-        k = f"{plan_dir.resolve()}|{key}"
-        if k not in store:
-            store[k] = run_tracking(load_track_plan(plan_dir), make()).summary["mean_error_m"]
-            if cache:
-                Path(cache).write_text(json.dumps(store))
-        return store[k]
+    # every tracking run, baselines first: (store key or None, plan dir, what tracks it, policy)
+    runs: list[tuple[str | None, Path, str, str | None]] = []
+    for d in dirs:
+        runs.append((f"{d.resolve()}|impedance", d, "impedance", None))
+    for p in policies:
+        for d in dirs:
+            runs.append((f"{d.resolve()}|base {base_key[str(p)]}", d, "rl-base", str(p)))
+    todo, seen = [], set()
+    for r in runs:
+        if r[0] not in store and r[0] not in seen:
+            todo.append(r)
+            seen.add(r[0])
+    todo += [(None, d, "rl", str(p)) for p in policies for d in dirs]
 
-    imp = [tracked(d, "impedance", lambda: "impedance") for d in dirs]
-    bases: dict[str, list[dict]] = {}
-    out = []
-    for policy in policies:
-        key = json.dumps(json.loads(resolve_policy(policy)[1].read_text()).get("base"), sort_keys=True)
-        if key not in bases:
-            bases[key] = [tracked(d, f"base {key}", lambda: make_base_controller(policy)) for d in dirs]
+    results: dict[tuple[Path, str, str | None], dict] = {}
+    out: list[dict] = []
+
+    def score(policy: str) -> None:
+        imp = [store[f"{d.resolve()}|impedance"] for d in dirs]
+        bases = [store[f"{d.resolve()}|base {base_key[policy]}"] for d in dirs]
         over_imp, over_base, above = [], [], []
-        for plan_dir, plan, i, b in zip(dirs, plans, imp, bases[key]):
-            rl = run_tracking(plan, make_policy_controller(policy)).summary["mean_error_m"]
+        for plan_dir, i, b in zip(dirs, imp, bases):
+            rl = results[(plan_dir, "rl", policy)]
             over_imp.append({k: rl[k] / i[k] for k in rl})
             over_base.append({k: rl[k] / b[k] for k in rl})
             # which cells, so that a failing one can be tracked again and looked at
             above += [{"plan": plan_dir.name, "body": k, "rl_over_impedance": round(rl[k] / i[k], 3)}
                       for k in rl if rl[k] > i[k]]
-        res = {"policy": str(policy), "plans": len(dirs), "cells_above_impedance": len(above),
+        res = {"policy": policy, "plans": len(dirs), "cells_above_impedance": len(above),
                "above_impedance": above,
                "cells": len(dirs) * len(over_imp[0]),
                "rl_over_impedance": _stats(over_imp, np.mean), "rl_over_impedance_worst": _stats(over_imp, np.max),
@@ -79,7 +87,47 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
         if on_result is not None:
             on_result(res)
         out.append(res)
+
+    pool = _pool(jobs)
+    try:
+        pending = [(r, pool.submit(_track, r[1], r[2], r[3]) if pool else None) for r in todo]
+        for r, fut in pending:  # in order: the baselines, then each policy's plans
+            key, plan_dir, kind, policy = r
+            errors = fut.result() if fut else _track(plan_dir, kind, policy)
+            results[(plan_dir, kind, policy)] = errors
+            if key is not None:
+                store[key] = errors
+                if cache:
+                    Path(cache).write_text(json.dumps(store))
+            if kind == "rl" and plan_dir == dirs[-1]:  # the policy's last plan: its scores are complete
+                score(policy)
+    finally:
+        if pool:
+            pool.shutdown(cancel_futures=True)
     return out
+
+
+def _track(plan_dir: Path, kind: str, policy: str | None) -> dict:
+    """One tracking run's mean errors: impedance, a policy's base (rl-base) or the policy (rl)."""
+    from spacecrawl.evaluate import runner
+    from spacecrawl.learn.controller import make_base_controller, make_policy_controller
+
+    ctrl = {"impedance": lambda: "impedance", "rl-base": lambda: make_base_controller(policy),
+            "rl": lambda: make_policy_controller(policy)}[kind]()
+    return runner.run_tracking(load_track_plan(plan_dir), ctrl).summary["mean_error_m"]
+
+
+def _pool(jobs: int):
+    """A pool of `jobs` fresh processes (spawned: the parent's torch and MuJoCo threads are not
+    forked), or None for jobs = 1 (everything in this process)."""
+    if jobs < 1:
+        raise SpacecrawlError(f"--jobs must be at least 1 (got {jobs})")
+    if jobs == 1:
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
 def _stats(ratios: list[dict], how) -> dict:
