@@ -96,3 +96,25 @@ def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
         state.ee_pos[0, 0] = [0.3 + lateral, 0.2, h + 0.01]
         pos, _ = ctrl.ee_goals(TensorInputs(state, ctrl.bank.complete(tg), ctrl.device))
         assert float(pos[0, 0, 2]) == pytest.approx(h + hover, abs=1e-12)
+
+
+def test_free_flight_body_lead_applies_only_while_no_arm_is_docked(plan):
+    """free_lead_base_s: a robot with no dock holding gets its body targets that far ahead, one with
+    a dock the usual lead_base_s; the EE targets keep their own lead either way."""
+    from spacecrawl.control.track_plan import PlanBank
+
+    ctrl = LeadImpedanceController(LeadOptions(lead_base_s=0.06, lead_ee_s=0.02, free_lead_base_s=0.0))
+    ctrl.bank = PlanBank.of(plan)
+    ctrl.base_steps, ctrl.ee_steps, ctrl.free_base_steps = 3, 1, 0  # reset()'s values at 50 Hz
+    k = np.array([40, 40])
+    tg = ctrl.bank.targets(np.zeros(2, int), k)
+    pv = ctrl.previewed(tg, flying=np.array([True, False]))
+    g = ctrl.bank.gather
+    np.testing.assert_array_equal(pv.base_pos[0], g("base_pos", np.array([0]), k[:1] + 0)[0])  # flying: no lead
+    np.testing.assert_array_equal(pv.base_pos[1], g("base_pos", np.array([0]), k[:1] + 3)[0])  # docked: 60 ms
+    np.testing.assert_array_equal(pv.ee_pos, g("ee_pos", np.zeros(2, int), k + 1))
+    # the default (negative) keeps the docked lead in free flight too: the policies shipped before it
+    default = LeadImpedanceController(LeadOptions(lead_base_s=0.06))
+    default.bank = ctrl.bank
+    default.base_steps, default.ee_steps, default.free_base_steps = 3, 0, 3
+    np.testing.assert_array_equal(default.previewed(tg, np.array([True, False])).base_pos, default.previewed(tg).base_pos)

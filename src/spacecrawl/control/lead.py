@@ -35,6 +35,9 @@ class LeadOptions:
     dock_tolerance: float = DockGateOptions.tolerance  # m, see control/docking.py
     dock_settle: float = DockGateOptions.settle  # m per step, see control/docking.py
     hover_taper: float = DiffIKGains.hover_taper  # see control/diffik.py
+    # s, the body lead while no arm is docked (free flight, where thrust alone moves the body and
+    # answers without the docked arms' lag); negative: lead_base_s throughout
+    free_lead_base_s: float = -1.0
 
 
 class LeadImpedanceController(ImpedanceController):
@@ -52,19 +55,23 @@ class LeadImpedanceController(ImpedanceController):
         super().reset(sim, plan)
         self.base_steps = int(round(self.lead.lead_base_s / self.bank.dt))
         self.ee_steps = int(round(self.lead.lead_ee_s / self.bank.dt))
+        free = self.lead.free_lead_base_s
+        self.free_base_steps = self.base_steps if free < 0 else int(round(free / self.bank.dt))
 
     def act(self, state: RobotState, targets: Targets) -> Command:
-        if self.base_steps == 0 and self.ee_steps == 0:
+        if self.base_steps == 0 and self.ee_steps == 0 and self.free_base_steps == 0:
             return super().act(state, targets)
-        return super().act(state, self.previewed(targets))
+        flying = ~np.asarray(state.docked, bool).reshape(len(state.base_pos), -1).any(1)
+        return super().act(state, self.previewed(targets, flying))
 
-    def previewed(self, targets: Targets) -> Targets:
-        """Body targets base_steps and EE targets ee_steps ahead (held at each plan's end); gait,
-        forces and the feed-forward rates at t_k."""
+    def previewed(self, targets: Targets, flying: np.ndarray | None = None) -> Targets:
+        """Body targets base_steps (free_base_steps where `flying`: no arm docked) and EE targets
+        ee_steps ahead (held at each plan's end); gait, forces and the feed-forward rates at t_k."""
         targets = self.bank.complete(targets)
         pid, k = targets.plan_id, targets.k
         last = self.bank.last(pid)
-        kb, ke = np.minimum(k + self.base_steps, last), np.minimum(k + self.ee_steps, last)
+        lead = self.base_steps if flying is None else np.where(flying, self.free_base_steps, self.base_steps)
+        kb, ke = np.minimum(k + lead, last), np.minimum(k + self.ee_steps, last)
         g = self.bank.gather
         return replace(targets, base_pos=g("base_pos", pid, kb), base_euler=g("base_euler", pid, kb),
                        base_vel=g("base_vel", pid, kb), base_omega=g("base_omega", pid, kb),
