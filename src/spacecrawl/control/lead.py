@@ -61,7 +61,9 @@ class LeadImpedanceController(ImpedanceController):
     def act(self, state: RobotState, targets: Targets) -> Command:
         if self.base_steps == 0 and self.ee_steps == 0 and self.free_base_steps == 0:
             return super().act(state, targets)
-        flying = ~np.asarray(state.docked, bool).reshape(len(state.base_pos), -1).any(1)
+        flying = None  # only asked for where the free-flight lead differs
+        if self.free_base_steps != self.base_steps:
+            flying = ~np.asarray(state.docked, bool).reshape(len(state.base_pos), -1).any(1)
         return super().act(state, self.previewed(targets, flying))
 
     def previewed(self, targets: Targets, flying: np.ndarray | None = None) -> Targets:

@@ -153,8 +153,6 @@ def _validate(args: argparse.Namespace) -> int:
 
     if args.plans < 1:
         raise SpacecrawlError(f"--plans must be >= 1 (got {args.plans})")
-    if args.jobs < 1:
-        raise SpacecrawlError(f"--jobs must be >= 1 (got {args.jobs})")
     if args.plot is not None and not args.plot.parent.resolve().is_dir():  # before the long validation
         raise SpacecrawlError(f"--plot {args.plot}: directory {args.plot.parent} does not exist")
     results: list[dict] = []

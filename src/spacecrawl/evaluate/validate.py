@@ -48,21 +48,15 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
     base_key = {str(p): json.dumps(json.loads(resolve_policy(p)[1].read_text()).get("base"), sort_keys=True)
                 for p in policies}
 
-    # every tracking run, baselines first: (store key or None, plan dir, what tracks it, policy)
-    runs: list[tuple[str | None, Path, str, str | None]] = []
-    for d in dirs:
-        runs.append((f"{d.resolve()}|impedance", d, "impedance", None))
+    # the baselines not in the store yet (each distinct one once), then every policy's runs:
+    # (store key or None, plan dir, what tracks it, policy)
+    baselines = {f"{d.resolve()}|impedance": (d, "impedance", None) for d in dirs}
     for p in policies:
         for d in dirs:
-            runs.append((f"{d.resolve()}|base {base_key[str(p)]}", d, "rl-base", str(p)))
-    todo, seen = [], set()
-    for r in runs:
-        if r[0] not in store and r[0] not in seen:
-            todo.append(r)
-            seen.add(r[0])
+            baselines.setdefault(f"{d.resolve()}|base {base_key[str(p)]}", (d, "rl-base", str(p)))
+    todo = [(key, *run) for key, run in baselines.items() if key not in store]
     todo += [(None, d, "rl", str(p)) for p in policies for d in dirs]
-
-    results: dict[tuple[Path, str, str | None], dict] = {}
+    results: dict[tuple[Path, str], dict] = {}  # (plan dir, policy) -> the policy's errors there
     out: list[dict] = []
 
     def score(policy: str) -> None:
@@ -70,7 +64,7 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
         bases = [store[f"{d.resolve()}|base {base_key[policy]}"] for d in dirs]
         over_imp, over_base, above = [], [], []
         for plan_dir, i, b in zip(dirs, imp, bases):
-            rl = results[(plan_dir, "rl", policy)]
+            rl = results[(plan_dir, policy)]
             over_imp.append({k: rl[k] / i[k] for k in rl})
             over_base.append({k: rl[k] / b[k] for k in rl})
             # which cells, so that a failing one can be tracked again and looked at
@@ -94,12 +88,13 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
         for r, fut in pending:  # in order: the baselines, then each policy's plans
             key, plan_dir, kind, policy = r
             errors = fut.result() if fut else _track(plan_dir, kind, policy)
-            results[(plan_dir, kind, policy)] = errors
             if key is not None:
                 store[key] = errors
                 if cache:
                     Path(cache).write_text(json.dumps(store))
-            if kind == "rl" and plan_dir == dirs[-1]:  # the policy's last plan: its scores are complete
+                continue
+            results[(plan_dir, policy)] = errors
+            if plan_dir == dirs[-1]:  # the policy's last plan: its scores are complete
                 score(policy)
     finally:
         if pool:
