@@ -53,7 +53,7 @@ HORIZON_S = 3.0  # re-planned span before the rejoin (measured on case1-x: 2 s w
 # weight of the pull back to the first plan (1/m^2 s, 1/rad^2 s): with 1e3 a replan after the 30 N s
 # impulse gave 6.3 mm mean body error on case1-x (no replanning: 6.2 mm; weight 0: 9.2 mm)
 REFERENCE_WEIGHT = 1e3
-# IPOPT for a replan: a small barrier parameter, a looser optimality tolerance than a plan's (1e-6),
+# IPOPT for a replan: a small barrier parameter, the same optimality tolerance as a plan's (1e-4),
 # and a primal-only warm start (IPOPT's own least-squares multipliers): the running plan's
 # multipliers belong to rows a replan drops, and starting from them took 17-60 iterations where
 # the primal-only start took 11-31 (the replans of one impulse run on case1-x).

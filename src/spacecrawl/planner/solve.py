@@ -102,6 +102,7 @@ def structure_key(sc: Scenario) -> str:
 
 def ipopt_options(sc: Scenario, warm: bool) -> dict:
     so = sc.solver
+    # constr_viol_tol stays 1e-6 whatever the optimality tolerance: a plan is as feasible at tol 1e-4
     opts = {"ipopt.max_iter": so.max_iter, "ipopt.tol": so.tol, "ipopt.constr_viol_tol": 1e-6,
             "ipopt.print_level": so.print_level, "ipopt.sb": "yes", "print_time": False,
             "ipopt.hessian_approximation": so.hessian, "ipopt.mumps_pivot_order": so.mumps_pivot_order,
