@@ -63,7 +63,7 @@ class Thrusters:
 @dataclass(frozen=True)
 class SolverOptions:
     max_iter: int = 500
-    # 1e-4: 27-37 % fewer IPOPT iterations than 1e-6 on the four cases, costs 0.11-0.21 % higher
+    # 1e-4: 27-37 % fewer IPOPT iterations than 1e-6 on the four cases, costs 0.13-0.21 % higher
     tol: float = 1e-4
     hessian: str = "exact"  # or "limited-memory"
     print_level: int = 5
