@@ -22,7 +22,7 @@ from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
 PLAN = Path(__file__).parent / "data" / "case1-x"
 # m, `spacecrawl track tests/data/case1-x --controller rl` with the shipped policy (learn/policy/README.md)
-MEASURED = {"base": 2.12e-3, "LF": 3.09e-3, "LH": 4.16e-3, "RF": 3.02e-3, "RH": 3.07e-3}
+MEASURED = {"base": 2.07e-3, "LF": 3.12e-3, "LH": 3.50e-3, "RF": 2.83e-3, "RH": 2.81e-3}
 # m, the same with --controller rl-paper (learn/policy_paper/README.md). That policy does not crawl
 # yet (its errors are tens of cm): the threshold guards the simulator and the observation against
 # changes that make it worse, as the one above does for rl.
