@@ -77,6 +77,26 @@ def test_settling_gate_still_times_out():
     assert _gate(gate, _S([[0, 0, 0.0015]], [False]), _T(0.14, [True]))[0, 0]  # over 0.1 s late: dock anyway
 
 
+def test_widening_gate_docks_a_late_ee_at_its_closest_approach_not_at_the_timeout():
+    """An EE that swings past its touchdown point 5 mm off never enters a fixed 3 mm gate, so the
+    timeout docks it wherever it is (here 12 mm off, receding). With the tolerance widening at
+    25 mm/s it docks at its closest approach (5 mm), once the tolerance covers it and it stops closing in."""
+    # distance to the touchdown point per 20 ms step after the contact start: closing, then receding
+    path = [0.020, 0.012, 0.008, 0.006, 0.0053, 0.0050, 0.00505, 0.0056, 0.007, 0.009, 0.012]
+    for widen, dock_step in ((0.0, None), (0.025, 6)):
+        gate = DockGate(1, 1, DockGateOptions(tolerance=0.003, timeout=0.2, settle=2e-4, widen=widen))
+        _gate(gate, _S([[0, 0, 0.03]], [False]), _T(0.0, [False]))
+        docked_at = None
+        for k, z in enumerate(path):
+            if _gate(gate, _S([[0, 0, z]], [False]), _T(0.02 * (k + 1), [True]))[0, 0]:
+                docked_at = k
+                break
+        if widen == 0.0:  # only the timeout (0.2 s after the contact start at 0.02 s) opens it
+            assert docked_at == 10 and path[docked_at] == 0.012
+        else:  # step 5 is inside (5.5 mm) but still closing in by 0.3 mm; step 6 has stopped
+            assert docked_at == dock_step and path[docked_at] == 0.00505
+
+
 def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
     from spacecrawl.control.diffik import DiffIKController, DiffIKGains, TensorInputs
     from spacecrawl.control.interface import RobotState

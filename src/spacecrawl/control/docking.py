@@ -27,6 +27,10 @@ class DockGateOptions:
     # on its touchdown point by more than this per step, i.e. at its closest approach rather than at the
     # first step inside the tolerance. 0: dock at the first step inside.
     settle: float = 0.0
+    # m/s: the tolerance grows this fast from the planned contact start, so an EE that lags and swings
+    # past its touchdown point docks at a closest approach a little wider than `tolerance` instead of
+    # wherever it is when `timeout` opens the gate (measured up to 14 mm off). 0: a fixed tolerance.
+    widen: float = 0.0
 
 
 class DockGate:
@@ -74,9 +78,13 @@ class DockGate:
         self.prev_contact = contact.clone()
         o = self.options
         distance = torch.linalg.norm(ee_pos - ee_target, dim=-1)
-        arrived = distance <= o.tolerance
+        late_s = t[:, None] - self.contact_start
+        tolerance = o.tolerance
+        if o.widen > 0.0:  # contact_start is -inf for docks held since the start: late anyway
+            tolerance = o.tolerance + o.widen * late_s.clamp(min=0.0)
+        arrived = distance <= tolerance
         if o.settle > 0.0:
             arrived &= self.prev_distance - distance < o.settle
         self.prev_distance = distance
-        late = t[:, None] - self.contact_start >= o.timeout
+        late = late_s >= o.timeout
         return contact & (docked | arrived | late)

@@ -34,6 +34,7 @@ class LeadOptions:
     lead_ee_s: float = 0.0  # s, EE position targets this far ahead (their feed-forward rates stay at t_k)
     dock_tolerance: float = DockGateOptions.tolerance  # m, see control/docking.py
     dock_settle: float = DockGateOptions.settle  # m per step, see control/docking.py
+    dock_widen: float = DockGateOptions.widen  # m/s, see control/docking.py
     hover_taper: float = DiffIKGains.hover_taper  # see control/diffik.py
     # s, the body lead while no arm is docked (free flight, where thrust alone moves the body and
     # answers without the docked arms' lag); negative: lead_base_s throughout
@@ -48,7 +49,7 @@ class LeadImpedanceController(ImpedanceController):
     def __init__(self, options: LeadOptions | None = None):
         self.lead = options or LeadOptions()
         o = self.lead
-        gate = DockGateOptions(tolerance=o.dock_tolerance, settle=o.dock_settle)
+        gate = DockGateOptions(tolerance=o.dock_tolerance, settle=o.dock_settle, widen=o.dock_widen)
         super().__init__(DiffIKGains(hover_taper=o.hover_taper, dock_gate=gate))
 
     def reset(self, sim, plan) -> None:

@@ -14,6 +14,7 @@ from typing import Mapping
 
 from spacecrawl.config import Section, load_toml, resolve_config
 from spacecrawl.control.lead import LeadOptions
+from spacecrawl.learn.imitation import ImitationConfig
 from spacecrawl.control.randomize import NoiseConfig, Randomization
 from spacecrawl.learn.targets import CrawlParams
 
@@ -162,6 +163,8 @@ class TrainConfig:
     policy: PolicyConfig = PolicyConfig()
     ppo: PPOConfig = PPOConfig()
     sim: SimConfig = SimConfig()
+    # the direct actor's warm start: DAgger on the impedance controller of [env.base] (learn/imitation.py)
+    imitation: ImitationConfig = ImitationConfig()
 
 
 def with_overrides(cfg: TrainConfig, *, envs: int | None = None, iterations: int | None = None,
@@ -230,7 +233,12 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
     env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))
     cfg = _read(TrainConfig, root, name=Path(path).stem, env=env,
                 policy=_read(PolicyConfig, root.section("policy", {})), ppo=_read(PPOConfig, root.section("ppo", {})),
-                sim=_read(SimConfig, root.section("sim", {})))
+                sim=_read(SimConfig, root.section("sim", {})),
+                imitation=_read(ImitationConfig, root.section("imitation", {})))
+    if cfg.imitation.rounds and (cfg.env.residual or any(cfg.env.body_action_scale)):
+        root.fail("imitation.rounds", "imitates into direct actions: needs env.residual = false and no body action")
+    if cfg.imitation.rounds and (cfg.imitation.steps_per_round < 1 or cfg.imitation.batch_size < 1):
+        root.fail("imitation.steps_per_round/batch_size", "must be >= 1")
     from spacecrawl.robot.model_builder import CONTACTS
 
     if cfg.sim.integrator not in ("", "RK4", "implicitfast", "Euler", "implicit"):

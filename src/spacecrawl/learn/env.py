@@ -136,6 +136,8 @@ class TrackingEnv:
         if rz.mass_per_world:  # one mass per world for the whole run (the randomized share of worlds)
             rand = self.rng.uniform(size=N) < cfg.randomize_share
             self._set_mass(np.arange(N), np.where(rand, 1.0 + self.rng.uniform(-rz.mass, rz.mass, N), 1.0))
+        self.expert = None  # attach_expert: a controller whose commands label the states (learn/imitation.py)
+        self.expert_action = None
         self._reset_envs(np.arange(N))
         # Desynchronize the first episodes (cut them at random lengths; a time-out is bootstrapped):
         # otherwise all envs stay in phase, and every rollout shows PPO one phase of an episode
@@ -258,6 +260,8 @@ class TrackingEnv:
             self.ep_range[ids] = self.curriculum.body_range
         joints = sim.tensors().joint_pos[ids_t]
         self.ctrl.reset_envs(ids, joints.cpu().numpy())
+        if self.expert is not None:
+            self.expert.reset_envs(ids, joints.cpu().numpy())
         self.episode_length_buf[ids_t] = 0
         self.prev_action[ids_t] = 0.0
         self.prev_joint_target[ids_t] = joints
@@ -305,17 +309,32 @@ class TrackingEnv:
                              w(ns.base_lin_vel, s.base_lin_vel), w(ns.base_ang_vel, s.base_ang_vel),
                              w(ns.joint_pos, s.joint_pos), w(ns.joint_vel, s.joint_vel), s.ee_pos, s.ee_quat, s.docked)
 
+    def attach_expert(self, options) -> None:
+        """Label every observed state with the command of the impedance controller on previewed
+        targets (control/lead.py `options`), as an action of this env (`expert_action`, (N, A)):
+        the demonstrations of learn/imitation.py. Its docks and feed-forward torques are not part of
+        the action; the env's own base keeps the docks."""
+        if self.cfg.residual or self.spec.body_actions:
+            raise SpacecrawlError("an expert labels direct actions only (env.residual = false, no body action)")
+        self.expert = make_base("impedance", options)
+        self.expert.reset(self.sim, self.bank)
+        self.expert.reset_envs(np.arange(self.n), self.sim.tensors().joint_pos.cpu().numpy())
+        self._obs = self._observe()
+
     def _base(self, noisy: RobotState, k_plan: torch.Tensor) -> Command:
         """The base controller's command (from the noisy state, as deployed), as tensors."""
         if not self.cfg.residual:  # the nominal stance and the dock gate: on the device
             return self.ctrl.act(noisy, self._gait_targets(k_plan))
-        # the impedance base: NumPy on the host (its model terms are MuJoCo C calls)
+        return self._host_command(self.ctrl, noisy, k_plan)
+
+    def _host_command(self, ctrl, noisy: RobotState, k_plan: torch.Tensor) -> Command:
+        """The impedance controller's command: NumPy on the host (its model terms are MuJoCo C calls)."""
         f = lambda x: x.detach().cpu().numpy().astype(float) if x.dtype.is_floating_point else x.cpu().numpy()  # noqa: E731
         host = RobotState(0.0, *(f(getattr(noisy, k)) for k in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel",
                                                                 "joint_pos", "joint_vel", "ee_pos", "ee_quat", "docked")))
         targets = self.bank.targets(self.plan_id.cpu().numpy(), k_plan.cpu().numpy())
         host.t = targets.t
-        cmd = self.ctrl.act(host, targets)
+        cmd = ctrl.act(host, targets)
         T = self._t
         return Command(joint_targets=T(cmd.joint_targets), thrust=T(cmd.thrust), dock=T(cmd.dock, torch.bool),
                        joint_torque=None if cmd.joint_torque is None else T(cmd.joint_torque))
@@ -333,6 +352,11 @@ class TrackingEnv:
         state, noisy = self._states(st)
         k_plan = self.k0 + self.k
         self._base_cmd = self._base(noisy, k_plan)
+        if self.expert is not None:  # its command as a direct action (the inverse of `compose`)
+            ex = self._host_command(self.expert, noisy, k_plan)
+            a = torch.cat([(ex.joint_targets - self.q_nominal_t) / self.spec.joint_action_scale,
+                           ex.thrust / self.spec.thrust_action_scale], -1)
+            self.expert_action = torch.clamp(a, -ACTION_CLIP, ACTION_CLIP)
         self._body_map = body_map(self.kin, self._base_cmd.joint_targets, st.docked) if self.spec.body_actions else None
         args = (self.tbank, self.plan_id, k_plan, self.spec, self._base_cmd, self.q_nominal_t, self.prev_action,
                 self.surface, observation_targets(self.tbank, self.plan_id, k_plan, self.spec))  # sampled once for both

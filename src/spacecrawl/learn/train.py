@@ -68,6 +68,16 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
         _truncate_metrics(out / "metrics.jsonl", ck["iteration"])
         log(f"resumed from iteration {ck['iteration']} ({samples} samples{_range_text(env)})")
     (out / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
+    if cfg.imitation.rounds and not resume:  # the direct actor's warm start (learn/imitation.py)
+        from spacecrawl.learn.imitation import imitate
+
+        def on_round(row: dict) -> None:
+            with open(out / "metrics.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+
+        im = imitate(alg, env, cfg.imitation, cfg.env.base, log, on_round)
+        samples, wall_before = im["samples"], im["wall_s"]
+        _save(ckpt_dir, -1, alg, env, samples, wall_before)  # model_0.pt: a resume starts PPO from here
 
     from torch.utils.tensorboard import SummaryWriter
     writer = SummaryWriter(str(out / "tb"), purge_step=start_it)
