@@ -31,10 +31,8 @@ N = 6
 
 
 @pytest.fixture(scope="module")
-def plans():
-    desc = load_robot("reference")
-    return [crawl_plan(desc, T=4.0, dx=0.08).subsampled(desc.policy_hz),
-            crawl_plan(desc, T=5.0, dx=-0.06).subsampled(desc.policy_hz)]
+def plans(two_crawls):
+    return two_crawls
 
 
 @pytest.fixture(scope="module")

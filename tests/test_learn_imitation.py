@@ -13,8 +13,6 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 
-from synthetic_plans import crawl_plan  # noqa: E402
-
 from spacecrawl.control.interface import RobotState  # noqa: E402
 from spacecrawl.control.lead import LeadImpedanceController  # noqa: E402
 from spacecrawl.config import resolve_config  # noqa: E402
@@ -25,16 +23,8 @@ from spacecrawl.learn.imitation import ImitationConfig, imitate  # noqa: E402
 from spacecrawl.learn.residual import PlanBank  # noqa: E402
 from spacecrawl.learn.rsl_adapter import build_ppo  # noqa: E402
 from spacecrawl.learn.train import train  # noqa: E402
-from spacecrawl.robot import load_robot  # noqa: E402
 
 N = 4
-
-
-@pytest.fixture(scope="module")
-def plans():
-    desc = load_robot("reference")
-    return [crawl_plan(desc, T=4.0, dx=0.08).subsampled(desc.policy_hz),
-            crawl_plan(desc, T=5.0, dx=-0.06).subsampled(desc.policy_hz)]
 
 
 def direct_cfg(**env):
@@ -44,14 +34,14 @@ def direct_cfg(**env):
                    env=replace(cfg.env, **env))
 
 
-def test_the_expert_action_sends_the_expert_command(plans):
+def test_the_expert_action_sends_the_expert_command(two_crawls):
     """Stepping the direct env with `expert_action` sends the joint targets and thrust that an
     independent impedance-lead controller computes on the same state."""
     cfg = direct_cfg(randomize_share=0.0)  # noise-free: the expert sees the simulator's state
-    env = TrackingEnv(cfg.env, N, plans, n_threads=1, seed=3, sim_model=cfg.sim.model())
+    env = TrackingEnv(cfg.env, N, two_crawls, n_threads=1, seed=3, sim_model=cfg.sim.model())
     env.attach_expert(cfg.env.base)
     ref = LeadImpedanceController(cfg.env.base)
-    bank = PlanBank(plans)
+    bank = PlanBank(two_crawls)
     ref.reset(env.sim, bank)
     st = env.sim.tensors()
     f = lambda x: x.cpu().numpy().astype(float) if x.dtype.is_floating_point else x.cpu().numpy()  # noqa: E731
@@ -78,9 +68,9 @@ def test_the_expert_action_sends_the_expert_command(plans):
     assert np.abs(want.joint_targets - env.q_nominal).max() > 1e-3  # the expert is not the nominal stance
 
 
-def test_dagger_fits_the_actor_to_the_expert(plans):
+def test_dagger_fits_the_actor_to_the_expert(two_crawls):
     cfg = direct_cfg(randomize_share=0.5)
-    env = TrackingEnv(cfg.env, N, plans, n_threads=1, seed=4, sim_model=cfg.sim.model())
+    env = TrackingEnv(cfg.env, N, two_crawls, n_threads=1, seed=4, sim_model=cfg.sim.model())
     torch.manual_seed(0)
     alg = build_ppo(env, cfg)
     env.attach_expert(cfg.env.base)
@@ -105,17 +95,17 @@ def test_dagger_fits_the_actor_to_the_expert(plans):
     assert ratio < 0.8  # fresh states: on 384 samples the fit generalizes only partly
 
 
-def test_a_run_with_imitation_records_the_rounds_and_resumes_into_ppo(tmp_path, plans):
+def test_a_run_with_imitation_records_the_rounds_and_resumes_into_ppo(tmp_path, two_crawls):
     cfg = replace(direct_cfg(), imitation=ImitationConfig(rounds=2, steps_per_round=8, gradient_steps=2, batch_size=16))
     out = tmp_path / "run"
-    train(cfg, out, log=lambda s: None, plans=plans)
+    train(cfg, out, log=lambda s: None, plans=two_crawls)
     rows = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r.get("phase") for r in rows] == ["imitation", "imitation", None]
     assert rows[-1]["samples"] == 2 * 8 * N + N * cfg.steps_per_env  # imitation's samples count
     assert (out / "checkpoints" / "model_0.pt").is_file()
     meta = json.loads((out / "export" / "policy.json").read_text())
     assert meta["samples"] == rows[-1]["samples"]
-    train(replace(cfg, iterations=2), out, resume=True, log=lambda s: None, plans=plans)  # no imitation again
+    train(replace(cfg, iterations=2), out, resume=True, log=lambda s: None, plans=two_crawls)  # no imitation again
     rows = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [-2, -1, 0, 1]
 
