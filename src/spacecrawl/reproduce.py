@@ -123,10 +123,12 @@ def _default_jobs() -> int:
 def _default_controllers() -> list[str]:
     ctrls = ["diffik", "impedance"]
     try:
-        from spacecrawl.learn.controller import SHIPPED_POLICY
+        from spacecrawl.learn.controller import SHIPPED_PAPER_POLICY, SHIPPED_POLICY
 
         if (SHIPPED_POLICY / "policy.pt").is_file():
             ctrls += ["rl-base", "rl"]
+        if (SHIPPED_PAPER_POLICY / "policy.pt").is_file():  # the paper's formulation, beside its Table 5
+            ctrls.append("rl-paper")
     except ImportError:  # torch (the 'learn' extra) is not installed
         pass
     return ctrls
