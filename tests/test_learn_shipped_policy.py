@@ -23,10 +23,9 @@ from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 PLAN = Path(__file__).parent / "data" / "case1-x"
 # m, `spacecrawl track tests/data/case1-x --controller rl` with the shipped policy (learn/policy/README.md)
 MEASURED = {"base": 2.07e-3, "LF": 3.12e-3, "LH": 3.50e-3, "RF": 2.83e-3, "RH": 2.81e-3}
-# m, the same with --controller rl-paper (learn/policy_paper/README.md). That policy does not crawl
-# yet (its errors are tens of cm): the threshold guards the simulator and the observation against
-# changes that make it worse, as the one above does for rl.
-MEASURED_PAPER = {"base": 0.4446, "LF": 0.3825, "LH": 0.3783, "RF": 0.3518, "RH": 0.3741}
+# m, the same with --controller rl-paper (learn/policy_paper/README.md): the direct formulation's
+# imitation-trained actor, which crawls at mm-level errors (the policy it replaced did not crawl)
+MEASURED_PAPER = {"base": 4.25e-3, "LF": 8.39e-3, "LH": 7.10e-3, "RF": 7.05e-3, "RH": 7.12e-3}
 
 
 @pytest.mark.parametrize("controller, shipped, measured", [("rl", SHIPPED_POLICY, MEASURED),

@@ -175,7 +175,8 @@ def test_direct_actions_train_and_deploy_on_the_nominal_stance(tmp_path):
 
     cfg = load_train_config("direct")
     cfg = replace(cfg, envs=4, steps_per_env=8, iterations=1, save_interval=1, n_threads=1,
-                  ppo=replace(cfg.ppo, epochs=1, mini_batches=2))
+                  ppo=replace(cfg.ppo, epochs=1, mini_batches=2),
+                  imitation=replace(cfg.imitation, rounds=0))  # its imitation: tests/test_learn_imitation.py
     out = tmp_path / "run"
     train(cfg, out, log=lambda s: None, plans=synthetic_plans())
     meta = json.loads((out / "export" / "policy.json").read_text())
