@@ -14,8 +14,8 @@ from typing import Mapping
 
 from spacecrawl.config import Section, load_toml, resolve_config
 from spacecrawl.control.lead import LeadOptions
-from spacecrawl.learn.imitation import ImitationConfig
 from spacecrawl.control.randomize import NoiseConfig, Randomization
+from spacecrawl.learn.imitation import ImitationConfig
 from spacecrawl.learn.targets import CrawlParams
 
 # Paper Appendix A.2 (w_body, w_ee split into position and orientation halves of the same weight).

@@ -11,10 +11,9 @@ DAgger (Ross et al. 2011): round 0 lets the expert act and records (observation,
 pairs; every later round lets the actor act (its mean action) and labels the states it visits
 with the expert's action, so the data covers the states the actor's own errors lead to. After
 each round the actor's MLP is fitted to the aggregate by mean squared error, and its observation
-normalizer learns the round's observations. Many small steps, not a few large ones: 3 epochs of
-8,192-sample batches (24-120 steps a round) left the actor's joint targets ~0.1 rad off (MSE 0.04-0.1
-in action units); 3,000 steps of 1,024 samples fit 131k expert samples to a held-out MSE of 1.2e-3. Only the actor's mean changes: its exploration noise
-stays at `policy.init_std` for PPO.
+normalizer learns the round's observations. The fit takes many small Adam steps, not a few epochs
+of large batches, which left the actor's joint targets about 0.1 rad off (docs/experiments.md,
+"il"). Only the actor's mean changes: its exploration noise stays at `policy.init_std` for PPO.
 """
 
 from __future__ import annotations
@@ -41,8 +40,8 @@ class ImitationConfig:
 def imitate(alg, env, cfg: ImitationConfig, expert_options, log: Callable[[str], None] = print,
             on_round: Callable[[dict], None] | None = None) -> dict:
     """Fit `alg`'s actor to the impedance expert (`expert_options`: control/lead.py LeadOptions)
-    on `env` (direct actions) for cfg.rounds DAgger rounds. Returns the samples collected, the wall
-    time and the last round's row; `on_round(row)` sees every round's row."""
+    on `env` (direct actions) for cfg.rounds DAgger rounds. Returns the samples collected and the
+    wall time; `on_round(row)` sees every round's row."""
     actor = alg.actor
     env.attach_expert(expert_options)
     opt = torch.optim.Adam(actor.mlp.parameters(), lr=cfg.learning_rate)
@@ -51,7 +50,6 @@ def imitate(alg, env, cfg: ImitationConfig, expert_options, log: Callable[[str],
     obs = env.get_observations()
     t_start = time.time()
     samples = 0
-    row: dict = {}
     for r in range(cfg.rounds):
         x_round, y_round, rewards, body, ee = [], [], [], [], []
         with torch.inference_mode():
@@ -86,7 +84,7 @@ def imitate(alg, env, cfg: ImitationConfig, expert_options, log: Callable[[str],
             f"body {100 * row['track/body_err']:5.2f} cm | ee {100 * row['track/ee_err']:5.2f} cm | "
             f"mse {loss:.4f} | {sum(len(v) for v in xs)} samples kept | ETA {int(eta)} s")
     env.expert = None  # PPO pays for no expert
-    return {"samples": samples, "wall_s": time.time() - t_start, "last": row}
+    return {"samples": samples, "wall_s": time.time() - t_start}
 
 
 def _fit(actor, x: torch.Tensor, y: torch.Tensor, cfg: ImitationConfig, opt) -> float:
