@@ -13,13 +13,16 @@ solve_time_s is the median wall time of `repeats` cold IPOPT solves (default ini
 start) on one core, reusing the solver built once for the structure; build_time_s (symbolic
 problem) and setup_time_s (the derivative functions of planner/derivatives.py and the IPOPT
 solver) are that one-off cost. The split of the solve time comes from IPOPT/CasADi statistics:
-function evaluations (f, g, gradients, Jacobian, Hessian) versus the rest (IPOPT's own linear
-algebra, mostly MUMPS).
+function evaluations (f, g, gradients, Jacobian, Hessian) versus the rest (ipopt_other_s), and of
+that rest, from IPOPT's own timing statistics (written to a log file through [solver.ipopt]):
+linear_algebra_s, the primal-dual system solves (MUMPS factorizations and solves), of which
+backsolve_s the solves alone.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
@@ -38,18 +41,45 @@ CASES = ("case1-x", "case1-xy", "case2-approach", "crawl-3m")
 EVALS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 
 
+def ipopt_timing(log: str) -> list[dict[str, float]]:
+    """Per IPOPT call in an IPOPT log file: the wall seconds of the primal-dual system solves and
+    of the back-solves among them (print_timing_statistics)."""
+    calls, cur = [], {}
+    for line in open(log, encoding="utf-8", errors="replace"):
+        key = line.strip().split(".", 1)[0]
+        if key in ("PDSystemSolverTotal", "LinearSystemBackSolve") and "wall:" in line:
+            cur[key] = float(line.rsplit("wall:", 1)[1].strip(" )\n"))
+        if line.startswith("EXIT:"):
+            calls.append(cur)
+            cur = {}
+    return calls
+
+
 def bench(name: str, repeats: int, thrusters: bool = True) -> dict:
     sc = load_scenario(name).with_changes(print_level=0, thrusters=None if thrusters else False)
+    log = tempfile.NamedTemporaryFile(suffix=".ipopt.log", delete=False).name
+    timing = (("output_file", log), ("file_print_level", 3), ("file_append", "yes"), ("print_timing_statistics", "yes"))
+    sc = dataclasses.replace(sc, solver=dataclasses.replace(sc.solver, ipopt=sc.solver.ipopt + timing))
     runs = [solve(sc) for _ in range(repeats)]
+    calls = ipopt_timing(log)
+    os.unlink(log)
+    per_run, i = [], 0  # a staged solve is two IPOPT calls
+    for r in runs:
+        n = len(r.plan.summary.get("stages", [None]))
+        per_run.append(calls[i:i + n])
+        i += n
     first = runs[0]
     times = [r.solve_s for r in runs]
     med = sorted(runs, key=lambda r: r.solve_s)[len(runs) // 2]
     evals = {k: round(med.timings.get(k, 0.0), 4) for k in EVALS}
     fe = sum(evals.values())
+    med_calls = per_run[next(i for i, r in enumerate(runs) if r is med)]
     return {"case": name, "thrusters": thrusters, "status": med.status, "solve_time_s": round(statistics.median(times), 3),
             "solve_times_s": [round(t, 3) for t in times], "iterations": med.iterations, "variables": med.n_x,
             "constraints": med.n_g, "build_time_s": round(first.build_s, 3), "setup_time_s": round(first.setup_s, 3),
             "function_eval_s": round(fe, 3), "ipopt_other_s": round(med.solve_s - fe, 3), "evals_s": evals,
+            "linear_algebra_s": round(sum(c.get("PDSystemSolverTotal", 0.0) for c in med_calls), 3),
+            "backsolve_s": round(sum(c.get("LinearSystemBackSolve", 0.0) for c in med_calls), 3),
             "cost": med.cost, "max_constraint_violation": med.max_violation,
             "peak_contact_force_N": med.plan.summary["peak_contact_force_N"],
             "rms_base_acc": med.plan.summary["rms_base_acc"]}

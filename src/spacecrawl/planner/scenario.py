@@ -10,8 +10,10 @@ a modified copy: a parsed scenario is never mutated.
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -74,6 +76,12 @@ class SolverOptions:
     # -> 75 / 6.5 s. With 77, ~20 of case1-x's 59 stage-1 iterations took a large Hessian
     # regularization (lg(rg) ~ 3) and tiny steps; with 0 stage 1 takes 20 iterations, none.
     mumps_scaling: int = 0
+    # IPOPT's linear solver. MUMPS ships with CasADi and is the default; the HSL solvers come from a
+    # library the user supplies (hsllib; HSL licenses it, so no package here ships it). MUMPS's
+    # factorizations are 77 % of a case1-x solve (docs/experiments.md, "Planner, session 21").
+    linear_solver: str = "mumps"
+    hsllib: str = ""  # path of the HSL library (libhsl.so / libcoinhsl.so); "" = $SPACECRAWL_HSLLIB or IPOPT's default
+    ipopt: tuple[tuple[str, Any], ...] = ()  # further IPOPT options ([solver.ipopt]), applied after spacecrawl's own
 
 
 @dataclass(frozen=True)
@@ -198,7 +206,10 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
                            hessian=so.string("hessian", dso.hessian, choices=("exact", "limited-memory")),
                            print_level=so.integer("print_level", dso.print_level, minimum=0),
                            mumps_pivot_order=so.integer("mumps_pivot_order", dso.mumps_pivot_order, minimum=0),
-                           mumps_scaling=so.integer("mumps_scaling", dso.mumps_scaling, minimum=-2))
+                           mumps_scaling=so.integer("mumps_scaling", dso.mumps_scaling, minimum=-2),
+                           linear_solver=so.string("linear_solver", dso.linear_solver, choices=LINEAR_SOLVERS),
+                           hsllib=_hsllib(so, base_dir),
+                           ipopt=_ipopt_extras(so))
     so.done()
     top.done()
     return Scenario(name=name, source=source, robot=robot, surface=surface, surface_table=dict(data.get("surface", {})),
@@ -206,6 +217,47 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
                     goal_pos=goal_pos, goal_euler=goal_euler, clearance=clearance, gait=gait,
                     thrusters=thrusters, costs=costs, disc=disc, solver=solver, start_vel=start_vel,
                     start_euler_rate=start_rate)
+
+
+LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "spral")
+HSLLIB_ENV = "SPACECRAWL_HSLLIB"
+# IPOPT options that have a [solver] key of their own: one place per setting
+OWN_IPOPT_KEYS = {"tol": "tol", "max_iter": "max_iter", "print_level": "print_level",
+                  "hessian_approximation": "hessian", "linear_solver": "linear_solver", "hsllib": "hsllib",
+                  "mumps_pivot_order": "mumps_pivot_order", "mumps_scaling": "mumps_scaling"}
+
+
+def _hsllib(so: Section, base_dir: Path | None) -> str:
+    """solver.hsllib (relative to the scenario file), else $SPACECRAWL_HSLLIB; a named file must exist."""
+    v = so.string("hsllib", "")
+    where = "solver.hsllib"
+    if not v:
+        v, where = os.environ.get(HSLLIB_ENV, ""), HSLLIB_ENV
+    if not v:
+        return ""
+    path = Path(v).expanduser()
+    if not path.is_absolute() and base_dir is not None and where == "solver.hsllib":
+        path = base_dir / path
+    if not path.is_file():
+        so.fail(where, f"names no file ({v!r}): it must be the path of an HSL library such as libcoinhsl.so")
+    return str(path)
+
+
+def _ipopt_extras(so: Section) -> tuple[tuple[str, Any], ...]:
+    """[solver.ipopt]: IPOPT option name -> string, integer or number (true/false -> "yes"/"no")."""
+    sec = so.section("ipopt", {})
+    out = []
+    for key in sorted(sec.data):
+        if key in OWN_IPOPT_KEYS:
+            sec.fail(f"solver.ipopt.{key}", f"has a key of its own: set solver.{OWN_IPOPT_KEYS[key]} instead")
+        v = sec.raw(key)
+        if isinstance(v, bool):
+            v = "yes" if v else "no"
+        if not isinstance(v, (str, int, float)) or (isinstance(v, float) and not np.isfinite(v)):
+            sec.fail(f"solver.ipopt.{key}", f"must be a string or a finite number (got {v!r})")
+        out.append((key, v))
+    sec.done()
+    return tuple(out)
 
 
 def _strings(sec: Section, key: str) -> list[str]:

@@ -44,10 +44,24 @@ class MXProblem:
     def solver(self, name: str, opts: dict, g: Any = None) -> Any:
         if self.first is not None:
             opts = {**opts, "calc_lam_p": False}  # no parameters; with the first alive this is the fast build
-        s = ca.nlpsol(name, "ipopt", {"x": self.x, "f": self.f, "g": self.g if g is None else g}, opts)
+        s = _nlpsol(name, {"x": self.x, "f": self.f, "g": self.g if g is None else g}, opts)
         if self.first is None:
             self.first = s
         return s
+
+
+class OptionsRejected(RuntimeError):
+    """IPOPT refused an option while its solver was built (the caller names the scenario)."""
+
+
+def _nlpsol(name: str, nlp: dict, opts: dict) -> Any:
+    try:
+        return ca.nlpsol(name, "ipopt", nlp, opts)
+    except RuntimeError as e:
+        msg = str(e).strip().splitlines()[-1]
+        if "IPOPT option" in msg or "Invalid options" in msg or "type mismatch" in msg.lower():
+            raise OptionsRejected(msg.split(": ", 1)[-1]) from None
+        raise
 
 
 @dataclass
@@ -107,14 +121,26 @@ def ipopt_options(sc: Scenario, warm: bool) -> dict:
             "ipopt.print_level": so.print_level, "ipopt.sb": "yes", "print_time": False,
             "ipopt.hessian_approximation": so.hessian, "ipopt.mumps_pivot_order": so.mumps_pivot_order,
             "ipopt.mumps_scaling": so.mumps_scaling,
-            "ipopt.linear_solver": "mumps", "ipopt.fixed_variable_treatment": "make_parameter",
+            "ipopt.linear_solver": so.linear_solver, "ipopt.fixed_variable_treatment": "make_parameter",
             "ipopt.print_frequency_iter": 1}
+    if so.hsllib:
+        opts["ipopt.hsllib"] = so.hsllib
     if warm:
         # mu_init 1e-3: stage 2 (free durations) from stage 1's optimum took 29 iterations on case1-x,
         # against 36 at 1e-5 and 42 at 1e-6 (the timing moves the solution more than a tiny mu allows)
         opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.max_iter": min(so.max_iter, 150),
                      "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
+    opts.update({f"ipopt.{k}": v for k, v in so.ipopt})  # [solver.ipopt], after ours
     return opts
+
+
+def rejected_options(sc: Scenario, why: str) -> SpacecrawlError:
+    """The one-line error for IPOPT refusing sc's [solver] settings (an unknown [solver.ipopt] key or
+    value, or a linear solver it could not load)."""
+    so = sc.solver
+    lib = f", hsllib {so.hsllib!r}" if so.hsllib else ""
+    return SpacecrawlError(f"{sc.source}: IPOPT rejected the [solver] settings (linear_solver {so.linear_solver!r}{lib}, "
+                           f"[solver.ipopt] {dict(so.ipopt)}): {why.rstrip('.')}; `spacecrawl plan --verbose` shows IPOPT's message")
 
 
 def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
@@ -141,7 +167,7 @@ def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
     if derivs:
         solver = mx.solver("spacecrawl", {**opts, **derivs})
     else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian
-        solver = ca.nlpsol("spacecrawl", "ipopt", {"x": x, "f": f, "g": g}, opts)
+        solver = _nlpsol("spacecrawl", {"x": x, "f": f, "g": g}, opts)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     lift_fn = form.prob.lifted_function()
@@ -179,8 +205,8 @@ def solver_for(comp: Compiled, warm: bool) -> Any:
         if comp.derivatives:
             comp.warm_solver = comp.mx.solver("spacecrawl_warm", {**opts, **comp.derivatives})
         else:  # limited-memory Hessian: no derivative functions to share
-            comp.warm_solver = ca.nlpsol("spacecrawl_warm", "ipopt", {"x": form.prob.xvec(), "f": form.prob.objective(),
-                                                                      "g": form.prob.gvec()}, opts)
+            comp.warm_solver = _nlpsol("spacecrawl_warm", {"x": form.prob.xvec(), "f": form.prob.objective(),
+                                                           "g": form.prob.gvec()}, opts)
     return comp.warm_solver
 
 
@@ -240,7 +266,10 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
                 label: str | None = None) -> Result:
     """One IPOPT call. fixed_timing holds every switch time at its initial guess (by its bounds:
     the same compiled problem serves both stages)."""
-    comp, cached = compile_problem(sc)
+    try:
+        comp, cached = compile_problem(sc)
+    except OptionsRejected as e:
+        raise rejected_options(sc, str(e)) from None
     build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
     form = comp.form
     t0 = time.perf_counter()
@@ -255,11 +284,14 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
     args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
     if warm is not None:
         args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
-    if warm is not None and comp.warm_solver is None:
-        t0 = time.perf_counter()
-        solver_for(comp, True)
-        setup_s += time.perf_counter() - t0
-    solver = solver_for(comp, warm is not None)
+    try:
+        if warm is not None and comp.warm_solver is None:
+            t0 = time.perf_counter()
+            solver_for(comp, True)
+            setup_s += time.perf_counter() - t0
+        solver = solver_for(comp, warm is not None)
+    except OptionsRejected as e:
+        raise rejected_options(sc, str(e)) from None
     comp.progress.start(label or sc.name, arr["lbg"], arr["ubg"], progress)
     t0 = time.perf_counter()
     try:
@@ -271,6 +303,8 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
         comp.progress.finish()
     solve_s = time.perf_counter() - t0
     st = solver.stats()
+    if st.get("return_status") == "Invalid_Option":  # e.g. an HSL solver whose library did not load
+        raise rejected_options(sc, "it could not set up the linear solver")
     x = np.array(sol["x"]).ravel()
     g = np.array(comp.g_fn(x)).ravel()
     viol = np.maximum(np.maximum(arr["lbg"] - g, g - arr["ubg"]), 0.0)
