@@ -90,3 +90,15 @@ def test_unloadable_linear_solver_is_one_line(tmp_path, capsys):
     assert rc == 1
     _one_line(err)
     assert "could not set up the linear solver" in err and "ma27" in err
+
+
+def test_hsllib_from_the_environment_only_for_hsl_solvers(tmp_path, monkeypatch):
+    lib = tmp_path / "libcoinhsl.so"
+    lib.write_text("")
+    monkeypatch.setenv("SPACECRAWL_HSLLIB", str(lib))
+    assert parse_scenario({**BASE, "solver": {"linear_solver": "ma57"}}).solver.hsllib == str(lib)
+    assert parse_scenario(BASE).solver.hsllib == ""  # MUMPS: the variable is not read
+    monkeypatch.setenv("SPACECRAWL_HSLLIB", str(tmp_path / "gone.so"))
+    assert parse_scenario(BASE).solver.hsllib == ""
+    with pytest.raises(ConfigError, match="SPACECRAWL_HSLLIB"):
+        parse_scenario({**BASE, "solver": {"linear_solver": "ma27"}})

@@ -207,8 +207,8 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
                            print_level=so.integer("print_level", dso.print_level, minimum=0),
                            mumps_pivot_order=so.integer("mumps_pivot_order", dso.mumps_pivot_order, minimum=0),
                            mumps_scaling=so.integer("mumps_scaling", dso.mumps_scaling, minimum=-2),
-                           linear_solver=so.string("linear_solver", dso.linear_solver, choices=LINEAR_SOLVERS),
-                           hsllib=_hsllib(so, base_dir),
+                           linear_solver=(ls := so.string("linear_solver", dso.linear_solver, choices=LINEAR_SOLVERS)),
+                           hsllib=_hsllib(so, base_dir, ls.startswith("ma")),
                            ipopt=_ipopt_extras(so))
     so.done()
     top.done()
@@ -227,11 +227,12 @@ OWN_IPOPT_KEYS = {"tol": "tol", "max_iter": "max_iter", "print_level": "print_le
                   "mumps_pivot_order": "mumps_pivot_order", "mumps_scaling": "mumps_scaling"}
 
 
-def _hsllib(so: Section, base_dir: Path | None) -> str:
-    """solver.hsllib (relative to the scenario file), else $SPACECRAWL_HSLLIB; a named file must exist."""
+def _hsllib(so: Section, base_dir: Path | None, hsl_solver: bool) -> str:
+    """solver.hsllib (relative to the scenario file), else $SPACECRAWL_HSLLIB when an HSL solver is
+    chosen; a named file must exist."""
     v = so.string("hsllib", "")
     where = "solver.hsllib"
-    if not v:
+    if not v and hsl_solver:
         v, where = os.environ.get(HSLLIB_ENV, ""), HSLLIB_ENV
     if not v:
         return ""
