@@ -17,6 +17,11 @@ function evaluations (f, g, gradients, Jacobian, Hessian) versus the rest (ipopt
 that rest, from IPOPT's own timing statistics (written to a log file through [solver.ipopt]):
 linear_algebra_s, the primal-dual system solves (MUMPS factorizations and solves), of which
 backsolve_s the solves alone.
+
+reference_s is the machine's yardstick, measured before each case: the median IPOPT wall time (MUMPS,
+exact Hessian) of a fixed synthetic optimal-control NLP built with CasADi alone, none of spacecrawl's
+code (REFERENCE). These machines' speed drifts by 2x between days and within a sitting, so compare
+solve_over_reference and first_plan_over_reference across runs, not the seconds.
 """
 
 from __future__ import annotations
@@ -39,6 +44,48 @@ from spacecrawl.planner.solve import solve  # noqa: E402
 
 CASES = ("case1-x", "case1-xy", "case2-approach", "crawl-3m")
 EVALS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+
+
+# The yardstick NLP: 200 stages of x+ = A x + B u + 0.01 sin(x) with 20 states and 10 controls, a
+# quadratic cost and 12 two-sided rows a stage; 6 IPOPT iterations, about 0.5 s on this machine.
+REFERENCE = {"stages": 200, "states": 20, "controls": 10, "rows": 12, "seed": 0}
+
+
+def reference_seconds(repeats: int = 5) -> float:
+    """Median wall time of IPOPT on the REFERENCE NLP (its solver built once, outside the timing)."""
+    import time
+
+    import casadi as ca
+    import numpy as np
+
+    N, nx, nu, ni = (REFERENCE[k] for k in ("stages", "states", "controls", "rows"))
+    rng = np.random.default_rng(REFERENCE["seed"])
+    A = np.eye(nx) + 0.01 * rng.standard_normal((nx, nx))
+    B = 0.1 * rng.standard_normal((nx, nu))
+    C = rng.standard_normal((ni, nx)) / np.sqrt(nx)
+    X, U = ca.SX.sym("x", nx, N + 1), ca.SX.sym("u", nu, N)
+    g = [X[:, 0] - 0.1]
+    lbg, ubg = [np.zeros(nx)], [np.zeros(nx)]
+    f = ca.sumsqr(X[:, N])
+    for k in range(N):
+        g += [X[:, k + 1] - (ca.mtimes(A, X[:, k]) + ca.mtimes(B, U[:, k]) + 0.01 * ca.sin(X[:, k])),
+              ca.mtimes(C, X[:, k]) + 0.05 * ca.dot(X[:, k], X[:, k])]
+        lbg += [np.zeros(nx), -np.ones(ni)]
+        ubg += [np.zeros(nx), np.ones(ni)]
+        f += ca.sumsqr(X[:, k]) + 0.1 * ca.sumsqr(U[:, k]) + 0.01 * ca.dot(X[:nu, k], U[:, k])
+    nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": f, "g": ca.vertcat(*g)}
+    opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.mumps_pivot_order": 5,
+            "ipopt.mumps_scaling": 0}
+    solver = ca.nlpsol("reference", "ipopt", nlp, opts)
+    args = {"x0": 0.0, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        solver(**args)
+        times.append(time.perf_counter() - t0)
+    if not solver.stats()["success"]:
+        raise SystemExit("the reference NLP did not solve: the yardstick is broken")
+    return statistics.median(times)
 
 
 def ipopt_timing(log: str) -> list[dict[str, float]]:
@@ -125,9 +172,13 @@ def main(argv=None) -> int:
     ap.add_argument("--no-first-plan", action="store_true", help="skip the fresh-process first_plan_* timings")
     a = ap.parse_args(argv)
     for c in a.cases:
+        ref = reference_seconds()
         row = bench(c, a.repeats, not a.no_thrusters)
         if not a.no_first_plan:
             row.update(first_plan(c, not a.no_thrusters))
+        row.update({"reference_s": round(ref, 3), "solve_over_reference": round(row["solve_time_s"] / ref, 2)})
+        if "first_plan_default_s" in row:
+            row["first_plan_over_reference"] = round(row["first_plan_default_s"] / ref, 2)
         print(json.dumps(row), flush=True)
     return 0
 
