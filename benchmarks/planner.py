@@ -110,17 +110,14 @@ def bench(name: str, repeats: int, thrusters: bool = True) -> dict:
     runs = [solve(sc) for _ in range(repeats)]
     calls = ipopt_timing(log)
     os.unlink(log)
-    per_run, i = [], 0  # a staged solve is two IPOPT calls
-    for r in runs:
-        n = len(r.plan.summary.get("stages", [None]))
-        per_run.append(calls[i:i + n])
-        i += n
     first = runs[0]
     times = [r.solve_s for r in runs]
     med = sorted(runs, key=lambda r: r.solve_s)[len(runs) // 2]
     evals = {k: round(med.timings.get(k, 0.0), 4) for k in EVALS}
     fe = sum(evals.values())
-    med_calls = per_run[next(i for i, r in enumerate(runs) if r is med)]
+    n_calls = [len(r.plan.summary.get("stages", [None])) for r in runs]  # a staged solve is two IPOPT calls
+    k = next(i for i, r in enumerate(runs) if r is med)
+    med_calls = calls[sum(n_calls[:k]):sum(n_calls[:k + 1])]
     return {"case": name, "thrusters": thrusters, "status": med.status, "solve_time_s": round(statistics.median(times), 3),
             "solve_times_s": [round(t, 3) for t in times], "iterations": med.iterations, "variables": med.n_x,
             "constraints": med.n_g, "build_time_s": round(first.build_s, 3), "setup_time_s": round(first.setup_s, 3),

@@ -24,10 +24,10 @@ SMALL = (CASE.replace("duration = 20.0", "duration = 8.0").replace("base_pos = [
 BASE = {"duration": 10.0, "start": {"base_pos": [0, 0, 0.65]}, "goal": {"base_pos": [0.1, 0, 0.65]}}
 
 
-def _plan(tmp_path: Path, solver_toml: str, capsys) -> tuple[int, str]:
-    assert "[solver]\n" in SMALL
+def _plan(tmp_path: Path, text: str, capsys) -> tuple[int, str]:
+    """`spacecrawl plan` on the scenario `text`: (exit code, stderr)."""
     path = tmp_path / "user.toml"
-    path.write_text(SMALL.replace("[solver]\n", "[solver]\n" + solver_toml, 1))
+    path.write_text(text)
     rc = main(["plan", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     return rc, capsys.readouterr().err.strip()
 
@@ -72,11 +72,7 @@ def test_missing_hsllib_is_refused(tmp_path):
     ('[solver.ipopt]\nmu_strategy = "bogus"\n', "Invalid options"),
 ])
 def test_refused_option_is_one_line(tmp_path, capsys, solver_toml, expect):
-    # a sub-table must come after the [solver] keys: append it at the end of the file instead
-    path = tmp_path / "user.toml"
-    path.write_text(SMALL + "\n" + solver_toml)
-    rc = main(["plan", str(path), "--out", str(tmp_path / "out"), "--quiet"])
-    err = capsys.readouterr().err.strip()
+    rc, err = _plan(tmp_path, SMALL + "\n" + solver_toml, capsys)  # a sub-table goes after the [solver] keys
     assert rc == 1
     _one_line(err)
     assert "IPOPT rejected" in err and expect in err
@@ -86,7 +82,8 @@ def test_unloadable_linear_solver_is_one_line(tmp_path, capsys):
     """An HSL solver whose library is not one (here: a text file) stops with the reason."""
     fake = tmp_path / "libfakehsl.so"
     fake.write_text("not a library")
-    rc, err = _plan(tmp_path, f'linear_solver = "ma27"\nhsllib = "{fake}"\n', capsys)
+    assert "[solver]\n" in SMALL
+    rc, err = _plan(tmp_path, SMALL.replace("[solver]\n", f'[solver]\nlinear_solver = "ma27"\nhsllib = "{fake}"\n', 1), capsys)
     assert rc == 1
     _one_line(err)
     assert "could not set up the linear solver" in err and "ma27" in err

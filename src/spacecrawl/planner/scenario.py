@@ -201,14 +201,14 @@ def parse_scenario(data: dict, source: str = "<scenario>", base_dir: Path | None
 
     so = top.section("solver", {})
     dso = SolverOptions()
+    linear_solver = so.string("linear_solver", dso.linear_solver, choices=LINEAR_SOLVERS)
     solver = SolverOptions(max_iter=so.integer("max_iter", dso.max_iter, minimum=1),
                            tol=so.number("tol", dso.tol, positive=True),
                            hessian=so.string("hessian", dso.hessian, choices=("exact", "limited-memory")),
                            print_level=so.integer("print_level", dso.print_level, minimum=0),
                            mumps_pivot_order=so.integer("mumps_pivot_order", dso.mumps_pivot_order, minimum=0),
                            mumps_scaling=so.integer("mumps_scaling", dso.mumps_scaling, minimum=-2),
-                           linear_solver=(ls := so.string("linear_solver", dso.linear_solver, choices=LINEAR_SOLVERS)),
-                           hsllib=_hsllib(so, base_dir, ls.startswith("ma")),
+                           linear_solver=linear_solver, hsllib=_hsllib(so, base_dir, linear_solver.startswith("ma")),
                            ipopt=_ipopt_extras(so))
     so.done()
     top.done()

@@ -266,25 +266,22 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
                 label: str | None = None) -> Result:
     """One IPOPT call. fixed_timing holds every switch time at its initial guess (by its bounds:
     the same compiled problem serves both stages)."""
-    try:
+    try:  # IPOPT checks its options where a solver is built: here, or for the warm solver below
         comp, cached = compile_problem(sc)
-    except OptionsRejected as e:
-        raise rejected_options(sc, str(e)) from None
-    build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
-    form = comp.form
-    t0 = time.perf_counter()
-    arr = arrays_for(comp, sc)
-    if cached:
-        build_s = time.perf_counter() - t0
-    if fixed_timing:
-        for name in switch_blocks(form):
-            b = form.prob.blocks[name]
-            sl = slice(b.offset, b.offset + int(np.prod(b.shape)))
-            arr["lbx"][sl] = arr["ubx"][sl] = arr["x0"][sl]
-    args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
-    if warm is not None:
-        args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
-    try:
+        build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
+        form = comp.form
+        t0 = time.perf_counter()
+        arr = arrays_for(comp, sc)
+        if cached:
+            build_s = time.perf_counter() - t0
+        if fixed_timing:
+            for name in switch_blocks(form):
+                b = form.prob.blocks[name]
+                sl = slice(b.offset, b.offset + int(np.prod(b.shape)))
+                arr["lbx"][sl] = arr["ubx"][sl] = arr["x0"][sl]
+        args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
+        if warm is not None:
+            args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
         if warm is not None and comp.warm_solver is None:
             t0 = time.perf_counter()
             solver_for(comp, True)
