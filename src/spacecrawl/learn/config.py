@@ -104,6 +104,9 @@ class PolicyConfig:
     critic_hidden: tuple[int, ...] = (512, 512, 512)
     activation: str = "elu"
     init_std: float = 1.0
+    # exploration std of the thrust and body-offset action groups; 0: init_std (one std for all)
+    init_std_thrust: float = 0.0
+    init_std_body: float = 0.0
     obs_normalization: bool = True
     output_gain: float = 0.01  # actor output layer scaled so the untrained policy is the reference
 
@@ -118,7 +121,20 @@ class PPOConfig:  # Appendix A.4
     lam: float = 0.95
     desired_kl: float = 0.01
     learning_rate: float = 1e-3
-    schedule: str = "adaptive"  # adaptive (KL-driven, A.4) or fixed
+    # the actor's and the critic's own learning rates (learn/ppo.py); 0: learning_rate
+    actor_learning_rate: float = 0.0
+    critic_learning_rate: float = 0.0
+    schedule: str = "adaptive"  # adaptive (KL-driven, A.4; the actor's rate only) or fixed
+    lr_min: float = 1e-5  # bounds of the adaptive actor rate (rsl_rl's)
+    lr_max: float = 1e-2
+    # an update stops its actor steps once a mini-batch's KL exceeds kl_stop * desired_kl; 0: never
+    kl_stop: float = 0.0
+    # weight of the anchor to the actor PPO starts from (learn/ppo.py), decaying linearly to 0 over
+    # anchor_decay actor updates (0: constant); 0: no anchor
+    anchor_weight: float = 0.0
+    anchor_decay: int = 0
+    # the actor's observation normalizer stops learning once PPO starts from an imitated actor
+    freeze_normalizer: bool = False
     value_loss_coef: float = 1.0
     max_grad_norm: float = 1.0
     clipped_value_loss: bool = True  # rsl_rl's default; it limits value changes to +-clip per update
@@ -127,6 +143,10 @@ class PPOConfig:  # Appendix A.4
     # from its base before there is anything to learn from (cf. Silver et al. 2018, residual policy
     # learning, which trains the critic on the initial policy first). 0 = off (the paper).
     critic_warmup: int = 0
+    # the warm-up also lasts until the critic's explained variance on a rollout reaches this (0: off),
+    # for at most critic_warmup_max iterations
+    critic_warmup_ev: float = 0.0
+    critic_warmup_max: int = 0
     # append every mini-batch's left-right mirror image (learn/symmetry.py; rsl_rl's symmetry data
     # augmentation, Mittal et al. 2024): twice the data for the price of the update only
     symmetry: bool = False

@@ -80,7 +80,10 @@ def base_controller(meta: dict):
     from spacecrawl.control.lead import LeadOptions
     from spacecrawl.learn.residual import make_base
 
-    return make_base(meta.get("base_controller", "impedance"), LeadOptions(**meta.get("base", {})))
+    kind = meta.get("base_controller", "impedance")
+    if kind == "nominal" and meta.get("nominal_gate") != "base":  # exported before the nominal base took [env.base]'s gate
+        return make_base(kind, None)
+    return make_base(kind, LeadOptions(**meta.get("base", {})))
 
 
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:

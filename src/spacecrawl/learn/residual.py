@@ -91,12 +91,16 @@ class NominalBase:
 
     name = "nominal"
 
+    def __init__(self, gate=None):
+        """gate: control/docking.py DockGateOptions (None: the baselines' default gate)."""
+        self.gate_options = gate
+
     def reset(self, sim, plan) -> None:
         from spacecrawl.control.docking import DockGate
 
         self.n = sim.n
         self.q_nominal = joint_vectors(sim.desc)[0]
-        self.gate = DockGate(sim.n, sim.zeta, device=sim.device)  # where the simulation runs
+        self.gate = DockGate(sim.n, sim.zeta, self.gate_options, device=sim.device)  # where the simulation runs
         self.gate.reset(np.arange(sim.n))
 
     def reset_envs(self, ids, joint_pos=None) -> None:
@@ -126,9 +130,15 @@ def _numpy_command(cmd: Command) -> Command:
 
 def make_base(kind: str, lead=None):
     """The base a plan-window policy acts on: "impedance" (control/lead.py with `lead` options: the
-    residual controller) or "nominal" (NominalBase: the paper's direct actions)."""
+    residual controller) or "nominal" (NominalBase: the paper's direct actions, docking through the
+    gate of `lead`'s dock options, as the impedance base does; None: the baselines' gate)."""
     if kind == "nominal":
-        return NominalBase()
+        if lead is None:
+            return NominalBase()
+        from spacecrawl.control.docking import DockGateOptions
+
+        return NominalBase(DockGateOptions(tolerance=lead.dock_tolerance, settle=lead.dock_settle,
+                                           widen=lead.dock_widen))
     from spacecrawl.control.lead import LeadImpedanceController
 
     return LeadImpedanceController(lead)

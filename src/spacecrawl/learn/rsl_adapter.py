@@ -9,10 +9,10 @@ import copy
 
 import rsl_rl
 import torch
-from rsl_rl.algorithms import PPO
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.config import TrainConfig
+from spacecrawl.learn.ppo import TrustRegionPPO, action_groups
 
 RSL_RL_VERSION = "5.5.1"
 
@@ -38,7 +38,7 @@ def rsl_config(cfg: TrainConfig) -> dict:
                   "obs_normalization": pol.obs_normalization, "distribution_cfg": dist},
         "critic": {"class_name": "MLPModel", "hidden_dims": list(pol.critic_hidden), "activation": pol.activation,
                    "obs_normalization": pol.obs_normalization},
-        "algorithm": {"class_name": "PPO", "num_learning_epochs": ppo.epochs, "num_mini_batches": ppo.mini_batches,
+        "algorithm": {"class_name": TrustRegionPPO, "num_learning_epochs": ppo.epochs, "num_mini_batches": ppo.mini_batches,
                       "clip_param": ppo.clip, "gamma": ppo.gamma, "lam": ppo.lam,
                       "value_loss_coef": ppo.value_loss_coef, "entropy_coef": ppo.entropy,
                       "learning_rate": ppo.learning_rate, "max_grad_norm": ppo.max_grad_norm,
@@ -48,7 +48,7 @@ def rsl_config(cfg: TrainConfig) -> dict:
     })
 
 
-def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
+def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> TrustRegionPPO:
     check_version()
     rcfg = rsl_config(cfg)
     if cfg.ppo.symmetry:
@@ -61,13 +61,24 @@ def build_ppo(env, cfg: TrainConfig, device: str = "cpu") -> PPO:
         rcfg["algorithm"]["symmetry_cfg"] = {
             "data_augmentation_func": augmentation(env.desc, len(cfg.env.preview_s)),
             "use_data_augmentation": True, "use_mirror_loss": False, "mirror_loss_coeff": 0.0}
-    alg = PPO.construct_algorithm(env.get_observations(), env, rcfg, device)
+    alg = TrustRegionPPO.construct_algorithm(env.get_observations(), env, rcfg, device)
     # Small actor outputs at the start: with residual actions the untrained policy then acts as the
     # IK reference plus exploration noise, instead of a random offset PPO must first unlearn.
     head = [m for m in alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
     with torch.no_grad():
         head.weight.mul_(cfg.policy.output_gain)
         head.bias.zero_()
+    pol, ppo = cfg.policy, cfg.ppo
+    groups = action_groups(env.n_dof, env.num_actions)
+    with torch.no_grad():  # per-group exploration std
+        std = alg.actor.distribution.std_param
+        for name, value in (("thrust", pol.init_std_thrust), ("body", pol.init_std_body)):
+            if value > 0 and name in groups:
+                std[groups[name]] = value
+    alg.configure(actor_lr=ppo.actor_learning_rate or ppo.learning_rate,
+                  critic_lr=ppo.critic_learning_rate or ppo.learning_rate, lr_bounds=(ppo.lr_min, ppo.lr_max),
+                  kl_stop=ppo.kl_stop, groups=groups, anchor_weight=ppo.anchor_weight, anchor_decay=ppo.anchor_decay,
+                  freeze_actor_normalizer=ppo.freeze_normalizer and cfg.imitation.rounds > 0)
     return alg
 
 

@@ -26,9 +26,11 @@ import torch
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.config import TrainConfig
+from spacecrawl.learn.ppo import explained_variance
 from spacecrawl.learn.residual import ACTION_CLIP
 from spacecrawl.learn.rsl_adapter import build_ppo
 
+LOSS_KEYS = ("value", "surrogate", "entropy", "anchor")  # logged as loss/<name>; the rest of an update's report as ppo/<name>
 KEEP_CHECKPOINTS = 1000  # every checkpoint: the shipped one is picked among them on held-out plans
 
 
@@ -53,6 +55,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     env = make_env(cfg, out, log, plans)
     alg = build_ppo(env, cfg, env.device)  # PPO where the environment steps (a GPU with the warp backend)
     start_it, samples, wall_before = 0, 0, 0.0
+    imitation_samples, actor_start = 0, None  # actor_start: the first iteration in which the actor learns
     if resume:
         if not (ckpt_dir / "latest.pt").exists():
             raise SpacecrawlError(f"--resume: no checkpoint in {ckpt_dir}")
@@ -65,6 +68,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
             env.gen.set_state(ck["env_gen"])
         torch.set_rng_state(ck["torch_rng"])
         start_it, samples, wall_before = ck["iteration"] + 1, ck["samples"], ck["wall_s"]
+        imitation_samples, actor_start = ck.get("imitation_samples", 0), ck.get("actor_start")
         _truncate_metrics(out / "metrics.jsonl", ck["iteration"])
         log(f"resumed from iteration {ck['iteration']} ({samples} samples{_range_text(env)})")
     (out / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
@@ -77,7 +81,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
 
         im = imitate(alg, env, cfg.imitation, cfg.env.base, log, on_round)
         samples, wall_before = im["samples"], im["wall_s"]
-        _save(ckpt_dir, -1, alg, env, samples, wall_before)  # model_0.pt: a resume starts PPO from here
+        imitation_samples = samples
+        if cfg.ppo.anchor_weight > 0:
+            alg.set_anchor()  # PPO is pulled back to what the imitation learned, less and less
+        _save(ckpt_dir, -1, alg, env, samples, wall_before, imitation_samples, None)  # model_0.pt: PPO starts here
 
     from torch.utils.tensorboard import SummaryWriter
     writer = SummaryWriter(str(out / "tb"), purge_step=start_it)
@@ -110,8 +117,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
                 _init_value_offset(alg, mean_reward, cfg.ppo.gamma)
             alg.compute_returns(obs)
         t1 = time.time()
+        ev = explained_variance(alg.storage.values.flatten(), alg.storage.returns.flatten())
+        if actor_start is None and _warmup_done(cfg.ppo, it, ev):
+            actor_start = it
+        alg.train_actor = actor_start is not None
         for p in alg.actor.parameters():
-            p.requires_grad_(it >= cfg.ppo.critic_warmup)
+            p.requires_grad_(alg.train_actor)
         losses = alg.update()
         t2 = time.time()
 
@@ -130,7 +141,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
                else float(torch.stack(v).double().mean()) for k, v in step_logs.items()},
             "collect_sps": n / (t1 - t0), "update_sps": n / (t2 - t1), "total_sps": n / (t2 - t0),
             "learning_rate": alg.learning_rate, "action_std": float(alg.get_policy().output_std.detach().mean()),
-            **{f"loss/{k}": float(v) for k, v in losses.items()},
+            "actor_learns": alg.train_actor,
+            **{f"loss/{k}": float(losses[k]) for k in LOSS_KEYS if k in losses},
+            **{f"ppo/{k}": float(v) for k, v in losses.items() if k not in LOSS_KEYS},
         }
         for k, v in metrics.items():
             if isinstance(v, float) and k not in ("iteration",):
@@ -139,17 +152,19 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
             f.write(json.dumps(metrics) + "\n")
         log(f"it {it + 1}/{cfg.iterations} | reward/step {metrics['step_reward']:7.3f} | "
             f"body {100 * metrics['track/body_err']:5.2f} cm | ee {100 * metrics['track/ee_err']:5.2f} cm | "
+            f"{'actor' if alg.train_actor else 'critic only'}: kl {losses['kl']:.4f} clip {losses['clip_fraction']:.3f} "
+            f"ev {losses['explained_variance']:.2f} lr {alg.learning_rate:.1e} | "
             f"{_range_text(env)}{metrics['total_sps']:5.0f} sps "
             f"(collect {metrics['collect_sps']:.0f}, update {metrics['update_sps']:.0f}) | "
             f"ETA {datetime.timedelta(seconds=int(eta))}")
 
         last = it == cfg.iterations - 1 or (max_wall_s is not None and elapsed >= max_wall_s)
         if (it + 1) % cfg.save_interval == 0 or last:
-            _save(ckpt_dir, it, alg, env, samples, wall_before + elapsed)
+            _save(ckpt_dir, it, alg, env, samples, wall_before + elapsed, imitation_samples, actor_start)
         if last:
             break
     writer.close()
-    export(alg, cfg, out / "export", env, iteration=it + 1, samples=samples)
+    export(alg, cfg, out / "export", env, iteration=it + 1, samples=samples, imitation_samples=imitation_samples)
     plot_metrics(out / "metrics.jsonl", out / "curve.png")
     return metrics
 
@@ -181,7 +196,8 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
     alg = build_ppo(env, cfg, env.device)
     alg.load(ck["alg"], None, strict=True)
     dest = Path(dest) if dest else out / "export"
-    export(alg, cfg, dest, env, iteration=ck["iteration"] + 1, samples=ck["samples"])
+    export(alg, cfg, dest, env, iteration=ck["iteration"] + 1, samples=ck["samples"],
+           imitation_samples=ck.get("imitation_samples", 0))
     log(f"exported iteration {ck['iteration'] + 1} ({ck['samples']} samples) to {dest}")
     return dest
 
@@ -254,8 +270,21 @@ def _init_value_offset(alg, mean_reward: float, gamma: float) -> None:
     alg.storage.values += offset  # stored during the rollout, in inference mode
 
 
-def _save(ckpt_dir: Path, it: int, alg, env, samples: int, wall_s: float) -> None:
+def _warmup_done(ppo, it: int, explained_var: float) -> bool:
+    """Whether the actor may learn at iteration `it`: after `critic_warmup` iterations, and once the
+    critic explains `critic_warmup_ev` of the rollout's returns (or `critic_warmup_max` iterations
+    have passed)."""
+    if it < ppo.critic_warmup:
+        return False
+    if ppo.critic_warmup_ev <= 0:
+        return True
+    return explained_var >= ppo.critic_warmup_ev or it >= max(ppo.critic_warmup_max, ppo.critic_warmup)
+
+
+def _save(ckpt_dir: Path, it: int, alg, env, samples: int, wall_s: float, imitation_samples: int = 0,
+          actor_start: int | None = None) -> None:
     ck = {"alg": alg.save(), "iteration": it, "samples": samples, "wall_s": wall_s,
+          "imitation_samples": imitation_samples, "actor_start": actor_start,
           "curriculum": None if env.curriculum is None else env.curriculum.state_dict(), "env_rng": env.rng.bit_generator.state,
           "torch_rng": torch.get_rng_state(),
           "env_gen": env.gen.get_state() if hasattr(env, "gen") else None}  # the device noise generator
@@ -277,7 +306,8 @@ def _truncate_metrics(path: Path, last_it: int) -> None:
     path.write_text("".join(ln + "\n" for ln in keep))
 
 
-def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None, samples: int | None = None) -> None:
+def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None, samples: int | None = None,
+           imitation_samples: int = 0) -> None:
     """TorchScript and ONNX of the deterministic actor (observation normalizer included), plus the
     metadata learn/controller.py needs to rebuild observations and map actions."""
     dest.mkdir(parents=True, exist_ok=True)
@@ -301,7 +331,9 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
             "residual": cfg.env.residual, "preview_s": list(cfg.env.preview_s),
             "action_clip": ACTION_CLIP, "policy_hz": env.desc.policy_hz, "config": cfg.name,
             "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.residual else "nominal",
-            "base": dataclasses.asdict(cfg.env.base), "iteration": iteration, "samples": samples}
+            "base": dataclasses.asdict(cfg.env.base), "nominal_gate": "base", "iteration": iteration,
+            "samples": samples, "imitation_samples": imitation_samples,
+            "ppo_samples": None if samples is None else samples - imitation_samples}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
 
 
