@@ -74,11 +74,14 @@ def main(argv: list[str] | None = None) -> int:
     obs = env.get_observations()
     for it in range(args.warmup + args.updates):
         t0 = time.time()
-        body, ee = [], []
+        body, ee, terms = [], [], {}
 
         def record(rew, extras):
             body.append(extras["log"]["/track/body_err"])
             ee.append(extras["log"]["/track/ee_err"])
+            for k, v in extras["log"].items():
+                if k.startswith("/reward/"):
+                    terms.setdefault(k[1:], []).append(v)
 
         rewards = []
         with torch.inference_mode():
@@ -93,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         row = {"iteration": it, "actor_learns": alg.train_actor, "wall_s": round(time.time() - t0, 2),
                "body_err": float(torch.as_tensor(body, dtype=torch.float64).mean()),
                "ee_err": float(torch.as_tensor(ee, dtype=torch.float64).mean()),
-               **{k: round(v, 6) if isinstance(v, float) else v for k, v in out.items()}, "set": args.set}
+               **{k: round(v, 6) if isinstance(v, float) else v for k, v in out.items()},
+               **{k: round(float(torch.as_tensor(v, dtype=torch.float64).mean()), 5) for k, v in terms.items()},
+               "set": args.set}
         print(json.dumps(row), flush=True)
     return 0
 

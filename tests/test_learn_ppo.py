@@ -4,9 +4,12 @@ pulls towards the imitated actor, and the KL of every update stays under its bou
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import replace
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -170,3 +173,30 @@ def test_critic_warmup_lasts_until_the_explained_variance_threshold():
     assert _warmup_done(ppo, 3, 0.95)
     assert _warmup_done(ppo, 6, 0.1)  # the cap
     assert _warmup_done(replace(ppo, critic_warmup_ev=0.0), 2, -1.0)
+
+
+def test_the_nominal_base_docks_through_the_gate_of_its_base_options(robot):
+    """The direct policy's dock gate is [env.base]'s (3 mm here), as the expert's; a policy exported
+    before (no "nominal_gate" in policy.json) keeps the baselines' 6 mm gate."""
+    from spacecrawl.control.lead import LeadOptions
+    from spacecrawl.learn.controller import base_controller
+
+    zeta = robot.n_arms
+    sim = SimpleNamespace(n=1, zeta=zeta, desc=robot, device="cpu")
+    target = np.zeros((1, zeta, 3))
+    ee = target.copy()
+    ee[0, 0, 2] = 0.004  # arm 0 hovers 4 mm above its touchdown point
+    state = SimpleNamespace(base_pos=np.zeros((1, 3)), ee_pos=ee, docked=np.zeros((1, zeta), bool))
+    contact = np.zeros((1, zeta), bool)
+    options = LeadOptions(dock_tolerance=0.003, dock_settle=0.0)
+
+    def docks(meta) -> bool:
+        base = base_controller(meta)
+        base.reset(sim, None)
+        base.act(state, SimpleNamespace(t=np.array([0.0]), contact=contact, ee_pos=target))  # swing
+        cmd = base.act(state, SimpleNamespace(t=np.array([0.02]), contact=~contact, ee_pos=target))  # touchdown
+        return bool(cmd.dock[0, 0])
+
+    meta = {"base_controller": "nominal", "base": dataclasses.asdict(options)}
+    assert docks(meta)  # exported before: the 6 mm default gate takes 4 mm
+    assert not docks(dict(meta, nominal_gate="base"))  # the base's 3 mm gate waits

@@ -45,8 +45,7 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
     for d in dirs:  # and every plan
         load_track_plan(d)
     store = json.loads(Path(cache).read_text()) if cache and Path(cache).is_file() else {}
-    base_key = {str(p): json.dumps(json.loads(resolve_policy(p)[1].read_text()).get("base"), sort_keys=True)
-                for p in policies}
+    base_key = {str(p): _base_key(json.loads(resolve_policy(p)[1].read_text())) for p in policies}
 
     # the baselines not in the store yet (each distinct one once), then every policy's runs:
     # (store key or None, plan dir, what tracks it, policy)
@@ -100,6 +99,15 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
         if pool:
             pool.shutdown(cancel_futures=True)
     return out
+
+
+def _base_key(meta: dict) -> str:
+    """What decides a policy's base (learn/controller.py `base_controller`): its kind, its options
+    and, for the nominal stance, whose dock gate it uses."""
+    key = {"base": meta.get("base"), "kind": meta.get("base_controller", "impedance")}
+    if key["kind"] == "nominal":
+        key["gate"] = meta.get("nominal_gate", "default")
+    return json.dumps(key, sort_keys=True)
 
 
 def _track(plan_dir: Path, kind: str, policy: str | None) -> dict:

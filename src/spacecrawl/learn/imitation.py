@@ -38,10 +38,10 @@ class ImitationConfig:
 
 
 def imitate(alg, env, cfg: ImitationConfig, expert_options, log: Callable[[str], None] = print,
-            on_round: Callable[[dict], None] | None = None) -> dict:
+            on_round: Callable[[dict], None] | None = None, fit_threads: int = 1) -> dict:
     """Fit `alg`'s actor to the impedance expert (`expert_options`: control/lead.py LeadOptions)
     on `env` (direct actions) for cfg.rounds DAgger rounds. Returns the samples collected and the
-    wall time; `on_round(row)` sees every round's row."""
+    wall time; `on_round(row)` sees every round's row. fit_threads: torch threads of the fit."""
     actor = alg.actor
     env.attach_expert(expert_options)
     opt = torch.optim.Adam(actor.mlp.parameters(), lr=cfg.learning_rate)
@@ -70,7 +70,14 @@ def imitate(alg, env, cfg: ImitationConfig, expert_options, log: Callable[[str],
         while sum(len(v) for v in xs) - len(xs[0]) >= cfg.max_samples:  # keep the newest
             xs.pop(0)
             ys.pop(0)
-        loss = _fit(actor, torch.cat(xs), torch.cat(ys), cfg, opt)
+        # the simulator is idle while the actor is fitted: the fit may use its cores (measured: the
+        # fit is ~95 % of a round on one torch thread)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(fit_threads)
+        try:
+            loss = _fit(actor, torch.cat(xs), torch.cat(ys), cfg, opt)
+        finally:
+            torch.set_num_threads(threads)
         elapsed = time.time() - t_start
         row = {"phase": "imitation", "iteration": r - cfg.rounds, "samples": samples, "wall_s": elapsed,
                "step_reward": float(torch.stack(rewards).mean()),

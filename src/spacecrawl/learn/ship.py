@@ -26,7 +26,7 @@ from spacecrawl.errors import SpacecrawlError
 DEFAULT_DEST = Path(__file__).resolve().parent / "policy"
 RECORD_COLUMNS = ["iteration", "samples", "wall_s", "step_reward", "episode_return", "episode_body_err",
                   "episode_ee_err", "track/body_err", "track/ee_err", "action_std", "loss/value", "loss/surrogate",
-                  "total_sps"]
+                  "ppo/kl", "ppo/clip_fraction", "ppo/explained_variance", "ppo/gradient_cosine", "total_sps"]
 
 
 def _check(run: Path, exp: Path) -> None:
@@ -45,6 +45,7 @@ def _validation(path: str | Path) -> list[dict]:
         for r in rows:
             meta = json.loads((Path(r["policy"]) / "policy.json").read_text()) if Path(r["policy"]).is_dir() else {}
             r.setdefault("samples", meta.get("samples"))
+            r.setdefault("base_controller", meta.get("base_controller"))
             float(np.mean(list(r["rl_over_base"].values())))
     except (ValueError, KeyError, TypeError, OSError) as e:
         raise SpacecrawlError(f"{p} is not `spacecrawl validate --out` output ({e})")

@@ -79,7 +79,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
             with open(out / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
 
-        im = imitate(alg, env, cfg.imitation, cfg.env.base, log, on_round)
+        im = imitate(alg, env, cfg.imitation, cfg.env.base, log, on_round, fit_threads=cfg.n_threads)
         samples, wall_before = im["samples"], im["wall_s"]
         imitation_samples = samples
         if cfg.ppo.anchor_weight > 0:
@@ -373,12 +373,21 @@ def plot_runs(runs: dict[str, list[dict]], png: Path, validation: list[dict] | N
     if validation:
         v = sorted(validation, key=lambda r: r["samples"])
         s = np.array([r["samples"] for r in v]) / 1e6
-        ax[2].plot(s, [np.mean(list(r["rl_over_base"].values())) for r in v], "o-", label="policy / its base")
+        if any(r.get("base_controller") != "nominal" for r in v):  # a direct policy's base is the bare stance
+            ax[2].plot(s, [np.mean(list(r["rl_over_base"].values())) for r in v], "o-", label="policy / its base")
         ax[2].plot(s, [np.mean(list(r["rl_over_impedance"].values())) for r in v], "s-", label="policy / impedance")
         ax[2].axhline(1.0, color="k", lw=0.8)
         ax[2].set_xlabel("samples (M)")
         ax[2].set_ylabel("mean tracking error ratio, held-out plans")
         ax[2].legend(fontsize="small")
+    for label, rows in runs.items():  # the imitation rounds, then PPO: the boundary on every panel
+        ppo = [r["samples"] for r in rows if r.get("phase") != "imitation"]
+        if len(ppo) < len(rows) and ppo:
+            edge = max(r["samples"] for r in rows if r.get("phase") == "imitation") / 1e6
+            for a in ax:
+                a.axvline(edge, color="0.5", ls="--", lw=0.8)
+            ax[0].annotate(" imitation | PPO", (edge, 0.02), xycoords=("data", "axes fraction"), fontsize="small",
+                           ha="center", color="0.4")
     rows = next(iter(runs.values()))
     if len(runs) == 1 and "curriculum/body_range" in rows[0]:  # synthetic crawls only (plan windows have none)
         s = np.array([r["samples"] for r in rows]) / 1e6
