@@ -40,6 +40,10 @@ class LeadOptions:
     # answers without the docked arms' lag); negative: lead_base_s throughout
     free_lead_base_s: float = -1.0
 
+    def dock_gate(self) -> DockGateOptions:
+        """The dock gate of these options (control/docking.py)."""
+        return DockGateOptions(tolerance=self.dock_tolerance, settle=self.dock_settle, widen=self.dock_widen)
+
 
 class LeadImpedanceController(ImpedanceController):
     """Impedance control on previewed targets (LeadOptions() is exactly the impedance baseline)."""
@@ -48,9 +52,7 @@ class LeadImpedanceController(ImpedanceController):
 
     def __init__(self, options: LeadOptions | None = None):
         self.lead = options or LeadOptions()
-        o = self.lead
-        gate = DockGateOptions(tolerance=o.dock_tolerance, settle=o.dock_settle, widen=o.dock_widen)
-        super().__init__(DiffIKGains(hover_taper=o.hover_taper, dock_gate=gate))
+        super().__init__(DiffIKGains(hover_taper=self.lead.hover_taper, dock_gate=self.lead.dock_gate()))
 
     def reset(self, sim, plan) -> None:
         super().reset(sim, plan)

@@ -214,28 +214,26 @@ class TrustRegionPPO(PPO):
         # Past the bound (kl_stop * desired_kl), the last actor step is taken back: the KL checked
         # before each step cannot see what that step itself adds.
         bound = self.kl_stop * self.desired_kl if self.kl_stop > 0 and self.desired_kl else float("inf")
-        with torch.no_grad():
+
+        def batch_kl(restore: list[torch.Tensor] | None = None) -> tuple[float, torch.Tensor, torch.Tensor]:
+            if restore is not None:
+                for p, b in zip(self.actor.parameters(), restore):
+                    p.copy_(b)
             mu, std = self._policy_params(obs)
-            kl_all = float(gaussian_kl(old_mu, old_std, mu, std).mean())
+            return float(gaussian_kl(old_mu, old_std, mu, std).mean()), mu, std
+
+        with torch.no_grad():
+            kl_all, mu, std = batch_kl()
             out["rolled_back"] = 0.0
             if steps and kl_all > bound:
-                for p, b in zip(self.actor.parameters(), before):
-                    p.copy_(b)
-                steps -= 1
-                out["rolled_back"] = 1.0
                 # for small steps the KL grows with the square of the rate: aim the next at the target
                 scale = min(1.0 / 1.5, math.sqrt(self.desired_kl / kl_all))
                 self.learning_rate = max(self.lr_bounds[0], self.learning_rate * scale)
                 for g in self.actor_optimizer.param_groups:
                     g["lr"] = self.learning_rate
-                mu, std = self._policy_params(obs)
-                kl_all = float(gaussian_kl(old_mu, old_std, mu, std).mean())
+                (kl_all, mu, std), steps, out["rolled_back"] = batch_kl(before), steps - 1, 1.0
                 if kl_all > bound:  # the mini-batches' KL understated the batch's: no actor step at all
-                    for p, b in zip(self.actor.parameters(), start):
-                        p.copy_(b)
-                    steps, out["rolled_back"] = 0, 2.0
-                    mu, std = self._policy_params(obs)
-                    kl_all = float(gaussian_kl(old_mu, old_std, mu, std).mean())
+                    (kl_all, mu, std), steps, out["rolled_back"] = batch_kl(start), 0, 2.0
             out["kl"] = kl_all
             out["clip_fraction"] = clip_fraction(gaussian_log_prob(actions, mu, std) - old_logp, self.clip_param)
             for name, sl in self.groups.items():

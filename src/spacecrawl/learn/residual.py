@@ -133,12 +133,7 @@ def make_base(kind: str, lead=None):
     residual controller) or "nominal" (NominalBase: the paper's direct actions, docking through the
     gate of `lead`'s dock options, as the impedance base does; None: the baselines' gate)."""
     if kind == "nominal":
-        if lead is None:
-            return NominalBase()
-        from spacecrawl.control.docking import DockGateOptions
-
-        return NominalBase(DockGateOptions(tolerance=lead.dock_tolerance, settle=lead.dock_settle,
-                                           widen=lead.dock_widen))
+        return NominalBase(None if lead is None else lead.dock_gate())
     from spacecrawl.control.lead import LeadImpedanceController
 
     return LeadImpedanceController(lead)
