@@ -63,8 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     plans = load_library(sorted(args.library.glob("plan_*"))[: args.plans])
     env = TrackingEnv(cfg.env, cfg.envs, plans, n_threads=cfg.n_threads, seed=cfg.seed, sim_model=cfg.sim.model())
     alg = build_ppo(env, cfg)
-    net = torch.jit.load(str(args.policy / "policy.pt"))
-    state = {k: v for k, v in net.state_dict().items()}
+    state = torch.load(args.policy / "policy.pt", map_location="cpu", weights_only=True)  # learn/policy_file.py
     own = alg.actor.state_dict()
     own.update({k: v for k, v in state.items() if k in own})
     alg.actor.load_state_dict(own)

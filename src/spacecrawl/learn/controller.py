@@ -7,8 +7,8 @@ policy was trained with; the action is added to the same base controller as in t
 (impedance on previewed targets, or the nominal stance for direct actions), whose docks follow
 the plan's gait through the one dock gate (control/docking.py).
 
-Files: `policy.pt` (TorchScript: observation -> action, normalizer included) and `policy.json`
-beside it (action scales, preview offsets, sizes).
+Files: `policy.pt` (the actor's tensors, learn/policy_file.py: observation -> action, normalizer
+included) and `policy.json` beside it (action scales, preview offsets, sizes, the network's shape).
 """
 
 from __future__ import annotations
@@ -99,11 +99,18 @@ def resolve_policy(path: str | Path) -> tuple[Path, Path]:
     return p, meta
 
 
-def load_policy(policy_path: str | Path, n_threads: int = 1) -> tuple[dict, torch.jit.ScriptModule]:
-    """policy.json's metadata and the TorchScript network, for inference on n_threads."""
-    pt, meta = resolve_policy(policy_path)
+def load_policy(policy_path: str | Path, n_threads: int = 1) -> tuple[dict, torch.nn.Module]:
+    """policy.json's metadata and the network (rebuilt from plain tensors), for inference on n_threads."""
+    from spacecrawl.learn.policy_file import load_net
+
+    pt, meta_path = resolve_policy(policy_path)
     torch.set_num_threads(n_threads)
-    return json.loads(meta.read_text()), torch.jit.load(str(pt), map_location="cpu").eval()
+    meta = json.loads(meta_path.read_text())
+    net = load_net(pt, meta.get("network"))
+    if (net.obs_size, net.action_size) != (meta["obs_size"], meta["action_size"]):
+        raise SpacecrawlError(f"{pt}: network maps {net.obs_size} -> {net.action_size}, policy.json says "
+                              f"{meta['obs_size']} -> {meta['action_size']}")
+    return meta, net
 
 
 def check_robot(meta: dict, desc) -> None:

@@ -6,7 +6,7 @@ Output directory layout:
     OUT/metrics.jsonl        one line per iteration (rewards per term, errors, throughput)
     OUT/tb/                  TensorBoard
     OUT/checkpoints/model_<it>.pt, latest.pt   (latest.pt is what --resume reads)
-    OUT/export/policy.pt (TorchScript), policy.onnx, policy.json (what learn/controller.py needs)
+    OUT/export/policy.pt (the actor's tensors), policy.onnx, policy.json (what learn/controller.py needs)
     OUT/curve.png            reward and tracking error over samples
 """
 
@@ -59,7 +59,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     if resume:
         if not (ckpt_dir / "latest.pt").exists():
             raise SpacecrawlError(f"--resume: no checkpoint in {ckpt_dir}")
-        ck = torch.load(ckpt_dir / "latest.pt", weights_only=False)
+        ck = torch.load(ckpt_dir / "latest.pt", weights_only=True)
         alg.load(ck["alg"], None, strict=True)
         if env.curriculum is not None:
             env.curriculum.load_state_dict(ck["curriculum"])
@@ -190,7 +190,7 @@ def export_latest(cfg: TrainConfig, out: Path, log: Callable[[str], None] = prin
     if not ck_path.is_file():
         raise SpacecrawlError(f"no checkpoint at {ck_path}")
     torch.set_num_threads(1)
-    ck = torch.load(ck_path, weights_only=False)
+    ck = torch.load(ck_path, weights_only=True)
     cfg = dataclasses.replace(cfg, envs=1)  # exporting reads the weights only
     env = make_env(cfg, out, log, plans)
     alg = build_ppo(env, cfg, env.device)
@@ -314,8 +314,9 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
     policy = alg.get_policy()
     was_training = policy.training
     policy.eval()
-    jit = torch.jit.script(policy.as_jit().to("cpu"))
-    jit.save(str(dest / "policy.pt"))
+    from spacecrawl.learn.policy_file import actor_weights, save_weights
+
+    save_weights(dest / "policy.pt", actor_weights(alg.actor))
     onnx_model = policy.as_onnx(verbose=False).to("cpu").eval()
     try:
         torch.onnx.export(onnx_model, onnx_model.get_dummy_inputs(), str(dest / "policy.onnx"), export_params=True,
@@ -333,8 +334,15 @@ def export(alg, cfg: TrainConfig, dest: Path, env, iteration: int | None = None,
             "targets": cfg.env.targets, "base_controller": "impedance" if cfg.env.residual else "nominal",
             "base": dataclasses.asdict(cfg.env.base), "nominal_gate": "base", "iteration": iteration,
             "samples": samples, "imitation_samples": imitation_samples,
-            "ppo_samples": None if samples is None else samples - imitation_samples}
+            "ppo_samples": None if samples is None else samples - imitation_samples,
+            "network": {"activation": cfg.policy.activation, "normalizer_eps": _normalizer_eps(alg.actor)}}
     (dest / "policy.json").write_text(json.dumps(meta, indent=1))
+
+
+def _normalizer_eps(actor) -> float:
+    from spacecrawl.learn.policy_file import NORMALIZER_EPS
+
+    return float(getattr(getattr(actor, "obs_normalizer", None), "eps", NORMALIZER_EPS))
 
 
 def plot_metrics(path: Path, png: Path) -> None:

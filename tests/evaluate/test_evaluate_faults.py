@@ -13,7 +13,7 @@ from spacecrawl.control.interface import Command
 from spacecrawl.evaluate import faults as F
 from spacecrawl.sim.engine import BatchSim
 
-DATA = Path(__file__).parent / "data" / "case1-x"
+DATA = Path(__file__).parents[1] / "data" / "case1-x"
 
 
 def _hover(robot, lift=1.5, **kw):

@@ -18,7 +18,7 @@ from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim
 from synthetic_plans import crawl_plan
 
-PLAN = Path(__file__).parent / "data" / "case1-x"
+PLAN = Path(__file__).parents[1] / "data" / "case1-x"
 LEAD = LeadOptions(lead_base_s=0.06, lead_ee_s=0.02, dock_tolerance=0.005, dock_settle=2e-4, hover_taper=0.3)
 CONTROLLERS = {"diffik": DiffIKController, "impedance": ImpedanceController,
                "lead": lambda: LeadImpedanceController(LEAD)}

@@ -37,7 +37,7 @@ def test_commands_run_side_by_side_with_their_logs_and_failures_reported_togethe
     from spacecrawl.errors import SpacecrawlError
     from spacecrawl.reproduce import _run_all
 
-    plan = str(Path(__file__).parent / "data" / "case1-x")
+    plan = str(Path(__file__).parents[1] / "data" / "case1-x")
     todo = [["check", plan], ["robot", "show"], ["check", str(tmp_path / "no-such-plan")]]
     with pytest.raises(SpacecrawlError, match=r"1 of 3 commands failed: 'spacecrawl check .*no-such-plan'"):
         _run_all(todo, 2, tmp_path / "logs")

@@ -15,7 +15,7 @@ from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 from spacecrawl.evaluate.validate import validate  # noqa: E402
 
 # a short crawl: the test checks what validate reports against the runs, which any plan shows
-PLAN = Path(__file__).parent / "data" / "crawl-8s"
+PLAN = Path(__file__).parents[1] / "data" / "crawl-8s"
 
 
 def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp_path, monkeypatch):

@@ -17,7 +17,7 @@ FIGURES = ["body_pose.png", "thrust.png", "body_acceleration.png", "ee_positions
 
 @pytest.fixture(scope="module")
 def plan():
-    return load_plan(os.path.join(os.path.dirname(__file__), "data", "case1-x"))
+    return load_plan(os.path.join(os.path.dirname(os.path.dirname(__file__)), "data", "case1-x"))
 
 
 def test_start_runs_in_a_child_and_wait_reports_its_status(tmp_path):

@@ -108,7 +108,7 @@ def test_two_iterations_train_on_warp_checkpoint_and_resume(tmp_path):
     assert m["iteration"] == 1 and m["samples"] == 2 * 4 * 8
     m = train(warp(3), out, resume=True, log=lambda s: None, plans=plans)
     assert m["iteration"] == 2
-    assert torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["iteration"] == 2
+    assert torch.load(out / "checkpoints" / "latest.pt", weights_only=True)["iteration"] == 2
     rows = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [0, 1, 2] and all(np.isfinite(r["track/body_err"]) for r in rows)
 

@@ -21,6 +21,7 @@ from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.controller import make_policy_controller  # noqa: E402
 from spacecrawl.learn.env import TrackingEnv  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
+from spacecrawl.learn.policy_file import save_constant_policy  # noqa: E402
 from spacecrawl.learn.residual import body_map  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
 from spacecrawl.robot.kinematics import ArmKinematics  # noqa: E402
@@ -117,18 +118,9 @@ def _start_all_at_the_plan_start(env: TrackingEnv) -> None:
     env._obs = env._observe()
 
 
-class _Const(torch.nn.Module):
-    def __init__(self, a: torch.Tensor):
-        super().__init__()
-        self.a = a
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.a.expand(x.shape[0], -1)
-
-
 def _export(tmp_path, desc, action: torch.Tensor, body_scale) -> None:
-    torch.jit.script(_Const(action)).save(str(tmp_path / "policy.pt"))
     body = 6 if any(body_scale) else 0
+    save_constant_policy(tmp_path / "policy.pt", action[0], obs_size(desc.n_arms, desc.n_arms * desc.n_joints, 2, body))
     meta = {"obs_size": obs_size(desc.n_arms, desc.n_arms * desc.n_joints, 2, body),
             "action_size": desc.action_size + body, "robot": desc.name, "joint_action_scale": 0.03,
             "thrust_action_scale": 4.0, "body_action_scale": list(body_scale), "preview_s": [0.2, 0.5],

@@ -12,7 +12,7 @@ from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
 from spacecrawl.control.track_plan import load_track_plan
 from spacecrawl.evaluate.runner import run_tracking
 
-PLAN = Path(__file__).parent / "data" / "case1-x"
+PLAN = Path(__file__).parents[1] / "data" / "case1-x"
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ from spacecrawl.learn.controller import SHIPPED_PAPER_POLICY, SHIPPED_POLICY  # 
 from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
-PLAN = Path(__file__).parent / "data" / "case1-x"
+PLAN = Path(__file__).parents[1] / "data" / "case1-x"
 # m, `spacecrawl track tests/data/case1-x --controller rl` with the shipped policy (learn/policy/README.md)
 MEASURED = {"base": 2.07e-3, "LF": 3.12e-3, "LH": 3.50e-3, "RF": 2.83e-3, "RH": 2.81e-3}
 # m, the same with --controller rl-paper (learn/policy_paper/README.md): the direct formulation's

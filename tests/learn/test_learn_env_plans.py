@@ -22,6 +22,7 @@ from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa
 from spacecrawl.evaluate.runner import make_controller, run_tracking  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
+from spacecrawl.learn.policy_file import save_constant_policy  # noqa: E402
 from spacecrawl.learn.env import TrackingEnv  # noqa: E402
 from spacecrawl.learn.plan_library import draw_scenarios  # noqa: E402
 from spacecrawl.learn.residual import PlanBank  # noqa: E402
@@ -136,15 +137,6 @@ def test_body_collision_penalized_and_terminates(env: TrackingEnv):
     assert extras["log"]["/reward/body_collision"] <= -200.0 * env.dt / N + 1e-9
 
 
-class _Zero(torch.nn.Module):
-    def __init__(self, n: int):
-        super().__init__()
-        self.n = n
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.zeros(x.shape[0], self.n)
-
-
 BASE = {"lead_base_s": 0.06, "lead_ee_s": 0.02, "dock_tolerance": 0.004, "dock_settle": 2e-4, "hover_taper": 1.0}
 
 
@@ -153,7 +145,7 @@ def test_deployed_zero_policy_tracks_exactly_like_its_base(tmp_path, plans, base
     """Deployment composes the same way: a policy that outputs zeros reproduces its base's run, the
     plain impedance baseline for a policy.json without "base" (policies shipped before it existed)."""
     desc = load_robot("reference")
-    torch.jit.script(_Zero(desc.action_size)).save(str(tmp_path / "policy.pt"))
+    save_constant_policy(tmp_path / "policy.pt", torch.zeros(desc.action_size), obs_size(desc.n_arms, desc.n_arms * desc.n_joints, 2))
     meta = {"obs_size": obs_size(desc.n_arms, desc.n_arms * desc.n_joints, 2), "action_size": desc.action_size,
             "robot": desc.name, "joint_action_scale": 0.03, "thrust_action_scale": 4.0, "preview_s": [0.2, 0.5],
             "action_clip": 5.0, "policy_hz": desc.policy_hz, "base_controller": "impedance"}

@@ -13,7 +13,7 @@ import pytest
 
 from spacecrawl.cli import main
 
-DATA = Path(__file__).parent / "data" / "case1-x"
+DATA = Path(__file__).parents[1] / "data" / "case1-x"
 
 
 def _copy(tmp_path: Path) -> Path:

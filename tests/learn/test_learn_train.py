@@ -36,7 +36,7 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     plans = synthetic_plans()
     m = train(tiny(2), out, log=lambda s: None, plans=plans)
     assert m["iteration"] == 1 and m["samples"] == 2 * 4 * 8
-    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=True)
     assert ck["iteration"] == 1
     for f in ("export/policy.pt", "export/policy.onnx", "export/policy.json", "curve.png", "config.json"):
         assert (out / f).is_file(), f
@@ -49,7 +49,7 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     w_before = ck["alg"]["actor_state_dict"]
     m = train(tiny(3), out, resume=True, log=lambda s: None, plans=plans)
     assert m["iteration"] == 2 and m["samples"] == 3 * 4 * 8
-    ck2 = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    ck2 = torch.load(out / "checkpoints" / "latest.pt", weights_only=True)
     assert ck2["iteration"] == 2
     assert any(not torch.equal(w_before[k], ck2["alg"]["actor_state_dict"][k]) for k in w_before)
     lines = [json.loads(s) for s in (out / "metrics.jsonl").read_text().splitlines()]
@@ -84,7 +84,7 @@ def test_critic_warmup_trains_the_critic_alone(tmp_path):
     cfg = replace(cfg, ppo=replace(cfg.ppo, critic_warmup=2))
     out = tmp_path / "run"
     train(cfg, out, log=lambda s: None, plans=synthetic_plans())
-    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["alg"]
+    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=True)["alg"]
     from spacecrawl.learn.rsl_adapter import build_ppo
     from spacecrawl.learn.train import make_env
 

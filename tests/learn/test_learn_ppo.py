@@ -146,9 +146,9 @@ def test_a_short_run_from_an_imitation_checkpoint_keeps_kl_under_its_bound_and_t
                                                           batch_size=16))
     out = tmp_path / "run"
     train(cfg, out, log=lambda s: None, plans=two_crawls)
-    ck0 = torch.load(out / "checkpoints" / "model_0.pt", weights_only=False)["alg"]
+    ck0 = torch.load(out / "checkpoints" / "model_0.pt", weights_only=True)["alg"]
     train(replace(cfg, iterations=5), out, resume=True, log=lambda s: None, plans=two_crawls)
-    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["alg"]
+    ck = torch.load(out / "checkpoints" / "latest.pt", weights_only=True)["alg"]
     for k in ("obs_normalizer._mean", "obs_normalizer._std", "obs_normalizer.count"):
         assert torch.equal(ck["actor_state_dict"][k], ck0["actor_state_dict"][k]), k
     assert not torch.equal(ck["critic_state_dict"]["obs_normalizer._mean"],
