@@ -29,14 +29,44 @@ def resolve_config(name_or_path: str | Path, kind: str) -> Path:
     return builtin
 
 
-def load_toml(path: Path) -> dict[str, Any]:
+def load_toml(path: Path, kind: str | None = None, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A config file's tables. `extends = "NAME or PATH"` at its top makes it an override of that
+    config: its tables merge into the parent's key by key, anything else it sets replaces the
+    parent's. NAME is a built-in config of `kind`; a PATH is relative to this file."""
+    path = Path(path)
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: malformed TOML: {e}") from None
     except OSError as e:
         raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str) or not parent:
+        raise ConfigError(f"{path}: field 'extends' must be a config name or a .toml path (got {parent!r})")
+    p = Path(parent)
+    if p.suffix == ".toml" or len(p.parts) > 1:
+        parent_path = p if p.is_absolute() else path.parent / p
+        if not parent_path.is_file():
+            raise ConfigError(f"{path}: field 'extends': no config file {parent_path}")
+    elif kind is None:
+        raise ConfigError(f"{path}: field 'extends' must be a .toml path here (got {parent!r})")
+    else:
+        parent_path = resolve_config(parent, kind)
+    chain = _chain + (path.resolve(),)
+    if parent_path.resolve() in chain:
+        raise ConfigError(f"{path}: field 'extends' loops back to {parent_path}")
+    return merge_tables(load_toml(parent_path, kind, chain), data)
+
+
+def merge_tables(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """`override` laid over `base`: tables merge recursively, every other value replaces."""
+    out = dict(base)
+    for k, v in override.items():
+        out[k] = merge_tables(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 class Section:

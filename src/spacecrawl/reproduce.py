@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate.controllers import default_controllers
 
 CASES = ("case1-x", "case1-xy", "case2-approach")
 BODIES = ("base", "LF", "LH", "RF", "RH")
@@ -120,20 +121,6 @@ def _default_jobs() -> int:
     return max(1, min(MAX_JOBS, os.cpu_count() or 1))
 
 
-def _default_controllers() -> list[str]:
-    ctrls = ["diffik", "impedance"]
-    try:
-        from spacecrawl.learn.controller import SHIPPED_PAPER_POLICY, SHIPPED_POLICY
-
-        if (SHIPPED_POLICY / "policy.pt").is_file():
-            ctrls += ["rl-base", "rl"]
-        if (SHIPPED_PAPER_POLICY / "policy.pt").is_file():  # the paper's formulation, beside its Table 5
-            ctrls.append("rl-paper")
-    except ImportError:  # torch (the 'learn' extra) is not installed
-        pass
-    return ctrls
-
-
 def _demo(args: argparse.Namespace) -> int:
     out = args.out
     _run(["plan", "case1-x", "--out", str(out / "plan")])
@@ -164,7 +151,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             raise SpacecrawlError(f"unknown case '{case}' (choose from {', '.join(CASES)})")
     if args.seeds < 0:
         raise SpacecrawlError(f"--seeds must be >= 0 (got {args.seeds})")
-    controllers = args.controllers or _default_controllers()
+    controllers = args.controllers or default_controllers()
     plans = out / "plans"
 
     jobs = args.jobs if args.jobs is not None else _default_jobs()

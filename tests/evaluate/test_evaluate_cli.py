@@ -95,7 +95,26 @@ def test_track_requires_out(plan_dir):
     assert e.value.code != 0
 
 
-def test_cli_controller_names_match_the_registry():
-    from spacecrawl.evaluate.commands import CONTROLLER_NAMES
-    from spacecrawl.evaluate.runner import CONTROLLERS
-    assert set(CONTROLLER_NAMES) == set(CONTROLLERS)
+def test_cli_help_and_reproduce_read_the_registry(capsys):
+    """The controller names in track's help and reproduce's defaults, and the faults in faults'
+    help, come from their one registry;
+    building the CLI imports neither torch nor MuJoCo."""
+    import subprocess
+    import sys
+
+    from spacecrawl.evaluate.controllers import CONTROLLERS, default_controllers
+
+    with pytest.raises(SystemExit):
+        main(["track", "--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in CONTROLLERS)
+    assert default_controllers()[:2] == ["diffik", "impedance"] and set(default_controllers()) <= set(CONTROLLERS)
+    from spacecrawl.evaluate.faults import FAULTS
+
+    with pytest.raises(SystemExit):
+        main(["faults", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert all(f"{name}: {cls.description}" in out for name, cls in FAULTS.items())
+    code = "import sys; from spacecrawl.cli import build_parser; build_parser(); print('torch' in sys.modules, 'mujoco' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.stdout.split() == ["False", "False"], r.stdout + r.stderr

@@ -6,7 +6,8 @@ import pytest
 
 from spacecrawl.control.interface import Command
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.evaluate.runner import CONTROLLERS, make_controller, register_controller, run_tracking
+from spacecrawl.evaluate.controllers import CONTROLLERS, make_controller, register_controller
+from spacecrawl.evaluate.runner import run_tracking
 from spacecrawl.robot import load_robot
 from synthetic_plans import crawl_plan, recorded_plan
 

@@ -26,7 +26,8 @@ from spacecrawl.learn.residual import body_map  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
 from spacecrawl.robot.kinematics import ArmKinematics  # noqa: E402
 from spacecrawl.robot.model_builder import build_model  # noqa: E402
-from spacecrawl.evaluate.runner import make_controller, run_tracking  # noqa: E402
+from spacecrawl.evaluate.controllers import make_controller  # noqa: E402
+from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
 N = 4
 

@@ -19,7 +19,8 @@ from spacecrawl.config import ConfigError, resolve_config  # noqa: E402
 from spacecrawl.control.impedance import ImpedanceController  # noqa: E402
 from spacecrawl.learn.controller import ResidualPolicyController, make_policy_controller  # noqa: E402
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa: E402
-from spacecrawl.evaluate.runner import make_controller, run_tracking  # noqa: E402
+from spacecrawl.evaluate.controllers import make_controller  # noqa: E402
+from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.observations import obs_size  # noqa: E402
 from spacecrawl.learn.policy_file import save_constant_policy  # noqa: E402

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from spacecrawl.learn import rewards as R
-from spacecrawl.learn.config import PAPER_REWARD_WEIGHTS
+from spacecrawl.learn.rewards import DEFAULT_WEIGHTS as PAPER_REWARD_WEIGHTS
 
 EPS = 1e-5
 DT = 0.02

@@ -170,7 +170,8 @@ def test_symmetry_augmentation_trains(tmp_path, monkeypatch):
 def test_direct_actions_train_and_deploy_on_the_nominal_stance(tmp_path):
     """The paper's formulation (configs/training/direct.toml): no base controller; the exported
     policy runs behind `--controller rl-paper`, and its zero action is the nominal stance."""
-    from spacecrawl.evaluate.runner import make_controller, run_tracking
+    from spacecrawl.evaluate.controllers import make_controller
+    from spacecrawl.evaluate.runner import run_tracking
     from spacecrawl.learn.residual import NominalBase
 
     cfg = load_train_config("direct")

@@ -11,13 +11,11 @@ import numpy as np
 from typing import TYPE_CHECKING
 
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate.controllers import names_help, policy_controllers
 
 if TYPE_CHECKING:
     from spacecrawl.evaluate.runner import TrackingResult
 
-# runner.CONTROLLERS' names, written out so that building the CLI does not import torch and MuJoCo
-# (tests/test_evaluate_cli.py keeps the two equal)
-CONTROLLER_NAMES = ("diffik", "impedance", "rl", "rl-base", "rl-paper")
 VIDEO_FPS = 25.0  # frames per second of track --video
 MAX_REPLAN_HZ = 10.0  # a replan starts at a body-spline knot (every 0.1 s by default)
 
@@ -29,9 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("plan_dir", metavar="PLAN_DIR", help="directory written by `spacecrawl plan`")
     # not `choices=`: controllers registered later (the learned policy) must be accepted, and an
     # unknown name must give the project's one-line error
-    p.add_argument("--controller", default="diffik", help=f"controller name ({', '.join(sorted(CONTROLLER_NAMES))})")
+    p.add_argument("--controller", default="diffik", help=f"controller name ({names_help()})")
     p.add_argument("--policy", default=None,
-                   help="exported policy (file or directory) for --controller rl or rl-base (default: the shipped one)")
+                   help=f"exported policy (file or directory) for --controller {', '.join(policy_controllers())} "
+                        "(default: the shipped one)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random draws (default 0)")
     p.add_argument("--randomize", action="store_true",
                    help="apply the paper's Appendix A.3 randomization and observation noise (off by default)")
@@ -45,12 +44,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
     f = sub.add_parser("faults", help="track a plan once per fault of the catalog and say which are survived",
-                       description="Run PLAN_DIR under each fault (evaluate/faults.py: thruster-dead, thruster-stuck, "
-                                   "impulse, dock-no-engage, dock-weak, mass-error, noise-2x, weak-arm, latency) and "
-                                   "write DIR/faults.json and DIR/faults.md.")
+                       description="Run PLAN_DIR under each fault of the catalog (evaluate/faults.py) and "
+                                   "write DIR/faults.json and DIR/faults.md.",
+                       epilog=_FaultCatalogHelp.CATALOG, formatter_class=_FaultCatalogHelp)
     f.add_argument("plan_dir", metavar="PLAN_DIR")
-    f.add_argument("--controller", default="impedance", help=f"controller name ({', '.join(sorted(CONTROLLER_NAMES))})")
-    f.add_argument("--policy", default=None, help="exported policy for --controller rl, rl-base or rl-paper")
+    f.add_argument("--controller", default="impedance", help=f"controller name ({names_help()})")
+    f.add_argument("--policy", default=None, help=f"exported policy for --controller {', '.join(policy_controllers())}")
     f.add_argument("--faults", nargs="+", default=None, help="a subset of the catalog (default: all)")
     f.add_argument("--out", required=True, help="output directory")
     _replan_arguments(f)
@@ -70,6 +69,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="draw the held-out learning curves (rl / rl-base against samples, per run) of every "
                         "line in --out, or of this call's policies without --out")
     v.set_defaults(func=_validate)
+
+
+class _FaultCatalogHelp(argparse.HelpFormatter):
+    """Shows the fault catalog (evaluate/faults.py FAULTS) as the epilog. It is read when help is
+    printed, not when the CLI is built: the catalog imports torch."""
+
+    CATALOG = "\0fault catalog\0"
+
+    def add_text(self, text: str | None) -> None:
+        if text == self.CATALOG:
+            from spacecrawl.evaluate.faults import FAULTS
+
+            super().add_text("the catalog:")
+            for name, cls in FAULTS.items():
+                super().add_text(f"  {name}: {cls.description}")
+            return
+        super().add_text(text)
 
 
 def _replan_arguments(p: argparse.ArgumentParser) -> None:
@@ -116,7 +132,7 @@ def _faults(args: argparse.Namespace) -> int:
     from spacecrawl.control.track_plan import load_track_plan
     from spacecrawl.evaluate import fault_catalog
     from spacecrawl.evaluate.faults import FAULTS, make_fault
-    from spacecrawl.evaluate.runner import make_controller
+    from spacecrawl.evaluate.controllers import make_controller
     from spacecrawl.paths import prepare_out_dir
 
     _check_replan(args)
@@ -176,14 +192,13 @@ def _validate(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     from spacecrawl.control.track_plan import load_track_plan
-    from spacecrawl.evaluate.runner import make_controller, run_tracking
+    from spacecrawl.evaluate.controllers import make_controller
+    from spacecrawl.evaluate.runner import run_tracking
 
     _check_replan(args)
     options = {}
     if args.policy is not None:
-        if args.controller not in ("rl", "rl-base", "rl-paper"):
-            raise SpacecrawlError(f"--policy applies to --controller rl, rl-base or rl-paper, not '{args.controller}'")
-        options["policy"] = args.policy
+        options["policy"] = args.policy  # make_controller refuses it for a controller without one
     from spacecrawl.paths import prepare_out_dir
 
     plan = load_track_plan(args.plan_dir)  # a malformed plan file fails first, in one line

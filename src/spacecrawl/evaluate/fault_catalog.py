@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from spacecrawl.evaluate.faults import Fault, make_fault
-from spacecrawl.evaluate.runner import make_controller, run_tracking
+from spacecrawl.evaluate.controllers import make_controller
+from spacecrawl.evaluate.runner import run_tracking
 
 FINAL_ERROR_LIMIT_M = 0.05  # final body error a survived run stays within
 

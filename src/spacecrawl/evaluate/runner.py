@@ -6,8 +6,7 @@ initial pose with the arms that the plan has in contact docked, and at every con
 controller gets the state and the plan at the current time t_k and returns joint targets, thrust
 and dock commands (which follow the plan's contact flags). The state after the step is compared
 with the plan at t_(k+1). `Controller.reset(sim, plan)` receives the plan already subsampled to the
-control rate (a `TrackPlan`). Controllers are looked up by name in CONTROLLERS: add a new one there
-(or with `register_controller`).
+control rate (a `TrackPlan`). Controllers are looked up by name in evaluate/controllers.py.
 """
 
 from __future__ import annotations
@@ -18,12 +17,11 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from spacecrawl.control.diffik import DiffIKController
 from spacecrawl.control.initial_pose import initial_poses
 from spacecrawl.frames import matrix_to_euler, quat_to_matrix
-from spacecrawl.control.impedance import ImpedanceController
 from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.evaluate.controllers import make_controller
 from spacecrawl.control import randomize as rnd
 from spacecrawl.evaluate.faults import Fault
 from spacecrawl.evaluate.metrics import tracking_errors
@@ -37,48 +35,6 @@ if TYPE_CHECKING:
 
 # the plan series the harness records as "planned_*" (those of the plan in force, under replanning)
 PLANNED = ("base_pos", "base_euler", "ee_pos", "contact", "thrust_body")
-
-def _learned_policy(**options) -> Controller:
-    # imported on use: torch is an optional dependency (the 'learn' extra)
-    from spacecrawl.learn.controller import make_policy_controller
-
-    return make_policy_controller(**options)
-
-
-def _paper_policy(policy=None, **options) -> Controller:
-    from spacecrawl.learn.controller import make_policy_controller, paper_policy_path
-
-    ctrl = make_policy_controller(policy=policy if policy is not None else paper_policy_path(), **options)
-    ctrl.name = "rl-paper"
-    return ctrl
-
-
-def _learned_policy_base(**options) -> Controller:
-    from spacecrawl.learn.controller import make_base_controller
-
-    return make_base_controller(**options)
-
-
-# name -> factory(**options) returning a fresh Controller. The one place controllers are registered.
-CONTROLLERS: dict[str, Callable[..., Controller]] = {
-    "diffik": DiffIKController,
-    "impedance": ImpedanceController,
-    "rl": _learned_policy,  # options: policy=PATH (default: the shipped policy)
-    "rl-base": _learned_policy_base,  # the rl controller's base with a zero residual (ablation)
-    "rl-paper": _paper_policy,  # the paper's formulation (direct actions, configs/training/direct.toml)
-}
-
-
-def register_controller(name: str, factory: Callable[..., Controller]) -> None:
-    """Make a controller available to `track` (e.g. the learned policy, or a test's replay)."""
-    CONTROLLERS[name] = factory
-
-
-def make_controller(name: str, **options) -> Controller:
-    if name not in CONTROLLERS:
-        raise SpacecrawlError(f"unknown controller '{name}' (available: {', '.join(sorted(CONTROLLERS))})")
-    return CONTROLLERS[name](**options)
-
 
 @dataclass
 class TrackingResult:

@@ -113,11 +113,9 @@ def _base_key(meta: dict) -> str:
 def _track(plan_dir: Path, kind: str, policy: str | None) -> dict:
     """One tracking run's mean errors: impedance, a policy's base (rl-base) or the policy (rl)."""
     from spacecrawl.evaluate import runner
-    from spacecrawl.learn.controller import make_base_controller, make_policy_controller
+    from spacecrawl.evaluate.controllers import make_controller
 
-    ctrl = {"impedance": lambda: "impedance", "rl-base": lambda: make_base_controller(policy),
-            "rl": lambda: make_policy_controller(policy)}[kind]()
-    return runner.run_tracking(load_track_plan(plan_dir), ctrl).summary["mean_error_m"]
+    return runner.run_tracking(load_track_plan(plan_dir), make_controller(kind, policy=policy)).summary["mean_error_m"]
 
 
 def _pool(jobs: int):

@@ -9,23 +9,14 @@ from __future__ import annotations
 
 from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
-from types import MappingProxyType
 from typing import Mapping
 
 from spacecrawl.config import Section, load_toml, resolve_config
 from spacecrawl.control.lead import LeadOptions
 from spacecrawl.control.randomize import NoiseConfig, Randomization
 from spacecrawl.learn.imitation import ImitationConfig
+from spacecrawl.learn.rewards import DEFAULT_WEIGHTS
 from spacecrawl.learn.targets import CrawlParams
-
-# Paper Appendix A.2 (w_body, w_ee split into position and orientation halves of the same weight).
-PAPER_REWARD_WEIGHTS: Mapping[str, float] = MappingProxyType({
-    "body_pos": 20.0, "body_rot": 20.0, "ee_pos": 15.0, "ee_rot": 15.0,
-    "joint_power": -2.5e-2, "joint_acc": -1e-6, "body_acc": -1e-2, "action_rate": -1e-2, "thrust": -1e-2,
-    "link_contact": -1.0, "body_collision": -200.0, "dock_break": 0.0, "landing": 0.0,
-    "action_norm": 0.0,
-})
-
 
 @dataclass(frozen=True)
 class RandomizationConfig:
@@ -86,7 +77,7 @@ class EnvConfig:
     targets: str = "plans"
     randomize_share: float = 0.5  # share of episodes with the A.3 perturbation and noise
     epsilon: float = 1e-5  # inside the log tracking terms (A.2)
-    reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(PAPER_REWARD_WEIGHTS))
+    reward_weights: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
     # term -> bound on its weighted per-step value (learn/rewards.py `compute`); absent = unbounded (paper)
     reward_clip: Mapping[str, float] = field(default_factory=dict)
     crawl: CrawlParams = CrawlParams()
@@ -226,8 +217,8 @@ def _term_table(env_sec: Section, name: str, positive: bool = False) -> dict[str
         return out
     sec = env_sec.section(name, {})
     for k in sec.data:
-        if k not in PAPER_REWARD_WEIGHTS:
-            sec.fail(f"env.{name}.{k}", f"is not a reward term (terms: {', '.join(PAPER_REWARD_WEIGHTS)})")
+        if k not in DEFAULT_WEIGHTS:
+            sec.fail(f"env.{name}.{k}", f"is not a reward term (terms: {', '.join(DEFAULT_WEIGHTS)})")
         out[k] = sec.number(k)
         if positive and not out[k] > 0.0:
             sec.fail(f"env.{name}.{k}", "must be > 0")
@@ -237,9 +228,9 @@ def _term_table(env_sec: Section, name: str, positive: bool = False) -> dict[str
 
 def load_train_config(name_or_path: str | Path) -> TrainConfig:
     path = resolve_config(name_or_path, "training")
-    root = Section(load_toml(path), "", str(path))
+    root = Section(load_toml(path, "training"), "", str(path))
     env_sec = root.section("env", {})
-    weights = dict(PAPER_REWARD_WEIGHTS, **_term_table(env_sec, "rewards"))
+    weights = dict(DEFAULT_WEIGHTS, **_term_table(env_sec, "rewards"))
     clip = _term_table(env_sec, "reward_clip", positive=True)
     env = _read(EnvConfig, env_sec, reward_weights=weights, reward_clip=clip,
                 crawl=_read(CrawlParams, env_sec.section("crawl", {})),

@@ -51,7 +51,7 @@ def paper_policy_path() -> Path:
 
 
 def make_policy_controller(policy: str | Path | None = None, **_ignored):
-    """Factory for the tracking harness: `register_controller("rl", make_policy_controller)`.
+    """The `rl` entry of evaluate/controllers.py.
     The policy's action is added to its base (policy.json `base_controller`: "impedance" for a
     residual, "nominal" for direct actions)."""
     path = policy if policy is not None else default_policy_path()
@@ -61,6 +61,14 @@ def make_policy_controller(policy: str | Path | None = None, **_ignored):
         raise SpacecrawlError(f"{meta.parent} was exported by an older spacecrawl whose policies act about an IK "
                               f"reference (base_controller {base!r}); retrain it with spacecrawl train")
     return ResidualPolicyController(path)
+
+
+def make_paper_controller(policy: str | Path | None = None, **options):
+    """The paper's formulation (direct joint targets + thrust): the shipped `rl-paper` policy, or
+    `policy`."""
+    ctrl = make_policy_controller(policy=policy if policy is not None else paper_policy_path(), **options)
+    ctrl.name = "rl-paper"
+    return ctrl
 
 
 def make_base_controller(policy: str | Path | None = None, **_ignored):

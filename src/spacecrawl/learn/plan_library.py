@@ -38,7 +38,7 @@ def draw_scenarios(spec: LibraryConfig) -> list[tuple[str, dict]]:
     out = []
     for k in range(spec.n_plans):
         free = rng.uniform() < spec.approach_share
-        base = load_toml(resolve_config(spec.approach_scenario if free else spec.crawl_scenario, "scenarios"))
+        base = load_toml(resolve_config(spec.approach_scenario if free else spec.crawl_scenario, "scenarios"), "scenarios")
         data = copy.deepcopy(base)
         ang = rng.uniform(-np.pi, np.pi)
         dist = rng.uniform(*spec.distance)

@@ -12,7 +12,8 @@ GPU); NumPy inputs are taken as CPU tensors.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from types import MappingProxyType
+from typing import Callable, Mapping
 
 import numpy as np
 import torch
@@ -117,11 +118,23 @@ def action_norm(r: RewardInputs) -> torch.Tensor:
     return (r.action ** 2).sum(-1)
 
 
-TERMS: dict[str, Callable[[RewardInputs], torch.Tensor]] = {
-    f.__name__: f for f in (body_pos, body_rot, ee_pos, ee_rot, joint_power, joint_acc, body_acc,
-                            action_rate, thrust, link_contact, body_collision, dock_break, landing,
-                            action_norm)
+@dataclass(frozen=True)
+class Term:
+    fn: Callable[[RewardInputs], torch.Tensor]
+    weight: float  # the default weight, per second: Appendix A.2's, or 0 (off, as in the paper) for ours
+
+
+# The one table of reward terms: a config's [env.rewards] names only the weights it changes.
+# A.2's w_body and w_ee are split into equal position and orientation halves.
+TERMS: dict[str, Term] = {
+    "body_pos": Term(body_pos, 20.0), "body_rot": Term(body_rot, 20.0),
+    "ee_pos": Term(ee_pos, 15.0), "ee_rot": Term(ee_rot, 15.0),
+    "joint_power": Term(joint_power, -2.5e-2), "joint_acc": Term(joint_acc, -1e-6),
+    "body_acc": Term(body_acc, -1e-2), "action_rate": Term(action_rate, -1e-2), "thrust": Term(thrust, -1e-2),
+    "link_contact": Term(link_contact, -1.0), "body_collision": Term(body_collision, -200.0),
+    "dock_break": Term(dock_break, 0.0), "landing": Term(landing, 0.0), "action_norm": Term(action_norm, 0.0),
 }
+DEFAULT_WEIGHTS: Mapping[str, float] = MappingProxyType({name: t.weight for name, t in TERMS.items()})
 
 
 def compute(r: RewardInputs, weights: dict[str, float], dt: float,
@@ -132,7 +145,7 @@ def compute(r: RewardInputs, weights: dict[str, float], dt: float,
     joint_power are heavy-tailed (a dock engaging or a randomized start gives single steps of -350
     against a per-step tracking reward of ~14 with a spread of ~1); those steps dominate the
     normalized advantages and the value loss and drown the tracking signal PPO should follow."""
-    terms = {name: weights[name] * dt * TERMS[name](r) for name in TERMS if weights.get(name, 0.0) != 0.0}
+    terms = {name: weights[name] * dt * TERMS[name].fn(r) for name in TERMS if weights.get(name, 0.0) != 0.0}
     for name, c in (clip or {}).items():
         if name in terms:
             terms[name] = torch.clamp(terms[name], -c, c)

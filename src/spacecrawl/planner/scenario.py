@@ -132,7 +132,7 @@ class Scenario:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     path = resolve_config(name_or_path, "scenarios")
-    return parse_scenario(load_toml(path), source=str(path), base_dir=path.parent,
+    return parse_scenario(load_toml(path, "scenarios"), source=str(path), base_dir=path.parent,
                           name=Path(path).stem)
 
 

@@ -111,7 +111,7 @@ class RobotDescription:
 def load_robot(name_or_path: str | Path = "reference") -> RobotDescription:
     """Load and validate a robot config: a built-in name ('reference', 'three_arm') or a path."""
     path = resolve_config(name_or_path, "robots")
-    return parse_robot(load_toml(path), str(path))
+    return parse_robot(load_toml(path, "robots"), str(path))
 
 
 def parse_robot(data: dict, source: str = "<robot>") -> RobotDescription:
