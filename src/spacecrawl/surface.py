@@ -59,10 +59,22 @@ class Surface(ABC):
         g = np.array(f(x.ravel()[None, :], y.ravel()[None, :]))
         return g[0].reshape(x.shape), g[1].reshape(x.shape)
 
-    def normal(self, x: float, y: float) -> np.ndarray:
+    def normals(self, x: Any, y: Any) -> Any:
+        """(..., 3) unit normals at (x, y): the one surface-normal function. NumPy arrays or
+        torch tensors (returned on their device and dtype); flat surfaces skip the CasADi call."""
+        if hasattr(x, "detach"):  # a torch tensor (torch is imported only by those who pass one)
+            import torch
+
+            if self.is_flat():
+                return torch.tensor([0.0, 0.0, 1.0], dtype=x.dtype, device=x.device).expand(x.shape + (3,)).clone()
+            n = self.normals(x.detach().cpu().numpy(), y.detach().cpu().numpy())
+            return torch.as_tensor(n, dtype=x.dtype, device=x.device)
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        if self.is_flat():
+            return np.broadcast_to(np.array([0.0, 0.0, 1.0]), x.shape + (3,)).copy()
         gx, gy = self.gradient(x, y)
-        n = np.array([-float(gx), -float(gy), 1.0])
-        return n / np.linalg.norm(n)
+        n = np.stack([-gx, -gy, np.ones_like(gx)], -1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
     def _grad_fn(self) -> Any:
         if not hasattr(self, "_grad_cache"):

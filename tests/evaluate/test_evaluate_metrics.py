@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from spacecrawl.frames import (euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix,
+from spacecrawl.geometry import (euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix,
                                        rotation_angle, rotation_vector)
 from spacecrawl.evaluate.metrics import distance_series, orientation_error_series, tracking_errors
 

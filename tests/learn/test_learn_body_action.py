@@ -16,7 +16,7 @@ pytest.importorskip("rsl_rl")
 from synthetic_plans import crawl_plan  # noqa: E402
 
 from spacecrawl.config import ConfigError  # noqa: E402
-from spacecrawl.frames import quat_to_matrix  # noqa: E402
+from spacecrawl.geometry import quat_to_matrix  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.controller import make_policy_controller  # noqa: E402
 from spacecrawl.learn.env import TrackingEnv  # noqa: E402

@@ -13,7 +13,7 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 
-from spacecrawl.frames import quat_to_matrix  # noqa: E402
+from spacecrawl.geometry import quat_to_matrix  # noqa: E402
 from spacecrawl.learn.config import CurriculumConfig, load_train_config  # noqa: E402
 from spacecrawl.learn.crawl_library import crawl_levels, crawl_plans  # noqa: E402
 from spacecrawl.learn.env import TrackingEnv  # noqa: E402

@@ -10,7 +10,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("tensordict")
 
 from spacecrawl.errors import SpacecrawlError  # noqa: E402
-from spacecrawl.frames import quat_to_matrix  # noqa: E402
+from spacecrawl.geometry import quat_to_matrix  # noqa: E402
 from spacecrawl.learn.observations import ObsState, build_obs, obs_size  # noqa: E402
 from spacecrawl.learn.symmetry import (M, action_mirror, augmentation, mirror_of,  # noqa: E402
                                        observation_mirror)

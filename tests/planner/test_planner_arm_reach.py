@@ -21,7 +21,7 @@ from spacecrawl.planner.solve import solve
 
 def reach(plan, model) -> np.ndarray:
     """(K, zeta) horizontal EE distance from each arm's mount, body frame, at the plan's samples."""
-    from spacecrawl.planner.kinematics import rotation_np
+    from spacecrawl.geometry import euler_to_matrix as rotation_np
 
     R = rotation_np(plan.base_euler)
     rel = np.einsum("kji,kaj->kai", R, plan.ee_pos - plan.base_pos[:, None])

@@ -36,7 +36,7 @@ from spacecrawl.control.docking import DockGate, DockGateOptions
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.control.track_plan import PlanBank
 from spacecrawl.robot.kinematics import ArmKinematics, IKWeights
-from spacecrawl.torch_frames import (DTYPE, align, euler_to_matrix, quat_to_matrix, rotation_from_vector,
+from spacecrawl.geometry.tensors import (DTYPE, align, euler_to_matrix, quat_to_matrix, rotation_from_vector,
                                      rotation_vector)
 
 
@@ -180,7 +180,7 @@ class DiffIKController:
         free_rot = rot
         if not self.surface.is_flat():
             # tilt the face onto the surface normal under the target, so it lands flat
-            n = torch.as_tensor(surface_normals(self.surface, xy[..., 0], xy[..., 1]), dtype=DTYPE,
+            n = torch.as_tensor(self.surface.normals(xy[..., 0], xy[..., 1]), dtype=DTYPE,
                                 device=self.device)
             free_rot = align(rot[..., :, 2], -n) @ rot
         d = b.docked
@@ -213,10 +213,3 @@ class DiffIKController:
             R = quat_to_matrix(b.base_quat)
             thrust = thrust + (R.transpose(-1, -2) @ f_world[..., None])[..., 0]  # world -> body frame
         return thrust
-
-
-def surface_normals(surface, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """(..., 3) unit surface normals at (x, y) arrays."""
-    gx, gy = surface.gradient(x, y)
-    n = np.stack([-gx, -gy, np.ones_like(gx)], -1)
-    return n / np.linalg.norm(n, axis=-1, keepdims=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from spacecrawl.torch_frames import DTYPE
+from spacecrawl.geometry.tensors import DTYPE
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ import torch
 from spacecrawl.control.diffik import DiffIKController, DiffIKGains, TensorInputs
 from spacecrawl.control.interface import Command, RobotState, Targets
 from spacecrawl.control.model_terms import ModelTerms
-from spacecrawl.torch_frames import DTYPE, euler_to_matrix, quat_to_matrix
+from spacecrawl.geometry.tensors import DTYPE, euler_to_matrix, quat_to_matrix
 
 
 @dataclass(frozen=True)

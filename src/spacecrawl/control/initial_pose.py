@@ -14,11 +14,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from spacecrawl.control.diffik import surface_normals
-from spacecrawl.frames import euler_to_matrix, matrix_to_quat
+from spacecrawl.geometry import euler_to_matrix, matrix_to_quat
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.surface import Surface
-from spacecrawl.torch_frames import align
+from spacecrawl.geometry.tensors import align
 
 REACH_TOLERANCE = 5e-3  # weighted IK residual above which a docked arm does not reach its anchor
 IK_ITERATIONS = 100  # at most, from the nominal stance
@@ -44,7 +43,7 @@ def initial_poses(kin: ArmKinematics, q_nominal_full: np.ndarray, arm_qadr: np.n
     face_body = kin.forward(kin.q_nominal[None])[1]  # (1, zeta, 3, 3)
     rot_w = T(R0)[:, None] @ face_body  # (B, zeta, 3, 3)
     if not surface.is_flat():
-        n = T(surface_normals(surface, ee_pos[..., 0], ee_pos[..., 1]))
+        n = T(surface.normals(ee_pos[..., 0], ee_pos[..., 1]))
         rot_w = align(rot_w[..., :, 2], -n) @ rot_w
     rot_b = T(R0).transpose(-1, -2)[:, None] @ rot_w
     docked = np.asarray(contact, bool)

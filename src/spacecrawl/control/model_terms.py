@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from spacecrawl.frames import quat_to_matrix
+from spacecrawl.geometry import quat_to_matrix
 
 
 class ModelTerms:

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from spacecrawl.control.interface import RobotState
+from spacecrawl.geometry.tensors import quat_multiply
 from spacecrawl.robot.description import RobotDescription
 
 
@@ -93,21 +94,13 @@ def add_noise(state: RobotState, noise: NoiseConfig, uniform: Callable[[float, t
     ang = torch.linalg.norm(w, dim=-1, keepdim=True)
     axis = torch.where(ang > 0, w / torch.clamp(ang, min=1e-300), 0.0)
     dq = torch.cat([torch.cos(ang / 2), axis * torch.sin(ang / 2)], -1)
-    quat = _quat_multiply(dq, state.base_quat)
+    quat = quat_multiply(dq, state.base_quat)
     quat = quat * torch.where(quat[..., :1] < 0, -1.0, 1.0)  # w >= 0, as frames.matrix_to_quat
     return replace(state, base_pos=state.base_pos + F(uniform(noise.base_pos, (N, 3))), base_quat=quat,
                    base_lin_vel=state.base_lin_vel + F(uniform(noise.lin_vel, (N, 3))),
                    base_ang_vel=state.base_ang_vel + F(uniform(noise.ang_vel, (N, 3))),
                    joint_pos=state.joint_pos + F(uniform(noise.joint_pos, (N, nq))),
                    joint_vel=state.joint_vel + F(uniform(noise.joint_vel, (N, nq))))
-
-
-def _quat_multiply(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product a * b of (..., 4) w, x, y, z quaternions (the rotation b, then a)."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
 def draw(rng: np.random.Generator, n_joints_total: int, spec: Randomization | None,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spacecrawl.frames import euler_to_matrix, quat_to_matrix, rotation_angle
+from spacecrawl.geometry import euler_to_matrix, quat_to_matrix, rotation_angle
 
 
 def distance_series(planned: np.ndarray, achieved: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 
 from spacecrawl.control.interface import RobotState
 from spacecrawl.control.track_plan import SERIES, TrackPlan
-from spacecrawl.frames import euler_to_matrix, matrix_to_euler, quat_to_matrix
+from spacecrawl.geometry import euler_to_matrix, matrix_to_euler, quat_to_matrix
 from spacecrawl.planner.replan import MeasuredState, Replanner, ReplanResult
 
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from spacecrawl.control.initial_pose import initial_poses
-from spacecrawl.frames import matrix_to_euler, quat_to_matrix
+from spacecrawl.geometry import matrix_to_euler, quat_to_matrix
 from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate.controllers import make_controller

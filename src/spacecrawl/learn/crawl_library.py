@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from spacecrawl.control.track_plan import TrackPlan
-from spacecrawl.frames import euler_to_matrix
+from spacecrawl.geometry import euler_to_matrix
 from spacecrawl.robot import RobotDescription
 from spacecrawl.robot.kinematics import NumpyArmKinematics
 from spacecrawl.sim.engine import BatchSim

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from spacecrawl.geometry.tensors import rotation_vector
 from spacecrawl.learn.targets import TargetSample
 from spacecrawl.surface import Surface
 
@@ -51,31 +52,6 @@ class ObsState:
     ee_pos: np.ndarray  # (N, zeta, 3)
     ee_normal: np.ndarray  # (N, zeta, 3) docking-face normals
     docked: np.ndarray  # (N, zeta)
-
-
-def rotvec(Rm: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) rotation matrices -> (..., 3) axis-angle vectors."""
-    cos = torch.clamp((Rm.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2, -1.0, 1.0)
-    ang = torch.arccos(cos)
-    v = torch.stack([Rm[..., 2, 1] - Rm[..., 1, 2], Rm[..., 0, 2] - Rm[..., 2, 0], Rm[..., 1, 0] - Rm[..., 0, 1]], -1)
-    s = torch.sin(ang)
-    scale = torch.where(s > 1e-6, ang / (2 * torch.clamp(s, min=1e-12)), 0.5)
-    return v * scale[..., None]
-
-
-def surface_normal(surface: Surface, x, y):
-    """Unit surface normals at (x, y): NumPy arrays, or torch tensors (on their device)."""
-    if torch.is_tensor(x):
-        if surface.is_flat():
-            return torch.tensor([0.0, 0.0, 1.0], dtype=x.dtype, device=x.device).expand(x.shape + (3,)).clone()
-        n = surface_normal(surface, x.detach().cpu().numpy(), y.detach().cpu().numpy())  # CasADi's gradient
-        return torch.as_tensor(n, dtype=x.dtype, device=x.device)
-    if surface.is_flat():  # skips a CasADi call per step
-        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), np.shape(x) + (3,)).copy()
-    gx, gy = surface.gradient(x, y)
-    n = np.stack([-np.asarray(gx, float) * np.ones_like(x), -np.asarray(gy, float) * np.ones_like(x),
-                  np.ones_like(x)], -1)
-    return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
 def obs_size(zeta: int, n_dof: int, n_preview: int, body_actions: int = 0) -> int:
@@ -98,12 +74,12 @@ def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q
 
     n = len(pos)
     ee = F(s.ee_pos)
-    up = surface_normal(surface, pos[:, 0], pos[:, 1])
+    up = surface.normals(pos[:, 0], pos[:, 1])
     height = pos[:, 2] - surface.height_torch(pos[:, 0], pos[:, 1])
     parts = [
         to_b(up), height[:, None],
         to_b(s.lin_vel), to_b(s.ang_vel),
-        to_b(F(target.base_pos) - pos), rotvec(RT @ F(target.base_rot)),
+        to_b(F(target.base_pos) - pos), rotation_vector(RT @ F(target.base_rot)),
         F(s.joint_pos) - F(q_nominal), F(s.joint_vel),
         F(prev_action),
         to_b(ee - pos[:, None]).reshape(n, -1), to_b(s.ee_normal).reshape(n, -1),

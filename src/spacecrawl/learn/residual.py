@@ -31,11 +31,11 @@ import torch
 
 from spacecrawl.control.interface import Command, RobotState
 from spacecrawl.control import track_plan
-from spacecrawl.frames import euler_to_matrix, quat_to_matrix
+from spacecrawl.geometry import euler_to_matrix, quat_to_matrix
 from spacecrawl.learn.observations import ObsState, build_obs
 from spacecrawl.learn.targets import TargetSample
 from spacecrawl.surface import Surface
-from spacecrawl import torch_frames
+from spacecrawl.geometry import tensors as torch_frames
 
 ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
 

@@ -11,10 +11,9 @@ import numpy as np
 import torch
 
 from spacecrawl.learn import rewards as R
-from spacecrawl.learn.observations import rotvec, surface_normal
 from spacecrawl.learn.targets import TargetSample
 from spacecrawl.sim.engine import SimTensors, StepEvents
-from spacecrawl.torch_frames import quat_to_matrix
+from spacecrawl.geometry.tensors import quat_to_matrix, rotation_vector
 
 
 @dataclass
@@ -31,9 +30,9 @@ def tracking(st: SimTensors, target: TargetSample, surface) -> Tracking:
     pos, Rm = st.base_pos, quat_to_matrix(st.base_quat)
     normal = quat_to_matrix(st.ee_quat)[..., :, 2]
     ee_t = T(target.ee_pos)
-    want = -surface_normal(surface, ee_t[..., 0], ee_t[..., 1])
+    want = -surface.normals(ee_t[..., 0], ee_t[..., 1])
     return Tracking(body_err=torch.linalg.norm(T(target.base_pos) - pos, dim=-1),
-                    rot_err=torch.linalg.norm(rotvec(T(target.base_rot) @ Rm.transpose(-1, -2)), dim=-1),
+                    rot_err=torch.linalg.norm(rotation_vector(T(target.base_rot) @ Rm.transpose(-1, -2)), dim=-1),
                     ee_err=torch.linalg.norm(ee_t - st.ee_pos, dim=-1),
                     ee_rot_err=torch.arccos(torch.clamp((normal * want).sum(-1), -1.0, 1.0)))
 

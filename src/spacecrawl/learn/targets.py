@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spacecrawl.frames import euler_to_matrix
+from spacecrawl.geometry import euler_to_matrix
 from spacecrawl.surface import Surface
 
 

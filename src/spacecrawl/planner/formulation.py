@@ -30,7 +30,7 @@ from spacecrawl.planner.constraints import (arm_reach, body_continuity, contact_
                                              kinematic_box, surface_extent, swing_clearance, thrusters)
 from spacecrawl.planner.costs import (base_rate, base_velocity, body_reference, contact_force, force_rate,
                                       swing_velocity, thrust)
-from spacecrawl.planner.kinematics import rotation_np
+from spacecrawl.geometry import euler_to_matrix as rotation_np
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.scenario import Costs, Discretization, Scenario
 from spacecrawl.planner.splines import Spline

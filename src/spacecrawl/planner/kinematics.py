@@ -1,4 +1,5 @@
-"""Euler-angle kinematics shared by the formulation (CasADi) and the checker (NumPy).
+"""Euler-angle rates shared by the formulation (CasADi) and the checker (NumPy); the rotation
+matrices themselves are in geometry/.
 
 R = Rz(yaw) Ry(pitch) Rx(roll) maps body to target frame; e = (roll, pitch, yaw).
 omega (target frame) = E(e) e_dot and omega_dot = E(e) e_ddot + E_dot(e, e_dot) e_dot.
@@ -10,16 +11,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-
-
-def rotation(e: Any) -> Any:
-    """3x3 rotation for a CasADi 3-vector e."""
-    r, p, y = e[0], e[1], e[2]
-    cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(p), ca.sin(p), ca.cos(y), ca.sin(y)
-    return ca.vertcat(
-        ca.horzcat(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
-        ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
-        ca.horzcat(-sp, cp * sr, cp * cr))
 
 
 def _omega_parts(e, ed, edd, lib):
@@ -49,16 +40,6 @@ class _idx:
 
     def __getitem__(self, k):
         return self.v[k[1]]
-
-
-def rotation_np(e: np.ndarray) -> np.ndarray:
-    """(K, 3, 3) rotations for (K, 3) Euler angles."""
-    r, p, y = e[:, 0], e[:, 1], e[:, 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        np.stack([-sp, cp * sr, cp * cr], -1)], -2)
 
 
 def omega_np(e: np.ndarray, ed: np.ndarray, edd: np.ndarray | None = None):

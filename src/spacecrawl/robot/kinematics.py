@@ -19,9 +19,9 @@ import mujoco
 import numpy as np
 import torch
 
-from spacecrawl.frames import quat_to_matrix
+from spacecrawl.geometry import quat_to_matrix
 from spacecrawl.robot.description import RobotDescription
-from spacecrawl.torch_frames import DTYPE, rotation_vector
+from spacecrawl.geometry.tensors import DTYPE, rotation_vector
 
 @dataclass(frozen=True)
 class IKWeights:

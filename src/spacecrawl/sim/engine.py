@@ -25,14 +25,14 @@ import torch
 from mujoco import batch as mjbatch
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.frames import quat_to_matrix
+from spacecrawl.geometry import quat_to_matrix
 from spacecrawl.robot.description import RobotDescription
 from spacecrawl.robot.model_builder import build_model, nominal_qpos
 from spacecrawl.sim import perturbations
 from spacecrawl.sim.docking import DockState
 from spacecrawl.sim.thrusters import split_thrust
 from spacecrawl.surface import FlatSurface, Surface
-from spacecrawl.torch_frames import quat_to_matrix as quat_to_matrix_t
+from spacecrawl.geometry.tensors import quat_to_matrix as quat_to_matrix_t
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from spacecrawl.planner.kinematics import omega_casadi, rotation
+from spacecrawl.geometry.symbolic import euler_to_matrix as rotation
+from spacecrawl.planner.kinematics import omega_casadi
 from spacecrawl.planner.nlp import Problem
 from spacecrawl.planner.splines import hermite
 from spacecrawl.planner.variables.base import BODY_PIECE_INPUTS, body_piece, body_piece_inputs, sx_column

@@ -1,6 +1,5 @@
-"""Rotation helpers in PyTorch, batched over '...' (the NumPy ones are in frames.py, same conventions):
-Euler angles (roll, pitch, yaw) with R = Rz Ry Rx, quaternions (w, x, y, z) as MuJoCo stores them.
-The batched controllers run on them, on any torch device.
+"""The geometry in PyTorch, batched over '...', on any device (the conventions and the NumPy
+variant: geometry/__init__.py). The batched controllers and the training environment run on them.
 """
 
 from __future__ import annotations
@@ -8,27 +7,32 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from spacecrawl.geometry import euler_entries, quat_entries
+
 DTYPE = torch.float64  # the controllers' math: float64, so that batched and per-robot runs agree to 1e-12
 
 
 def euler_to_matrix(e: torch.Tensor) -> torch.Tensor:
     """(..., 3) roll, pitch, yaw -> (..., 3, 3) R = Rz Ry Rx."""
-    r, p, y = e[..., 0], e[..., 1], e[..., 2]
-    cr, sr, cp, sp, cy, sy = torch.cos(r), torch.sin(r), torch.cos(p), torch.sin(p), torch.cos(y), torch.sin(y)
-    return torch.stack([
-        torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        torch.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    return _stack(euler_entries(e[..., 0], e[..., 1], e[..., 2], torch))
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
     """(..., 4) w, x, y, z -> (..., 3, 3)."""
     q = q / torch.linalg.norm(q, dim=-1, keepdim=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return torch.stack([
-        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    return _stack(quat_entries(q[..., 0], q[..., 1], q[..., 2], q[..., 3]))
+
+
+def _stack(rows: list[list]) -> torch.Tensor:
+    return torch.stack([torch.stack(r, -1) for r in rows], -2)
+
+
+def quat_multiply(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product a * b of (..., 4) w, x, y, z quaternions (the rotation b, then a)."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
 def skew(v: torch.Tensor) -> torch.Tensor:

@@ -1,4 +1,12 @@
-"""Rotation helpers shared by the simulator, controllers, learning and metrics (NumPy, batched over '...').
+"""Geometry, one home for every layer: rotations, their log and exp maps, and quaternions.
+
+Three variants of the same formulas, one per number type:
+- here: NumPy, batched over '...' (planner checks, simulator, metrics);
+- geometry/tensors.py: PyTorch, batched over '...', on any device (controllers, training);
+- geometry/symbolic.py: CasADi, for the planner's NLP.
+The Euler and quaternion matrices are written once (`euler_entries`, `quat_entries`) and stacked
+by each variant. tests/core/test_geometry.py checks that the variants agree, near pi included.
+Surface normals are the surface's (surface.py `Surface.normals`).
 
 Conventions (those of the plan file): Euler angles e = (roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll)
 mapping body to target frame; quaternions are (w, x, y, z) as MuJoCo stores them.
@@ -9,15 +17,30 @@ from __future__ import annotations
 import numpy as np
 
 
+def euler_entries(r, p, y, lib) -> list[list]:
+    """The rows of R = Rz(y) Ry(p) Rx(r) from roll, pitch, yaw of any number type whose math
+    library `lib` has cos and sin (numpy, torch, casadi)."""
+    cr, sr, cp, sp, cy, sy = lib.cos(r), lib.sin(r), lib.cos(p), lib.sin(p), lib.cos(y), lib.sin(y)
+    return [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr]]
+
+
+def quat_entries(w, x, y, z) -> list[list]:
+    """The rows of the rotation of a unit quaternion (w, x, y, z), any number type."""
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
+def _stack(rows: list[list]) -> np.ndarray:
+    return np.stack([np.stack(r, -1) for r in rows], -2)
+
+
 def euler_to_matrix(e: np.ndarray) -> np.ndarray:
     """(..., 3) roll, pitch, yaw -> (..., 3, 3) R = Rz Ry Rx."""
     e = np.asarray(e, float)
-    r, p, y = e[..., 0], e[..., 1], e[..., 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    return _stack(euler_entries(e[..., 0], e[..., 1], e[..., 2], np))
 
 
 def matrix_to_euler(R: np.ndarray) -> np.ndarray:
@@ -33,11 +56,7 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 4) w, x, y, z -> (..., 3, 3)."""
     q = np.asarray(q, float)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = (q[..., i] for i in range(4))
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    return _stack(quat_entries(q[..., 0], q[..., 1], q[..., 2], q[..., 3]))
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
