@@ -14,7 +14,7 @@ from spacecrawl.config import config_dir
 from spacecrawl.errors import ConfigError
 from spacecrawl.planner.scenario import parse_scenario
 from spacecrawl.planner.solve import ipopt_options, solve
-from tests.test_planner_common import small_scenario
+from test_planner_common import small_scenario
 
 CASE = (config_dir() / "scenarios" / "case1-x.toml").read_text()
 # a short crawl that solves in a few seconds (as in test_planner_cli.py)
