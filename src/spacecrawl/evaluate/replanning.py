@@ -13,7 +13,7 @@ replan leaves the last good plan in force, and the record says so.
 Why a dead band: re-anchoring the plan at the measured state every period, whatever the
 deviation, hands each small tracking error to the plan, and with the solve's latency the loop
 drifted (measured on case1-x with impedance: body errors of 2-3 cm and 0.1 rad of yaw within 9 s,
-and replans that no longer converged; docs/experiments.md, "Replanning"). Inside the dead band the
+and replans that no longer converged; docs/decisions.md, "Replanning"). Inside the dead band the
 controller's own feedback corrects; the planner answers disturbances the controller alone cannot
 plan around. `ReplanTrigger(always=True)` replans every period regardless.
 """

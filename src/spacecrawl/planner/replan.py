@@ -13,7 +13,7 @@ period). Only bounds change:
     its dock holds; an arm that should be docked but is not pulls no force at its next force nodes;
   - a body reference (variables/reference.py) pulls the replan back to the first plan with weight
     reference_weight, as a tracking controller would: without it the replans carried each
-    disturbance on as a slow excursion that the controller could not follow (docs/experiments.md,
+    disturbance on as a slow excursion that the controller could not follow (docs/decisions.md,
     "Replanning");
   - every constraint row that samples a time before t_k or after the rejoin is dropped
     (lbg = -inf, ubg = inf), and so is the C2 body join at t_k; every variable that no remaining

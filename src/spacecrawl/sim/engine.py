@@ -39,7 +39,7 @@ from spacecrawl.torch_frames import quat_to_matrix as quat_to_matrix_t
 class SimModel:
     """How the physics is stepped, where it may differ from the robot config: the evaluation model
     is the robot config's own (the defaults); training may choose a cheaper one (a training
-    config's [sim] table, chosen by measurement: see docs/experiments.md)."""
+    config's [sim] table, chosen by measurement: see docs/decisions.md)."""
 
     integrator: str | None = None  # None: the robot config's (RK4)
     timestep: float | None = None  # s; None: the robot config's (5 ms). Must divide the policy period.
