@@ -3,7 +3,7 @@ the end with no body collision and no dock break-away, and its mean errors stay 
 threshold.
 
 The plan is the case1-x plan of the planner (tests/data/case1-x, as `spacecrawl plan case1-x`
-wrote it in session 7), so that the test does not need a solve, and the thresholds stay tied to
+wrote it on 2026-12-13), so that the test does not need a solve, and the thresholds stay tied to
 one plan. The thresholds are the errors measured when each policy was shipped (its README) plus
 15 %: a change to the simulator, the baseline or the observation that makes a policy track worse
 fails here."""

@@ -13,7 +13,7 @@ with the expert's action, so the data covers the states the actor's own errors l
 each round the actor's MLP is fitted to the aggregate by mean squared error, and its observation
 normalizer learns the round's observations. The fit takes many small Adam steps, not a few epochs
 of large batches, which left the actor's joint targets about 0.1 rad off (docs/decisions.md,
-"il"). Only the actor's mean changes: its exploration noise stays at `policy.init_std` for PPO.
+"DAgger imitation"). Only the actor's mean changes: its exploration noise stays at `policy.init_std` for PPO.
 """
 
 from __future__ import annotations

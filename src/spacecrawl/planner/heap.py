@@ -4,7 +4,7 @@ MUMPS allocates its factorization workspace (megabytes) afresh at every IPOPT it
 it after. With glibc's defaults, a block that large is a fresh `mmap`, unmapped when freed, so
 every iteration page-faults its workspace back in, zero-filled by the kernel. Measured on the
 staged case1-x solve (one thread): page faults 180k -> 16k, system time 0.55 -> 0.06-0.10 s, about
-0.5 s of its ~4 s (docs/decisions.md, "Planner, session 13"). While `kept()` is active,
+0.5 s of its ~4 s (docs/decisions.md, "First-plan overheads"). While `kept()` is active,
 large blocks come from the heap and freed memory stays in it; afterwards the defaults return and
 the heap is trimmed, so the rest of the process (a training that planned its library) allocates as
 before. Elsewhere than glibc this does nothing.

@@ -311,7 +311,7 @@ def scenario_of(plan: Plan) -> Scenario:
 
 def replanner_for(plan: Plan, progress: bool = False) -> Replanner:
     """A Replanner for a plan file: its scenario, warm-started from its stored solution; a plan
-    written without one (before session 9) is solved again first, and must reproduce its cost."""
+    written without one (before 2026-12-15) is solved again first, and must reproduce its cost."""
     sc = scenario_of(plan)
     sol = plan.solution
     if "x" in sol:

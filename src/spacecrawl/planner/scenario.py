@@ -78,7 +78,7 @@ class SolverOptions:
     mumps_scaling: int = 0
     # IPOPT's linear solver. MUMPS ships with CasADi and is the default; the HSL solvers come from a
     # library the user supplies (hsllib; HSL licenses it, so no package here ships it). MUMPS's
-    # factorizations are 77 % of a case1-x solve (docs/decisions.md, "Planner, session 21").
+    # factorizations are 77 % of a case1-x solve (docs/decisions.md, "IPOPT with MUMPS").
     linear_solver: str = "mumps"
     hsllib: str = ""  # path of the HSL library (libhsl.so / libcoinhsl.so); "" = $SPACECRAWL_HSLLIB or IPOPT's default
     ipopt: tuple[tuple[str, Any], ...] = ()  # further IPOPT options ([solver.ipopt]), applied after spacecrawl's own

@@ -1,7 +1,7 @@
 """On-disk cache of the NLP's derivative functions, off unless SPACECRAWL_CACHE_DIR names a
 directory: since the derivatives are built per piece (planner/derivatives.py) they build faster
 than CasADi deserializes them (case1-x 1.4-1.7 s against 1.9-2.0 s, crawl-3m 3.7-4.0 s against
-4.7 s, docs/decisions.md "Planner, session 12"), so a cache entry no longer pays for itself.
+4.7 s, docs/decisions.md "First-plan overheads"), so a cache entry no longer pays for itself.
 
 An entry holds IPOPT's gradient, constraint Jacobian and Lagrangian Hessian (CasADi functions,
 serialized and gzip-compressed, about 13 MB for case1-x). It is keyed by the problem structure (the

@@ -2,7 +2,7 @@
 
 The box (kinematic_box.py) lets an EE reach its inner corner, towards the arm base m_i. There a
 real arm folds: its forearm meets its own base or the body, the servos push against that contact,
-and the body falls centimetres behind the plan (docs/decisions.md, session 14). A robot config
+and the body falls centimetres behind the plan (docs/decisions.md, "Least reach"). A robot config
 sets r_i per mount (`min_reach`); arms without one get no rows, so the problem is unchanged.
 
 Each (time, arm) sample is one function of the body piece's nodes, the EE position and the mount's
