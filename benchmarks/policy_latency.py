@@ -15,7 +15,7 @@ import torch
 
 from spacecrawl.control.interface import RobotState
 from spacecrawl.learn.controller import default_policy_path, make_policy_controller
-from spacecrawl.control.track_plan import TrackPlan
+from spacecrawl.plan.track import TrackPlan
 from spacecrawl.robot import load_robot
 from spacecrawl.sim.engine import BatchSim
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from spacecrawl.geometry import matrix_to_euler, quat_to_matrix
-from spacecrawl.control.track_plan import TrackPlan
+from spacecrawl.plan.track import TrackPlan
 from spacecrawl.robot.centroidal import centroidal_model
 from spacecrawl.surface import FlatSurface
 

@@ -13,7 +13,8 @@ from spacecrawl.control.impedance import ImpedanceController
 from spacecrawl.control.initial_pose import initial_poses
 from spacecrawl.control.interface import RobotState
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
-from spacecrawl.control.track_plan import PlanBank, load_track_plan
+from spacecrawl.plan.bank import PlanBank
+from spacecrawl.plan.track import load_track_plan
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim
 from synthetic_plans import crawl_plan

@@ -9,7 +9,7 @@ import torch
 
 from spacecrawl.control.docking import DockGate, DockGateOptions
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions
-from spacecrawl.control.track_plan import load_track_plan
+from spacecrawl.plan.track import load_track_plan
 from spacecrawl.evaluate.runner import run_tracking
 
 PLAN = Path(__file__).parents[1] / "data" / "case1-x"
@@ -121,7 +121,7 @@ def test_hover_taper_lowers_the_goal_onto_the_touchdown_point(plan):
 def test_free_flight_body_lead_applies_only_while_no_arm_is_docked(plan):
     """free_lead_base_s: a robot with no dock holding gets its body targets that far ahead, one with
     a dock the usual lead_base_s; the EE targets keep their own lead either way."""
-    from spacecrawl.control.track_plan import PlanBank
+    from spacecrawl.plan.bank import PlanBank
 
     ctrl = LeadImpedanceController(LeadOptions(lead_base_s=0.06, lead_ee_s=0.02, free_lead_base_s=0.0))
     ctrl.bank = PlanBank.of(plan)

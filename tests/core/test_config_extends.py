@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from spacecrawl.config import load_toml, merge_tables, resolve_config
+from spacecrawl.config import merge_tables, resolve_config
 from spacecrawl.errors import ConfigError
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from spacecrawl import background
 from spacecrawl.planner import plots
-from spacecrawl.planner.plan_io import load_plan
+from spacecrawl.plan.file import load_plan
 
 FIGURES = ["body_pose.png", "thrust.png", "body_acceleration.png", "ee_positions.png", "ee_forces.png", "gait.png"]
 

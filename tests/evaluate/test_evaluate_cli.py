@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spacecrawl.cli import main
-from spacecrawl.planner.plan_io import Plan, save_plan
+from spacecrawl.plan.file import Plan, save_plan
 from spacecrawl.robot import load_robot
 from synthetic_plans import crawl_plan
 

@@ -61,7 +61,7 @@ def test_impulse_changes_momentum_by_30_Ns(robot):
 
 
 def test_impulse_lands_in_a_swing():
-    from spacecrawl.control.track_plan import load_track_plan
+    from spacecrawl.plan.track import load_track_plan
     plan = load_track_plan(DATA)
     fault = F.Impulse()
     fault.setup(plan)
@@ -133,7 +133,7 @@ class _Counter:
 
 
 def test_latency_delivers_commands_two_steps_late():
-    from spacecrawl.control.track_plan import load_track_plan
+    from spacecrawl.plan.track import load_track_plan
     from spacecrawl.evaluate.runner import run_tracking
     plan = load_track_plan(DATA)
     short = plan._sliced(slice(0, 60))

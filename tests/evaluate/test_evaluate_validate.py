@@ -10,7 +10,7 @@ pytest.importorskip("torch")
 
 from spacecrawl.learn.controller import SHIPPED_POLICY, make_base_controller, make_policy_controller  # noqa: E402
 from spacecrawl.errors import SpacecrawlError  # noqa: E402
-from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
+from spacecrawl.plan.track import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 from spacecrawl.evaluate.validate import validate  # noqa: E402
 

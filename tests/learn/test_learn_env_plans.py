@@ -26,7 +26,7 @@ from spacecrawl.learn.observations import obs_size  # noqa: E402
 from spacecrawl.learn.policy_file import save_constant_policy  # noqa: E402
 from spacecrawl.learn.env import TrackingEnv  # noqa: E402
 from spacecrawl.learn.plan_library import draw_scenarios  # noqa: E402
-from spacecrawl.learn.residual import PlanBank  # noqa: E402
+from spacecrawl.plan.bank import PlanBank  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
 
 N = 6

@@ -20,7 +20,7 @@ from spacecrawl.errors import ConfigError  # noqa: E402
 from spacecrawl.learn.config import load_train_config  # noqa: E402
 from spacecrawl.learn.env import TrackingEnv  # noqa: E402
 from spacecrawl.learn.imitation import ImitationConfig, imitate  # noqa: E402
-from spacecrawl.learn.residual import PlanBank  # noqa: E402
+from spacecrawl.plan.bank import PlanBank  # noqa: E402
 from spacecrawl.learn.rsl_adapter import build_ppo  # noqa: E402
 from spacecrawl.learn.train import train  # noqa: E402
 

@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("torch")
 
 from spacecrawl.learn.controller import SHIPPED_PAPER_POLICY, SHIPPED_POLICY  # noqa: E402
-from spacecrawl.control.track_plan import load_track_plan  # noqa: E402
+from spacecrawl.plan.track import load_track_plan  # noqa: E402
 from spacecrawl.evaluate.runner import run_tracking  # noqa: E402
 
 PLAN = Path(__file__).parents[1] / "data" / "case1-x"

@@ -14,7 +14,7 @@ from spacecrawl.geometry import quat_to_matrix  # noqa: E402
 from spacecrawl.learn.observations import ObsState, build_obs, obs_size  # noqa: E402
 from spacecrawl.learn.symmetry import (M, action_mirror, augmentation, mirror_of,  # noqa: E402
                                        observation_mirror)
-from spacecrawl.learn.targets import TargetSample  # noqa: E402
+from spacecrawl.plan.targets import Targets  # noqa: E402
 from spacecrawl.robot import load_robot  # noqa: E402
 from spacecrawl.sim.engine import BatchSim  # noqa: E402
 
@@ -122,8 +122,9 @@ def test_mirrored_observation_is_the_observation_of_the_mirrored_state(desc):
         return ObsState(sim.base_pos[e:e + 1], sim.base_rotation[e:e + 1], v[None], w[None], sim.joint_pos[e:e + 1],
                         qd[None], sim.ee_pos[e:e + 1], quat_to_matrix(sim.ee_quat[e:e + 1])[..., :, 2], docked[None])
 
-    def target(bp, R, bv, ee, contact, thrust) -> TargetSample:
-        return TargetSample(bp[None], R[None], bv[None], ee[None], contact[None], thrust_body=thrust[None])
+    def target(bp, R, bv, ee, contact, thrust) -> Targets:
+        return Targets(base_pos=bp[None], base_rot=R[None], base_vel=bv[None], ee_pos=ee[None], contact=contact[None],
+                       thrust_body=thrust[None])
 
     v, w, qd = rng.normal(size=3), rng.normal(size=3), rng.normal(size=nd)
     docked = np.array([True, False, True, False])

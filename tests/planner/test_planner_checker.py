@@ -10,7 +10,7 @@ from test_planner_common import solved
 from spacecrawl.cli import main
 from spacecrawl.planner.checker import check_plan
 from spacecrawl.planner.formulation import robot_model
-from spacecrawl.planner.plan_io import ARRAYS, load_plan, save_plan
+from spacecrawl.plan.file import ARRAYS, load_plan, save_plan
 
 
 @pytest.fixture(scope="module")

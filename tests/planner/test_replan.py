@@ -94,7 +94,7 @@ def test_an_undocked_arm_pulls_no_force_at_its_next_nodes(running):
 
 
 def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(running):
-    from spacecrawl.control.track_plan import from_planner_plan
+    from spacecrawl.plan.track import from_planner_plan
     from spacecrawl.evaluate.faults import make_fault
     from spacecrawl.evaluate.runner import run_tracking
 

@@ -33,8 +33,9 @@ import numpy as np
 import torch
 
 from spacecrawl.control.docking import DockGate, DockGateOptions
-from spacecrawl.control.interface import Command, RobotState, Targets
-from spacecrawl.control.track_plan import PlanBank
+from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.plan.targets import Targets
+from spacecrawl.plan.bank import PlanBank
 from spacecrawl.robot.kinematics import ArmKinematics, IKWeights
 from spacecrawl.geometry.tensors import (DTYPE, align, euler_to_matrix, quat_to_matrix, rotation_from_vector,
                                      rotation_vector)

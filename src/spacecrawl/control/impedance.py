@@ -35,7 +35,8 @@ import numpy as np
 import torch
 
 from spacecrawl.control.diffik import DiffIKController, DiffIKGains, TensorInputs
-from spacecrawl.control.interface import Command, RobotState, Targets
+from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.plan.targets import Targets
 from spacecrawl.control.model_terms import ModelTerms
 from spacecrawl.geometry.tensors import DTYPE, euler_to_matrix, quat_to_matrix
 

@@ -12,6 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
+from spacecrawl.plan.targets import Targets  # noqa: F401  (the targets a controller acts on)
+
 
 @dataclass
 class RobotState:
@@ -32,27 +34,6 @@ class RobotState:
     def from_sim(cls, sim, t: float) -> "RobotState":
         return cls(t, sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos,
                    sim.joint_vel, sim.ee_pos, sim.ee_quat, sim.docked)
-
-
-@dataclass
-class Targets:
-    """The plan at the current time, per environment: each environment may track its own plan
-    (`plan_id`, an index into the controller's PlanBank) at its own sample `k` and time `t`."""
-
-    t: float | np.ndarray  # (N,) s (a scalar: every environment at the same time)
-    base_pos: np.ndarray  # (N, 3)
-    base_euler: np.ndarray  # (N, 3) roll, pitch, yaw; R = Rz Ry Rx
-    base_vel: np.ndarray  # (N, 3)
-    base_omega: np.ndarray  # (N, 3) in O
-    ee_pos: np.ndarray  # (N, zeta, 3)
-    contact: np.ndarray  # (N, zeta) bool: the plan's gait (dock where True)
-    thrust_body: np.ndarray  # (N, 3) planned net thrust, body frame
-    ee_force: np.ndarray | None = None  # (N, zeta, 3) planned force of the surface on each EE (O frame)
-    base_acc: np.ndarray | None = None  # (N, 3) planned body acceleration (O frame)
-    ee_vel: np.ndarray | None = None  # (N, zeta, 3) planned EE velocity (O frame)
-    ee_acc: np.ndarray | None = None  # (N, zeta, 3) planned EE acceleration (O frame)
-    plan_id: np.ndarray | None = None  # (N,) int: which plan of the bank (None: plan 0)
-    k: np.ndarray | None = None  # (N,) int: the sample of that plan
 
 
 @dataclass

@@ -25,7 +25,8 @@ import numpy as np
 from spacecrawl.control.diffik import DiffIKGains
 from spacecrawl.control.docking import DockGateOptions
 from spacecrawl.control.impedance import ImpedanceController
-from spacecrawl.control.interface import Command, RobotState, Targets
+from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.plan.targets import Targets
 
 
 @dataclass(frozen=True)

@@ -111,7 +111,7 @@ def _replanner(args: argparse.Namespace):
     if args.replan is None:
         return None, None
     from spacecrawl.evaluate.replanning import ReplanTrigger
-    from spacecrawl.planner import plan_io
+    from spacecrawl.plan import file as plan_io
     from spacecrawl.planner.replan import replanner_for
 
     plan = plan_io.load_plan(args.plan_dir)
@@ -129,7 +129,7 @@ def _replan_line(summary: dict) -> str:
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from spacecrawl.control.track_plan import load_track_plan
+    from spacecrawl.plan.track import load_track_plan
     from spacecrawl.evaluate import fault_catalog
     from spacecrawl.evaluate.faults import FAULTS, make_fault
     from spacecrawl.evaluate.controllers import make_controller
@@ -191,7 +191,7 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spacecrawl.control.track_plan import load_track_plan
+    from spacecrawl.plan.track import load_track_plan
     from spacecrawl.evaluate.controllers import make_controller
     from spacecrawl.evaluate.runner import run_tracking
 

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from spacecrawl.control.interface import RobotState
-from spacecrawl.control.track_plan import SERIES, TrackPlan
+from spacecrawl.plan.track import SERIES, TrackPlan
 from spacecrawl.geometry import euler_to_matrix, matrix_to_euler, quat_to_matrix
 from spacecrawl.planner.replan import MeasuredState, Replanner, ReplanResult
 

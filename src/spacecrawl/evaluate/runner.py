@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,7 +25,8 @@ from spacecrawl.evaluate.controllers import make_controller
 from spacecrawl.control import randomize as rnd
 from spacecrawl.evaluate.faults import Fault
 from spacecrawl.evaluate.metrics import tracking_errors
-from spacecrawl.control.track_plan import PlanBank, TrackPlan
+from spacecrawl.plan.bank import PlanBank
+from spacecrawl.plan.track import TrackPlan
 from spacecrawl.robot.kinematics import ArmKinematics
 from spacecrawl.sim.engine import BatchSim, SimModel
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spacecrawl.control.track_plan import load_track_plan
+from spacecrawl.plan.track import load_track_plan
 from spacecrawl.errors import SpacecrawlError
 
 

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from spacecrawl.control.interface import Command, RobotState, Targets
+from spacecrawl.control.interface import Command, RobotState
+from spacecrawl.plan.targets import Targets
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.learn.observations import obs_size
 from spacecrawl.robot.kinematics import ArmKinematics
@@ -146,7 +147,8 @@ class ResidualPolicyController:
         self.base = base_controller(self.meta)
 
     def reset(self, sim, plan) -> None:
-        from spacecrawl.learn.residual import PlanBank, ResidualSpec, joint_vectors
+        from spacecrawl.learn.residual import ResidualSpec, joint_vectors
+        from spacecrawl.plan.bank import PlanBank
 
         desc, m = sim.desc, self.meta
         self.zeta, self.n_dof, self.n = desc.n_arms, desc.n_arms * desc.n_joints, sim.n
@@ -165,7 +167,7 @@ class ResidualPolicyController:
         self.base.reset(sim, plan)
 
     def switch_plan(self, plan) -> None:
-        from spacecrawl.learn.residual import PlanBank
+        from spacecrawl.plan.bank import PlanBank
 
         self.bank = PlanBank([plan])
         self.base.switch_plan(plan)

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from spacecrawl.control.track_plan import TrackPlan
+from spacecrawl.plan.track import TrackPlan
 from spacecrawl.geometry import euler_to_matrix
 from spacecrawl.robot import RobotDescription
 from spacecrawl.robot.kinematics import NumpyArmKinematics
 from spacecrawl.sim.engine import BatchSim
 from spacecrawl.surface import Surface
-from spacecrawl.learn.targets import CrawlParams, CrawlTargets, TargetSample
+from spacecrawl.learn.targets import CrawlParams, CrawlTargets, Targets
 
 
 def crawl_levels(params: CrawlParams, step: float) -> np.ndarray:
@@ -65,7 +65,7 @@ def crawl_plans(desc: RobotDescription, surface: Surface | None, params: CrawlPa
     return plans, level_of
 
 
-def _plan(desc: RobotDescription, surface: Surface, t: np.ndarray, samples: list[TargetSample], i: int,
+def _plan(desc: RobotDescription, surface: Surface, t: np.ndarray, samples: list[Targets], i: int,
           name: str) -> TrackPlan:
     """Plan i of the sampled crawl targets."""
     get = lambda f: np.stack([getattr(s, f)[i] for s in samples])  # noqa: E731

@@ -56,11 +56,12 @@ from spacecrawl.control.initial_pose import initial_poses
 from spacecrawl.control.interface import Command, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.control import randomize as rnd
-from spacecrawl.control.track_plan import TrackPlan
+from spacecrawl.plan.track import TrackPlan
 from spacecrawl.learn.config import EnvConfig
 from spacecrawl.learn.curriculum import BodyRangeCurriculum
 from spacecrawl.learn.observations import obs_groups, obs_size
-from spacecrawl.learn.residual import (ACTION_CLIP, body_map, make_base, PlanBank, ResidualSpec, compose, joint_vectors,
+from spacecrawl.plan.bank import PlanBank
+from spacecrawl.learn.residual import (ACTION_CLIP, body_map, make_base, ResidualSpec, compose, joint_vectors,
                                        obs_state, observation, observation_targets)
 from spacecrawl.learn.step_accounting import StepAccounting, tracking
 from spacecrawl.robot.kinematics import ArmKinematics

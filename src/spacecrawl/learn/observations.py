@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from spacecrawl.geometry.tensors import rotation_vector
-from spacecrawl.learn.targets import TargetSample
+from spacecrawl.plan.targets import Targets
 from spacecrawl.surface import Surface
 
 
@@ -58,7 +58,7 @@ def obs_size(zeta: int, n_dof: int, n_preview: int, body_actions: int = 0) -> in
     return 3 + 1 + 6 + 6 + 2 * n_dof + (n_dof + 3 + body_actions) + 3 * zeta * 3 + 2 * zeta + n_dof + n_preview * (3 + 4 * zeta) + 3 + 3
 
 
-def build_obs(s: ObsState, target: TargetSample, previews: list[TargetSample], q_ref, q_nominal, prev_action,
+def build_obs(s: ObsState, target: Targets, previews: list[Targets], q_ref, q_nominal, prev_action,
               surface: Surface, thrust_ff) -> torch.Tensor:
     """(N, obs_size) float32 observation (see the module table); torch tensors or NumPy arrays in,
     a tensor out (on the inputs' device)."""

@@ -28,7 +28,7 @@ import numpy as np
 
 from spacecrawl.config import load_toml, resolve_config
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.control.track_plan import TrackPlan, load_track_plan
+from spacecrawl.plan.track import TrackPlan, load_track_plan
 from spacecrawl.learn.config import LibraryConfig
 
 
@@ -88,7 +88,7 @@ def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int
 
 def _solve_claimed(out: Path, claims: Path, todo: list[tuple[str, dict]], n_drawn: int, t0: float, log) -> None:
     """Solve, one after another, the plans of `todo` that no other worker has claimed yet."""
-    from spacecrawl.planner.plan_io import save_plan
+    from spacecrawl.plan.file import save_plan
     from spacecrawl.planner.scenario import parse_scenario
     from spacecrawl.planner.solve import solve
 

@@ -30,57 +30,14 @@ import numpy as np
 import torch
 
 from spacecrawl.control.interface import Command, RobotState
-from spacecrawl.control import track_plan
-from spacecrawl.geometry import euler_to_matrix, quat_to_matrix
+from spacecrawl.geometry import quat_to_matrix
 from spacecrawl.learn.observations import ObsState, build_obs
-from spacecrawl.learn.targets import TargetSample
+from spacecrawl.plan.bank import PlanBank
+from spacecrawl.plan.targets import Targets
 from spacecrawl.surface import Surface
 from spacecrawl.geometry import tensors as torch_frames
 
 ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
-
-
-class PlanBank(track_plan.PlanBank):
-    """The controllers' plan bank (control/track_plan.py), also sampled as observation targets."""
-
-    def sample(self, plan_id, k) -> TargetSample:
-        """Targets of plan `plan_id[e]` at sample `k[e]` (held at the plan's last sample after its end).
-        NumPy indices give NumPy targets; tensor indices give tensors on their device (`on`)."""
-        if torch.is_tensor(plan_id):
-            return self.on(plan_id.device).sample(plan_id, k)
-        g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
-                                                          "contact", "thrust_body")}
-        return TargetSample(g["base_pos"], euler_to_matrix(g["base_euler"]), g["base_vel"], g["ee_pos"],
-                            g["contact"].astype(bool), thrust_body=g["thrust_body"])
-
-    def on(self, device: str | torch.device, dtype: torch.dtype = torch.float64) -> "TensorPlanBank":
-        """The bank's arrays as tensors on `device` (made once per device and dtype)."""
-        key = (str(torch.device(device)), dtype)
-        cache = self.__dict__.setdefault("_tensor_banks", {})
-        if key not in cache:
-            cache[key] = TensorPlanBank(self, torch.device(device), dtype)
-        return cache[key]
-
-
-class TensorPlanBank:
-    """A PlanBank's padded (P, K_max, ...) arrays as tensors on a device: the targets of many
-    environments gathered where they are simulated, without a host round trip."""
-
-    def __init__(self, bank: PlanBank, device: torch.device, dtype: torch.dtype):
-        self.dtype, self.dt = dtype, bank.dt
-        self.arrays = {k: torch.as_tensor(v, device=device).to(torch.bool if v.dtype == bool else dtype)
-                       for k, v in bank.arrays.items()}
-        self.lengths = torch.as_tensor(bank.lengths, dtype=torch.long, device=device)
-        self.t0 = torch.as_tensor(bank.t0, dtype=dtype, device=device)
-
-    def gather(self, key: str, plan_id: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
-        return self.arrays[key][plan_id, torch.minimum(k, self.lengths[plan_id] - 1)]
-
-    def sample(self, plan_id: torch.Tensor, k: torch.Tensor) -> TargetSample:
-        g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
-                                                          "contact", "thrust_body")}
-        return TargetSample(g["base_pos"], torch_frames.euler_to_matrix(g["base_euler"]), g["base_vel"], g["ee_pos"],
-                            g["contact"], thrust_body=g["thrust_body"])
 
 
 class NominalBase:
@@ -198,13 +155,13 @@ def obs_state(s: RobotState) -> ObsState:
                     s.joint_vel, s.ee_pos, q2m(s.ee_quat)[..., :, 2], s.docked)
 
 
-def observation_targets(bank: PlanBank, plan_id, k, spec: ResidualSpec) -> tuple[TargetSample, list[TargetSample]]:
+def observation_targets(bank: PlanBank, plan_id, k, spec: ResidualSpec) -> tuple[Targets, list[Targets]]:
     """What the observation at plan sample k shows of the plan: the targets for k+1 and the previews."""
     return bank.sample(plan_id, k + 1), [bank.sample(plan_id, k + 1 + d) for d in spec.preview_steps]
 
 
 def observation(s: ObsState, bank: PlanBank, plan_id, k, spec: ResidualSpec, base: Command, q_nominal, prev_action,
-                surface: Surface, targets: tuple[TargetSample, list[TargetSample]] | None = None) -> torch.Tensor:
+                surface: Surface, targets: tuple[Targets, list[Targets]] | None = None) -> torch.Tensor:
     """The policy observation at plan sample k (the current time): targets for k+1 and previews
     (`targets`: observation_targets of the same arguments, when several observations share them)."""
     target, previews = targets or observation_targets(bank, plan_id, k, spec)

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from spacecrawl.learn import rewards as R
-from spacecrawl.learn.targets import TargetSample
+from spacecrawl.plan.targets import Targets
 from spacecrawl.sim.engine import SimTensors, StepEvents
 from spacecrawl.geometry.tensors import quat_to_matrix, rotation_vector
 
@@ -24,7 +24,7 @@ class Tracking:
     ee_rot_err: torch.Tensor  # (N, zeta) rad
 
 
-def tracking(st: SimTensors, target: TargetSample, surface) -> Tracking:
+def tracking(st: SimTensors, target: Targets, surface) -> Tracking:
     """Errors of the state `st` against `target` (tensors, or NumPy arrays taken as tensors)."""
     T = lambda x: torch.as_tensor(x, device=st.base_pos.device).to(st.base_pos.dtype)  # noqa: E731
     pos, Rm = st.base_pos, quat_to_matrix(st.base_quat)

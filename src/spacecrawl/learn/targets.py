@@ -1,6 +1,6 @@
 """What the policy tracks: body pose and EE positions over time, with the gait (which EEs dock).
 
-- `TargetSample`: the targets at one time, as the observation (learn/observations.py) reads them.
+- `Targets`: the targets at one time, as the observation (learn/observations.py) reads them.
 - `CrawlTargets`: synthetic crawl motions generated in closed form, written into plans by
   learn/crawl_library.py (the training environment's "crawl" target source),
   shaped like the planner's output: the body glides by a minimum-jerk profile towards a goal
@@ -20,18 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from spacecrawl.geometry import euler_to_matrix
+from spacecrawl.plan.targets import Targets
 from spacecrawl.surface import Surface
-
-
-@dataclass
-class TargetSample:
-    base_pos: np.ndarray  # (N, 3) target frame O
-    base_rot: np.ndarray  # (N, 3, 3) body -> O
-    base_vel: np.ndarray  # (N, 3)
-    ee_pos: np.ndarray  # (N, zeta, 3)
-    contact: np.ndarray  # (N, zeta) bool: dock here (the gait)
-    base_acc: np.ndarray | None = None  # (N, 3) O frame
-    thrust_body: np.ndarray | None = None  # (N, 3) N, a plan's net thrust in the body frame
 
 
 def _minjerk(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -143,7 +133,7 @@ class CrawlTargets:
         y = pos[:, None, 1] + s * self.nominal_ee[:, 0] + c * self.nominal_ee[:, 1]
         return np.stack([x, y, self.surface.height(x, y)], -1)
 
-    def sample(self, t: np.ndarray, ids: np.ndarray | None = None) -> TargetSample:
+    def sample(self, t: np.ndarray, ids: np.ndarray | None = None) -> Targets:
         """Targets at times t (n,) for envs ids (all if None)."""
         ids = np.arange(self.n) if ids is None else ids
         p = self.p
@@ -174,4 +164,4 @@ class CrawlTargets:
                             pos[:, None, 2] + self.nominal_ee[:, 2]], -1)
             ee = np.where(flying[:, None, None], nom, ee)
             contact = contact & ~flying[:, None]
-        return TargetSample(pos, rot, vel, ee, contact, base_acc=acc)
+        return Targets(base_pos=pos, base_rot=rot, base_vel=vel, ee_pos=ee, contact=contact, t=t, base_acc=acc)

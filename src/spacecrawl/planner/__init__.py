@@ -4,7 +4,7 @@
     r = solve(load_scenario("case1-x")); save_plan(r.plan, "out/")
 """
 
-from spacecrawl.planner.plan_io import Plan, load_plan, save_plan
+from spacecrawl.plan.file import Plan, load_plan, save_plan
 
 __all__ = ["Plan", "load_plan", "save_plan", "load_scenario", "solve", "check_plan"]
 

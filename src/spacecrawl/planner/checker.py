@@ -24,7 +24,7 @@ import numpy as np
 from spacecrawl.config import Section
 from spacecrawl.planner.constraints.swing_clearance import CLEAR_FROM
 from spacecrawl.geometry import euler_to_matrix as rotation_np
-from spacecrawl.planner.plan_io import Plan
+from spacecrawl.plan.file import Plan
 from spacecrawl.robot.centroidal import CentroidalModel
 from spacecrawl.surface import Surface, parse_surface
 

@@ -57,7 +57,7 @@ def _scenario(args, thrusters: bool | None = None):
 
 
 def cmd_plan(args) -> int:
-    from spacecrawl.planner.plan_io import save_plan
+    from spacecrawl.plan.file import save_plan
     from spacecrawl.paths import prepare_out_dir
     from spacecrawl.planner.formulation import robot_model, validate
     from spacecrawl.planner.plots import plan_figures
@@ -95,7 +95,7 @@ def cmd_plan(args) -> int:
 def cmd_check(args) -> int:
     from spacecrawl.planner.checker import check_plan
     from spacecrawl.planner.formulation import robot_model
-    from spacecrawl.planner.plan_io import load_plan
+    from spacecrawl.plan.file import load_plan
 
     plan = load_plan(args.plan_dir)
     rep = check_plan(plan, robot_model(plan.robot))

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spacecrawl import background  # noqa: E402
-from spacecrawl.planner.plan_io import Plan  # noqa: E402
+from spacecrawl.plan.file import Plan  # noqa: E402
 
 AX = ("x", "y", "z")
 

@@ -37,7 +37,7 @@ import numpy as np
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.planner import heap, solve as _solve
 from spacecrawl.planner.constraints import body_continuity
-from spacecrawl.planner.plan_io import Plan
+from spacecrawl.plan.file import Plan
 from spacecrawl.planner.scenario import Scenario
 
 # A dock holds within a few mm of its planned foothold (the gate's tolerance); such a foothold stays

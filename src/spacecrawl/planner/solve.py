@@ -20,7 +20,7 @@ from spacecrawl.planner import heap, solver_cache
 from spacecrawl.planner.derivatives import nlp_derivatives
 from spacecrawl.planner.formulation import Formulation, build
 from spacecrawl.planner.kinematics import omega_np
-from spacecrawl.planner.plan_io import SAMPLE_HZ, Plan
+from spacecrawl.plan.file import SAMPLE_HZ, Plan
 from spacecrawl.planner.progress import IterationProgress
 from spacecrawl.planner.scenario import Scenario
 from spacecrawl.planner.splines import eval_packed

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from spacecrawl.planner.plan_io import Plan, save_plan
+from spacecrawl.plan.file import Plan, save_plan
 from spacecrawl.planner.plots import study_figure
 from spacecrawl.planner.scenario import Scenario
 from spacecrawl.planner.solve import solve

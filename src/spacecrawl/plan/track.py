@@ -1,9 +1,10 @@
-"""The part of a plan the tracking harness reads, and the one adapter from the planner's plan file.
+"""The trackable plan: the part of a plan file the controllers, training and evaluation read, and
+the one adapter from the plan file (plan/file.py).
 
 `TrackPlan` holds the sampled arrays of the plan contract (docs/plan_file.md: `t`, `base_pos`, `base_euler`,
 `base_vel`, `base_omega`, `thrust_body`, `ee_pos`, `ee_force`, `contact`, `arm_names`) plus the
 robot and surface objects they refer to. Tests build one directly; `load_track_plan` reads a plan
-directory through `spacecrawl.planner.plan_io` and converts it here, in one place.
+directory through plan/file.py and converts it here, in one place.
 """
 
 from __future__ import annotations
@@ -11,13 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from spacecrawl.control.interface import Targets
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.robot.description import RobotDescription
 from spacecrawl.surface import FlatSurface, Surface
+
+if TYPE_CHECKING:
+    from spacecrawl.plan.targets import Targets
 
 
 # the sampled arrays of a plan, all indexed by sample along their first axis
@@ -52,7 +56,7 @@ class TrackPlan:
 
     def validate(self) -> None:
         """Shapes, finiteness, uniform time and arms that match the robot: one-line errors."""
-        from spacecrawl.planner.plan_io import check_arrays
+        from spacecrawl.plan.file import check_arrays
 
         check_arrays(self.name, {k: getattr(self, k) for k in SERIES + ("base_acc",)}, len(self.arm_names))
         if tuple(self.arm_names) != tuple(self.robot.arm_names):
@@ -97,76 +101,16 @@ class TrackPlan:
             return np.asarray(self.base_acc, float)
         return np.gradient(np.asarray(self.base_vel, float), self.t, axis=0)
 
-    def targets(self, k: int, n_envs: int = 1) -> Targets:
+    def targets(self, k: int, n_envs: int = 1) -> "Targets":
         """The plan at sample k as controller targets, repeated over n_envs environments."""
+        from spacecrawl.plan.bank import PlanBank
+
         return PlanBank([self]).targets(np.zeros(n_envs, int), np.full(n_envs, k))
-
-
-class PlanBank:
-    """Plans stacked into (P, K_max, ...) arrays (each padded with its last sample), so that the
-    targets of many environments, each at its own plan and sample, are gathered in one call."""
-
-    KEYS = ("base_pos", "base_euler", "base_vel", "base_omega", "thrust_body", "ee_pos", "ee_force", "contact",
-            "ee_vel", "ee_acc", "body_acc")
-
-    def __init__(self, plans: "list[TrackPlan] | TrackPlan"):
-        plans = [plans] if isinstance(plans, TrackPlan) else list(plans)
-        if not plans:
-            raise SpacecrawlError("a plan bank needs at least one plan")
-        self.plans = plans
-        self.lengths = np.array([p.n_samples for p in plans])
-        self.t0 = np.array([float(p.t[0]) for p in plans])
-        self.dt = plans[0].dt
-        K = int(self.lengths.max())
-        self.arrays: dict[str, np.ndarray] = {}
-        for key in self.KEYS:
-            rows = []
-            for p in plans:  # construction only: a loop over plans, never over environments
-                a = np.asarray(getattr(p, key))
-                rows.append(np.concatenate([a, np.repeat(a[-1:], K - len(a), axis=0)], 0))
-            self.arrays[key] = np.stack(rows)
-        self.arrays["contact"] = self.arrays["contact"].astype(bool)
-
-    @classmethod
-    def of(cls, plan: "PlanBank | TrackPlan | list[TrackPlan]") -> "PlanBank":
-        return plan if isinstance(plan, PlanBank) else cls(plan)
-
-    def last(self, plan_id: np.ndarray) -> np.ndarray:
-        return self.lengths[plan_id] - 1
-
-    def gather(self, key: str, plan_id: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """One series of plan `plan_id[e]` at sample `k[e]`, held at the plan's last sample after its end."""
-        return self.arrays[key][plan_id, np.minimum(k, self.lengths[plan_id] - 1)]
-
-    def complete(self, targets: Targets) -> Targets:
-        """Targets with their plan index, sample and the plan's derived rates filled in where missing
-        (a Targets built by hand has only the sampled arrays and the time)."""
-        if targets.plan_id is not None and targets.k is not None and targets.ee_vel is not None:
-            return targets
-        n = len(targets.base_pos)
-        pid = np.zeros(n, int) if targets.plan_id is None else np.asarray(targets.plan_id, int)
-        k = (np.rint((np.broadcast_to(np.asarray(targets.t, float), (n,)) - self.t0[pid]) / self.dt).astype(int)
-             if targets.k is None else np.asarray(targets.k, int))
-        k = np.maximum(k, 0)
-        acc = targets.base_acc if targets.base_acc is not None else self.gather("body_acc", pid, k)
-        return replace(targets, plan_id=pid, k=k, base_acc=acc, ee_vel=self.gather("ee_vel", pid, k),
-                       ee_acc=self.gather("ee_acc", pid, k))
-
-    def targets(self, plan_id: np.ndarray, k: np.ndarray) -> Targets:
-        """Controller targets of every environment: plan `plan_id[e]` at sample `k[e]`; the clock
-        runs on past a plan's end while its samples are held."""
-        plan_id, k = np.asarray(plan_id, int), np.asarray(k, int)
-        kk = np.minimum(k, self.lengths[plan_id] - 1)
-        g = {key: a[plan_id, kk] for key, a in self.arrays.items()}
-        return Targets(t=self.t0[plan_id] + k * self.dt, base_pos=g["base_pos"], base_euler=g["base_euler"],
-                       base_vel=g["base_vel"], base_omega=g["base_omega"], ee_pos=g["ee_pos"],
-                       contact=g["contact"], thrust_body=g["thrust_body"], ee_force=g["ee_force"],
-                       base_acc=g["body_acc"], ee_vel=g["ee_vel"], ee_acc=g["ee_acc"], plan_id=plan_id, k=k)
 
 
 def load_track_plan(path: str | Path) -> TrackPlan:
     """Read a plan directory written by `spacecrawl plan` (planner/plan_io.py)."""
-    from spacecrawl.planner import plan_io
+    from spacecrawl.plan import file as plan_io
 
     p = Path(path)
     if not p.exists():
