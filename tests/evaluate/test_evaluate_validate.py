@@ -45,13 +45,13 @@ def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp
 
     # a second call with the cache tracks only the policy: impedance and its base come from the file
     calls = []
-    real = runner.run_tracking
+    real = runner.run_tracking_batch
 
-    def counting(plan, controller, *a, **k):
+    def counting(plans, controller, *a, **k):
         calls.append(controller)
-        return real(plan, controller, *a, **k)
+        return real(plans, controller, *a, **k)
 
-    monkeypatch.setattr(runner, "run_tracking", counting)
+    monkeypatch.setattr(runner, "run_tracking_batch", counting)
     again = validate_many([SHIPPED_POLICY], tmp_path, 1, cache=cache)[0]
     assert len(calls) == 1 and again["rl_over_base"] == out["rl_over_base"]
 
@@ -78,3 +78,21 @@ def test_validation_curves_group_exports_by_run(tmp_path):
             {"policy": "old", "rl_over_base_all": 0.99}]  # no samples recorded: left out
     png = plot_validation(rows, tmp_path / "curves.png")
     assert png.stat().st_size > 5000
+
+
+@pytest.mark.parametrize("controller", ["impedance", "rl"])
+def test_a_batch_of_plans_tracks_each_as_its_own_run(controller):
+    """Two plans of different lengths in one batched run give each plan's single run: the same
+    series length and the same errors (batched float64 controllers; the policy's float32 net may
+    differ in the last bits with the batch size)."""
+    from spacecrawl.evaluate.controllers import make_controller
+    from spacecrawl.evaluate.runner import run_tracking_batch
+
+    short, long_ = load_track_plan(PLAN), load_track_plan(PLAN.parent / "case1-x")
+    both = run_tracking_batch([short, long_], make_controller(controller))
+    for plan, res in zip((short, long_), both):
+        one = run_tracking(plan, make_controller(controller))
+        assert res.plan == plan.name and len(res.series["achieved_base_pos"]) == len(one.series["achieved_base_pos"])
+        assert res.completed and one.completed
+        for k, v in one.summary["mean_error_m"].items():
+            assert res.summary["mean_error_m"][k] == pytest.approx(v, rel=1e-6 if controller == "impedance" else 2e-2)

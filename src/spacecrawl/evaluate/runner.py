@@ -50,18 +50,22 @@ class TrackingResult:
 
 
 # ---------------------------------------------------------------------- initial pose
-def initial_pose(sim: BatchSim, plan: TrackPlan, pert: rnd.RunPerturbation) -> tuple[np.ndarray, np.ndarray]:
-    """qpos and docked flags of the plan's t=0 pose plus the run's perturbation (control/initial_pose.py)."""
+def initial_pose(sim: BatchSim, plans: list[TrackPlan], perts: list[rnd.RunPerturbation]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(N, nq) qpos and (N, zeta) docked flags: each plan's t=0 pose plus its run's perturbation
+    (control/initial_pose.py), one robot per plan."""
     kin = ArmKinematics(sim.model, sim.desc)
-    qpos, docked, ok, res = initial_poses(kin, sim.q_nominal, sim.arm_qadr, sim.surface, plan.base_pos[:1],
-                                          plan.base_euler[:1], plan.ee_pos[:1], plan.contact[:1],
-                                          np.asarray(pert.base_offset, float)[None],
-                                          np.asarray(pert.joint_offset, float)[None])
-    if not ok[0]:
-        i = int(np.argmax(res[0]))
-        raise SpacecrawlError(f"arm {sim.desc.arm_names[i]} cannot reach its planned initial EE position "
-                              f"from the initial body pose (IK residual {res[0, i]:.3f})")
-    return qpos[0], docked[0]
+    first = lambda key: np.stack([getattr(p, key)[0] for p in plans])  # noqa: E731
+    qpos, docked, ok, res = initial_poses(kin, sim.q_nominal, sim.arm_qadr, sim.surface, first("base_pos"),
+                                          first("base_euler"), first("ee_pos"), first("contact"),
+                                          np.stack([np.asarray(q.base_offset, float) for q in perts]),
+                                          np.stack([np.asarray(q.joint_offset, float) for q in perts]))
+    if not ok.all():
+        b = int(np.argmin(ok))
+        i = int(np.argmax(res[b]))
+        raise SpacecrawlError(f"{plans[b].name}: arm {sim.desc.arm_names[i]} cannot reach its planned initial EE "
+                              f"position from the initial body pose (IK residual {res[b, i]:.3f})")
+    return qpos, docked
 
 
 # ---------------------------------------------------------------------- the run
@@ -75,110 +79,147 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
     fault: one of evaluate/faults.py's faults, injected into the run (default: none).
     replanner: re-solve the rest of the maneuver at replan_hz from the observed state
     (evaluate/replanning.py); the errors are then measured against the plan in force at each step."""
-    plan.validate()
+    return run_tracking_batch([plan], controller, seed, randomize, n_threads, sim_model, fault, replanner,
+                              replan_hz, replan_trigger)[0]
+
+
+def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "diffik", seed: int = 0,
+                       randomize: bool | rnd.Randomization = False, n_threads: int = 1,
+                       sim_model: SimModel | None = None, fault: Fault | None = None,
+                       replanner: "Replanner | None" = None, replan_hz: float = 2.0,
+                       replan_trigger: "ReplanTrigger | None" = None) -> list[TrackingResult]:
+    """Track every plan at once, one simulated robot each, in one batched simulation and one
+    controller call per step; the results are each plan's own run (a plan that ends before the
+    longest holds its last sample, and its errors stop at its end). The plans share a robot and a
+    surface. A fault, a replanner or a randomization that changes the robot's mass take one plan."""
+    for plan in plans:
+        plan.validate()
+    if not plans:
+        raise SpacecrawlError("run_tracking_batch needs at least one plan")
+    N = len(plans)
+    desc0, surface = plans[0].robot, plans[0].surface
+    if N > 1:
+        if fault is not None or replanner is not None:
+            raise SpacecrawlError("a fault or a replanner acts on one run: track one plan")
+        if any(p.robot != desc0 or p.surface != surface for p in plans):
+            raise SpacecrawlError("plans tracked in one batch must share their robot and surface")
     ctrl = make_controller(controller) if isinstance(controller, str) else controller
     fault = fault or Fault()
     rng = np.random.default_rng(seed)
     spec = fault.noise(rnd.PAPER_A3 if randomize is True else (randomize or None))
-    desc0 = plan.robot
-    pert = rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec,
-                    np.tile(np.asarray(desc0.nominal_joints, float), desc0.n_arms))
-    known = pert.robot(desc0)  # what the controller is told, unless the fault hides a change
+    perts = [rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec,
+                      np.tile(np.asarray(desc0.nominal_joints, float), desc0.n_arms)) for _ in plans]
+    if N > 1 and spec is not None:  # each run's mass (the robot) and noise stream are its own
+        raise SpacecrawlError("randomized runs take one plan at a time")
+    known = perts[0].robot(desc0)  # what the controller is told, unless the fault hides a change
     desc = fault.robot(known)
-    sub = plan.subsampled(desc.policy_hz)
-    K, zeta = sub.n_samples, desc.n_arms
-    fault.setup(sub)
+    subs = [p.subsampled(desc.policy_hz) for p in plans]
+    lengths = np.array([s.n_samples for s in subs])
+    K, zeta, nq_arm = int(lengths.max()), desc.n_arms, desc.n_arms * desc.n_joints
+    fault.setup(subs[0])
 
-    sim = BatchSim(desc, plan.surface, n_envs=1, n_threads=n_threads, model=sim_model,
+    sim = BatchSim(desc, surface, n_envs=N, n_threads=n_threads, model=sim_model,
                    model_edit=lambda m: fault.edit_model(m, desc))
-    qpos, docked0 = initial_pose(sim, sub, pert)
-    sim.reset(qpos=qpos[None], docked=docked0[None])
+    qpos, docked0 = initial_pose(sim, subs, perts)
+    sim.reset(qpos=qpos, docked=docked0)
     told = fault.controller_robot(known)
     ctrl_sim = sim
     if told is not None:  # the controller's model of the robot is the nominal one
-        ctrl_sim = BatchSim(told, plan.surface, n_envs=1, n_threads=n_threads, model=sim_model)
-        ctrl_sim.reset(qpos=qpos[None], docked=docked0[None])
+        ctrl_sim = BatchSim(told, surface, n_envs=N, n_threads=n_threads, model=sim_model)
+        ctrl_sim.reset(qpos=qpos, docked=docked0)
     delay = fault.latency_steps(desc.policy_hz)
     pending: list = []
-    applied_offset = qpos[0:3] - sub.base_pos[0]
+    applied_offset = qpos[:, 0:3] - np.stack([s.base_pos[0] for s in subs])
 
-    rec = {k: np.full((K,) + s, np.nan) for k, s in (
+    rec = {k: np.full((K, N) + shape, np.nan) for k, shape in (
         ("achieved_base_pos", (3,)), ("achieved_base_quat", (4,)), ("achieved_ee_pos", (zeta, 3)),
-        ("joint_pos", (desc.n_arms * desc.n_joints,)), ("dock_force_norm", (zeta,)),
-        ("qpos", (sim.model.nq,)))}
-    docked = np.zeros((K, zeta), bool)
-    cmd_q = np.full((K - 1, desc.n_arms * desc.n_joints), np.nan)
-    cmd_thrust = np.full((K - 1, 3), np.nan)
-    cmd_dock = np.zeros((K - 1, zeta), bool)
-    engaged, released, broken = (np.zeros((K - 1, zeta), bool) for _ in range(3))
-    collision = np.zeros(K - 1, bool)
+        ("joint_pos", (nq_arm,)), ("dock_force_norm", (zeta,)), ("qpos", (sim.model.nq,)))}
+    docked = np.zeros((K, N, zeta), bool)
+    cmd_q = np.full((K - 1, N, nq_arm), np.nan)
+    cmd_thrust = np.full((K - 1, N, 3), np.nan)
+    cmd_dock = np.zeros((K - 1, N, zeta), bool)
+    engaged, released, broken = (np.zeros((K - 1, N, zeta), bool) for _ in range(3))
+    collision = np.zeros((K - 1, N), bool)
 
     def record(k: int) -> bool:
-        rec["achieved_base_pos"][k] = sim.base_pos[0]
-        rec["achieved_base_quat"][k] = sim.base_quat[0]
-        rec["achieved_ee_pos"][k] = sim.ee_pos[0]
-        rec["joint_pos"][k] = sim.joint_pos[0]
-        rec["dock_force_norm"][k] = sim.dock_force_norm()[0]
-        rec["qpos"][k] = sim.qpos[0]
-        docked[k] = sim.docked[0]
+        rec["achieved_base_pos"][k] = sim.base_pos
+        rec["achieved_base_quat"][k] = sim.base_quat
+        rec["achieved_ee_pos"][k] = sim.ee_pos
+        rec["joint_pos"][k] = sim.joint_pos
+        rec["dock_force_norm"][k] = sim.dock_force_norm()
+        rec["qpos"][k] = sim.qpos
+        docked[k] = sim.docked
         return bool(np.all(np.isfinite(sim.qpos)))
 
+    bank = PlanBank(subs)
     ok = record(0)
-    ctrl.reset(ctrl_sim, sub)
-    bank = PlanBank(sub)
+    ctrl.reset(ctrl_sim, subs[0] if N == 1 else bank)
     loop = None
     if replanner is not None:  # imported on use: the planner (CasADi) is needed only to replan
         from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
 
-        loop = ReplanLoop(replanner, replan_hz, plan, desc.policy_hz, replan_trigger or ReplanTrigger())
-    in_force = sub  # the plan in force; a replan's plan keeps the earlier samples of the one it replaces
+        loop = ReplanLoop(replanner, replan_hz, plans[0], desc.policy_hz, replan_trigger or ReplanTrigger())
+    in_force = subs  # the plans in force; a replan's plan keeps the earlier samples of the one it replaces
+    plan_ids, t_grid = np.arange(N), subs[int(np.argmax(lengths))].t
     n_done = 0
     wall0 = time.perf_counter()
     for k in range(K - 1):
-        state = pert.observe(RobotState.from_sim(sim, float(sub.t[k])), rng)
-        new = loop.step(k, float(sub.t[k]), state) if loop is not None else None
+        t = float(t_grid[k])
+        state = perts[0].observe(RobotState.from_sim(sim, t), rng)
+        new = loop.step(k, t, state) if loop is not None else None
         if new is not None:  # a replan takes effect: the rest of the run tracks it
-            in_force, bank = new, PlanBank(new)
+            in_force, bank = [new], PlanBank(new)
             ctrl.switch_plan(new)
-        cmd = ctrl.act(state, bank.targets(np.zeros(1, int), np.full(1, k)))
+        cmd = ctrl.act(state, bank.targets(plan_ids, np.full(N, k)))
         if delay:  # the command computed `delay` steps ago reaches the robot now (the first one is held)
             pending.append(cmd)
             cmd = pending.pop(0) if len(pending) > delay else pending[0]
-        fault.before_step(sim, float(sub.t[k]))
+        fault.before_step(sim, t)
         ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
-        cmd_q[k], cmd_thrust[k], cmd_dock[k] = cmd.joint_targets[0], cmd.thrust[0], cmd.dock[0]
-        engaged[k], released[k], broken[k] = ev.dock_engaged[0], ev.dock_released[0], ev.dock_broken[0]
-        collision[k] = ev.body_collision[0]
+        cmd_q[k], cmd_thrust[k], cmd_dock[k] = cmd.joint_targets, cmd.thrust, cmd.dock
+        engaged[k], released[k], broken[k] = ev.dock_engaged, ev.dock_released, ev.dock_broken
+        collision[k] = ev.body_collision
         ok = record(k + 1)
         n_done = k + 1
         if not ok:
             break
     wall = time.perf_counter() - wall0
-
-    n = n_done + 1  # samples t_0 .. t_n_done hold data
     name = getattr(ctrl, "name", type(ctrl).__name__)
-    ach_R = quat_to_matrix(rec["achieved_base_quat"][:n])
+    peak = sim.docks.peak_force.max(-1).values.cpu().numpy() if hasattr(sim.docks.peak_force, "cpu") \
+        else np.asarray(sim.docks.peak_force).max(-1)
+    return [_result(b, plans[b], in_force[b], subs[b], min(n_done + 1, int(lengths[b])), int(lengths[b]), rec,
+                    docked, cmd_q, cmd_thrust, cmd_dock, engaged, released, broken, collision, applied_offset[b],
+                    perts[b], name, desc, float(peak[b]), sim.dt, wall, fault, loop, seed, spec)
+            for b in range(N)]
+
+
+def _result(b: int, plan: TrackPlan, in_force: TrackPlan, sub: TrackPlan, n: int, K: int, rec: dict, docked, cmd_q,
+            cmd_thrust, cmd_dock, engaged, released, broken, collision, applied_offset, pert, name: str, desc,
+            peak_force: float, dt: float, wall: float, fault: Fault, loop, seed: int, spec) -> TrackingResult:
+    """Run b's series and summary: its first K samples (n of them hold data)."""
+    r = {key: v[:K, b] for key, v in rec.items()}
+    steps = slice(0, K - 1)
+    ach_R = quat_to_matrix(r["achieved_base_quat"][:n])
     series = {
         "t": sub.t, **{f"planned_{key}": getattr(in_force, key) for key in PLANNED},
-        **rec, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
-        "docked": docked, "cmd_joint_targets": cmd_q, "cmd_thrust": cmd_thrust, "cmd_dock": cmd_dock,
-        "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
-        "dock_engaged": engaged, "dock_released": released, "dock_broken": broken, "body_collision": collision,
+        **r, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
+        "docked": docked[:K, b], "cmd_joint_targets": cmd_q[steps, b], "cmd_thrust": cmd_thrust[steps, b],
+        "cmd_dock": cmd_dock[steps, b], "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
+        "dock_engaged": engaged[steps, b], "dock_released": released[steps, b], "dock_broken": broken[steps, b],
+        "body_collision": collision[steps, b],
     }
-    errs = tracking_errors(desc.arm_names, in_force.base_pos[:n], rec["achieved_base_pos"][:n],
-                           in_force.ee_pos[:n], rec["achieved_ee_pos"][:n], in_force.base_euler[:n],
-                           rec["achieved_base_quat"][:n])
+    errs = tracking_errors(desc.arm_names, in_force.base_pos[:n], r["achieved_base_pos"][:n], in_force.ee_pos[:n],
+                           r["achieved_ee_pos"][:n], in_force.base_euler[:n], r["achieved_base_quat"][:n])
     summary = {
         "controller": name, "plan": plan.name, **errs,
-        "body_collision": bool(collision.any()), "dock_breakaways": int(broken.sum()),
-        "final_base_error_m": float(np.linalg.norm(rec["achieved_base_pos"][n - 1] - in_force.base_pos[n - 1])),
-        "peak_dock_force_N": float(sim.docks.peak_force.max()),
-        "sim_time_s": float(n_done * sim.dt), "wall_time_s": float(wall),
+        "body_collision": bool(series["body_collision"].any()), "dock_breakaways": int(series["dock_broken"].sum()),
+        "final_base_error_m": float(np.linalg.norm(r["achieved_base_pos"][n - 1] - in_force.base_pos[n - 1])),
+        "peak_dock_force_N": peak_force, "sim_time_s": float((n - 1) * dt), "wall_time_s": float(wall),
     }
     if fault.name != "none":
         summary["fault"] = fault.name
     if loop is not None:
         summary["replanning"] = loop.summary()
     return TrackingResult(controller=name, plan=plan.name, seed=seed, randomized=spec is not None,
-                          completed=n_done == K - 1 and ok, arm_names=desc.arm_names, series=series,
-                          summary=summary)
+                          completed=n == K and bool(np.isfinite(r["qpos"][n - 1]).all()), arm_names=desc.arm_names,
+                          series=series, summary=summary)

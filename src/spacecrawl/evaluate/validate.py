@@ -81,24 +81,41 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
             on_result(res)
         out.append(res)
 
+    # one batched run per (what tracks, policy) over its plans: all plans in one simulation, or
+    # split into `jobs` batches that run in parallel processes
+    groups: dict[tuple[str, str | None], list] = {}
+    for key, plan_dir, kind, policy in todo:
+        groups.setdefault((kind, policy), []).append((key, plan_dir))
     pool = _pool(jobs)
     try:
-        pending = [(r, pool.submit(_track, r[1], r[2], r[3]) if pool else None) for r in todo]
-        for r, fut in pending:  # in order: the baselines, then each policy's plans
-            key, plan_dir, kind, policy = r
-            errors = fut.result() if fut else _track(plan_dir, kind, policy)
-            if key is not None:
-                store[key] = errors
-                if cache:
-                    Path(cache).write_text(json.dumps(store))
-                continue
-            results[(plan_dir, policy)] = errors
-            if plan_dir == dirs[-1]:  # the policy's last plan: its scores are complete
-                score(policy)
+        pending = []
+        for (kind, policy), runs in groups.items():
+            for chunk in _chunks(runs, jobs):
+                dirs_c = [d for _, d in chunk]
+                fut = pool.submit(_track, dirs_c, kind, policy) if pool else None
+                pending.append((kind, policy, chunk, fut))
+        for kind, policy, chunk, fut in pending:  # in order: the baselines, then each policy's plans
+            errors = fut.result() if fut else _track([d for _, d in chunk], kind, policy)
+            for (key, plan_dir), err in zip(chunk, errors):
+                if key is not None:
+                    store[key] = err
+                else:
+                    results[(plan_dir, policy)] = err
+            if cache and chunk[0][0] is not None:
+                Path(cache).write_text(json.dumps(store))
+            if policy is not None and kind == "rl" and all((d, policy) in results for d in dirs):
+                score(policy)  # the policy's plans are all tracked: its scores are complete
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)
     return out
+
+
+def _chunks(runs: list, jobs: int) -> list[list]:
+    """`runs` split into at most `jobs` contiguous batches of near-equal size."""
+    n = max(1, min(jobs, len(runs)))
+    size = -(-len(runs) // n)
+    return [runs[i:i + size] for i in range(0, len(runs), size)]
 
 
 def _base_key(meta: dict) -> str:
@@ -110,12 +127,15 @@ def _base_key(meta: dict) -> str:
     return json.dumps(key, sort_keys=True)
 
 
-def _track(plan_dir: Path, kind: str, policy: str | None) -> dict:
-    """One tracking run's mean errors: impedance, a policy's base (rl-base) or the policy (rl)."""
+def _track(plan_dirs: list[Path], kind: str, policy: str | None) -> list[dict]:
+    """The mean errors of every plan tracked in one batch: by impedance, a policy's base (rl-base)
+    or the policy (rl)."""
     from spacecrawl.evaluate import runner
     from spacecrawl.evaluate.controllers import make_controller
 
-    return runner.run_tracking(load_track_plan(plan_dir), make_controller(kind, policy=policy)).summary["mean_error_m"]
+    plans = [load_track_plan(d) for d in plan_dirs]
+    results = runner.run_tracking_batch(plans, make_controller(kind, policy=policy))
+    return [r.summary["mean_error_m"] for r in results]
 
 
 def _pool(jobs: int):

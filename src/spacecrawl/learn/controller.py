@@ -155,9 +155,8 @@ class ResidualPolicyController:
         check_robot(m, desc)
         if plan is None:
             raise SpacecrawlError("the residual policy tracks a plan; none was given")
-        self.surface, self.dt = sim.surface, float(plan.t[1] - plan.t[0])
-        self.t0 = float(plan.t[0])
-        self.bank = PlanBank([plan])
+        self.surface = sim.surface
+        self.bank = PlanBank.of(plan)
         self.spec = ResidualSpec(m["joint_action_scale"], m["thrust_action_scale"],
                                  tuple(int(round(p * m["policy_hz"])) for p in m["preview_s"]),
                                  tuple(m.get("body_action_scale", (0.0, 0.0))))
@@ -169,15 +168,15 @@ class ResidualPolicyController:
     def switch_plan(self, plan) -> None:
         from spacecrawl.plan.bank import PlanBank
 
-        self.bank = PlanBank([plan])
+        self.bank = PlanBank.of(plan)
         self.base.switch_plan(plan)
 
     def act(self, state: RobotState, targets: Targets) -> Command:
         from spacecrawl.learn.residual import body_map, compose, obs_state, observation
 
         base = self.base.act(state, targets)
-        k = np.full(self.n, int(round((state.t - self.t0) / self.dt)))
-        obs = observation(obs_state(state), self.bank, np.zeros(self.n, int), k, self.spec, base, self.q_nominal,
+        t = self.bank.complete(targets)  # each robot's plan and sample
+        obs = observation(obs_state(state), self.bank, t.plan_id, t.k, self.spec, base, self.q_nominal,
                           self.prev_action, self.surface)
         with torch.inference_mode():
             a = self.net(obs).numpy().astype(float)
