@@ -40,6 +40,7 @@ def _state(sim: BatchSim, rows, t) -> RobotState:
                                                                "ee_pos", "ee_quat", "docked")))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_batched_controller_equals_each_robot_alone(bank, name):
     desc, surface = bank.plans[0].robot, bank.plans[0].surface

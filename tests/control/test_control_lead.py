@@ -25,12 +25,14 @@ def impedance(plan):
     return run_tracking(plan, "impedance")
 
 
+@pytest.mark.slow
 def test_no_lead_is_the_impedance_baseline(plan, impedance):
     res = run_tracking(plan, LeadImpedanceController(LeadOptions()))
     np.testing.assert_array_equal(res.series["achieved_base_pos"], impedance.series["achieved_base_pos"])
     np.testing.assert_array_equal(res.series["achieved_ee_pos"], impedance.series["achieved_ee_pos"])
 
 
+@pytest.mark.slow
 def test_previewed_body_targets_remove_the_body_lag(plan, impedance):
     # the servo-driven body trails a reference fed at t_k; 60 ms of preview takes most of that
     # trailing error away (measured 5.3 mm -> 2.2 mm mean on this plan)

@@ -36,6 +36,7 @@ def test_without_fork_the_job_runs_here(tmp_path, monkeypatch):
     assert int(mark.read_text()) == os.getpid()
 
 
+@pytest.mark.slow
 def test_figures_are_the_same_drawn_in_two_processes_or_one(plan, tmp_path, monkeypatch):
     two = plots.plan_figures({"plan": plan}, tmp_path / "two")
     monkeypatch.setattr(background, "can_fork", lambda: False)

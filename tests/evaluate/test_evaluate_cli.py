@@ -39,6 +39,7 @@ def test_three_arm_plan_tracks_with_the_same_command(tmp_path):
     assert not summary["body_collision"] and summary["dock_breakaways"] == 0
 
 
+@pytest.mark.slow
 def test_track_writes_json_npz_and_figures(plan_dir, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["track", str(plan_dir), "--controller", "impedance", "--out", str(out)]) == 0
@@ -58,6 +59,7 @@ def test_track_writes_json_npz_and_figures(plan_dir, tmp_path, capsys):
     assert "mean error" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_track_randomized_seeded(plan_dir, tmp_path):
     outs = []
     for seed in (5, 5):

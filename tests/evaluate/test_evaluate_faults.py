@@ -143,6 +143,7 @@ def test_latency_delivers_commands_two_steps_late():
     assert np.array_equal(sent[:8], [0, 0, 0, 1, 2, 3, 4, 5])
 
 
+@pytest.mark.slow
 def test_faults_command_writes_the_table(tmp_path, capsys):
     from spacecrawl.cli import main
     rc = main(["faults", str(DATA), "--controller", "impedance", "--faults", "thruster-dead", "impulse",

@@ -47,6 +47,7 @@ def diffik_run(plan):
     return run_tracking(plan, "diffik")
 
 
+@pytest.mark.slow
 def test_perfectly_tracked_plan_gives_near_zero_error(plan, diffik_run):
     # the run's own states become the plan (upsampled to 100 Hz); replaying its commands from the
     # plan's initial pose must reproduce it: this pins down time alignment, subsampling and the start
@@ -69,6 +70,7 @@ def _edges(flags):
     return starts, ends
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["diffik", "impedance"])
 def test_harness_follows_the_gait(plan, diffik_run, controller):
     res = diffik_run if controller == "diffik" else run_tracking(plan, controller)
@@ -91,12 +93,14 @@ def test_harness_follows_the_gait(plan, diffik_run, controller):
     assert s["achieved_base_pos"][-1, 0] == pytest.approx(0.2, abs=0.02)
 
 
+@pytest.mark.slow
 def test_impedance_tracks_better_than_diffik(plan, diffik_run):
     imp = run_tracking(plan, "impedance").summary["mean_error_m"]
     dik = diffik_run.summary["mean_error_m"]
     assert np.mean(list(imp.values())) < np.mean(list(dik.values()))
 
 
+@pytest.mark.slow
 def test_randomized_runs_are_reproducible_per_seed(plan):
     a = run_tracking(plan, "impedance", seed=3, randomize=True)
     b = run_tracking(plan, "impedance", seed=3, randomize=True)
@@ -109,6 +113,7 @@ def test_randomized_runs_are_reproducible_per_seed(plan):
     assert not a.summary["body_collision"]
 
 
+@pytest.mark.slow
 def test_three_arm_robot_tracks_with_the_same_harness():
     desc = load_robot("three_arm")
     plan = crawl_plan(desc, T=5.0, dx=0.1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,7 @@ from spacecrawl.evaluate.validate import validate  # noqa: E402
 PLAN = Path(__file__).parents[1] / "data" / "crawl-8s"
 
 
+@pytest.mark.slow
 def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp_path, monkeypatch):
     import spacecrawl.evaluate.runner as runner
     from spacecrawl.evaluate.validate import validate_many
@@ -80,6 +82,7 @@ def test_validation_curves_group_exports_by_run(tmp_path):
     assert png.stat().st_size > 5000
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["impedance", "rl"])
 def test_a_batch_of_plans_tracks_each_as_its_own_run(controller):
     """Two plans of different lengths in one batched run give each plan's single run: the same
@@ -88,7 +91,8 @@ def test_a_batch_of_plans_tracks_each_as_its_own_run(controller):
     from spacecrawl.evaluate.controllers import make_controller
     from spacecrawl.evaluate.runner import run_tracking_batch
 
-    short, long_ = load_track_plan(PLAN), load_track_plan(PLAN.parent / "case1-x")
+    long_ = load_track_plan(PLAN)
+    short = dataclasses.replace(long_._sliced(slice(0, 301)), name="crawl-first-3s")
     both = run_tracking_batch([short, long_], make_controller(controller))
     for plan, res in zip((short, long_), both):
         one = run_tracking(plan, make_controller(controller))

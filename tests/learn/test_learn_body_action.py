@@ -85,6 +85,7 @@ def test_body_action_widens_the_action_and_observation(env: TrackingEnv, desc):
     assert env.obs_size == want and env.get_observations()["policy"].shape == (N, want)
 
 
+@pytest.mark.slow
 def test_a_body_action_moves_the_docked_body_by_its_offset(env: TrackingEnv):
     """From the same start, a held body action of +1 cm along the body x axis (and +2 cm along y in
     a second env) moves the body that way relative to a zero action. The docked body swings about
@@ -129,6 +130,7 @@ def _export(tmp_path, desc, action: torch.Tensor, body_scale) -> None:
     (tmp_path / "policy.json").write_text(json.dumps(meta))
 
 
+@pytest.mark.slow
 def test_deployed_body_action_policy(tmp_path, desc):
     """A deployed policy with a body action: zeros track exactly like its base; a constant body
     offset of 5 mm shifts the tracked body by about that much (on average: it swings about it)."""

@@ -142,6 +142,7 @@ def test_crawl_plans_hold_the_closed_form_rates(crawls):
         np.testing.assert_allclose(p.thrust_body[:, 0], m * np.einsum("ki,ki->k", R, p.base_acc[:, :2]), atol=1e-9)
 
 
+@pytest.mark.slow
 def test_shapes_and_no_nan_under_random_actions(env: TrackingEnv):
     obs = env.get_observations()
     size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s), env.spec.body_actions)
@@ -163,6 +164,7 @@ def test_episodes_start_at_a_crawls_first_sample_within_the_range(env: TrackingE
     assert env.full.all()  # whole crawls: each may judge the curriculum when it ends
 
 
+@pytest.mark.slow
 def test_curriculum_grows_on_small_errors_and_holds_on_large(crawls):
     plans, levels = crawls
     grow = TrackingEnv(_env_cfg(error_threshold=1.0, min_episodes=N), N, plans, n_threads=1, seed=0, levels=levels)

@@ -52,6 +52,7 @@ def test_plan_bank_gathers_each_env_at_its_own_sample(plans):
     np.testing.assert_array_equal(s.contact[1], plans[1].contact[10])
 
 
+@pytest.mark.slow
 def test_shapes_and_no_nan_under_random_actions(env: TrackingEnv):
     obs = env.get_observations()
     size = obs_size(env.zeta, env.n_dof, len(env.cfg.preview_s), env.spec.body_actions)
@@ -141,6 +142,7 @@ def test_body_collision_penalized_and_terminates(env: TrackingEnv):
 BASE = {"lead_base_s": 0.06, "lead_ee_s": 0.02, "dock_tolerance": 0.004, "dock_settle": 2e-4, "hover_taper": 1.0}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("base", [None, BASE])
 def test_deployed_zero_policy_tracks_exactly_like_its_base(tmp_path, plans, base):
     """Deployment composes the same way: a policy that outputs zeros reproduces its base's run, the
@@ -175,6 +177,7 @@ def test_library_scenarios_are_drawn_reproducibly_and_not_the_cases():
         assert sc["duration"] in [d + (6.0 if not sc["start"]["docked"] else 0.0) for d in lib.durations]
 
 
+@pytest.mark.slow
 def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
     """`mass_per_world` (the paper config's): each world's mass is drawn at the start and episodes
     reuse it; without it every episode draws its own (A.3)."""
@@ -197,9 +200,7 @@ def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
 
 @pytest.mark.parametrize("value", ["-1.0", "16.0"])
 def test_window_lead_is_checked(tmp_path, value):
-    text = resolve_config("cpu", "training").read_text()
-    line = next(ln for ln in text.splitlines() if ln.startswith("episode_s = "))
     bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace(line, f"{line}\nwindow_lead_s = {value}"))
+    bad.write_text(f'extends = "cpu"\n\n[env]\nwindow_lead_s = {value}\n')
     with pytest.raises(ConfigError, match="window_lead_s"):
         load_train_config(bad)

@@ -68,6 +68,7 @@ def test_the_expert_action_sends_the_expert_command(two_crawls):
     assert np.abs(want.joint_targets - env.q_nominal).max() > 1e-3  # the expert is not the nominal stance
 
 
+@pytest.mark.slow
 def test_dagger_fits_the_actor_to_the_expert(two_crawls):
     cfg = direct_cfg(randomize_share=0.5)
     env = TrackingEnv(cfg.env, N, two_crawls, n_threads=1, seed=4, sim_model=cfg.sim.model())
@@ -95,6 +96,7 @@ def test_dagger_fits_the_actor_to_the_expert(two_crawls):
     assert ratio < 0.8  # fresh states: on 384 samples the fit generalizes only partly
 
 
+@pytest.mark.slow
 def test_a_run_with_imitation_records_the_rounds_and_resumes_into_ppo(tmp_path, two_crawls):
     cfg = replace(direct_cfg(), imitation=ImitationConfig(rounds=2, steps_per_round=8, gradient_steps=2, batch_size=16))
     out = tmp_path / "run"

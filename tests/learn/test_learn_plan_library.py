@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import dataclasses
 import re
 
@@ -12,6 +14,7 @@ from spacecrawl.learn.plan_library import _solve_claimed, build_library, draw_sc
 SMALL = LibraryConfig(n_plans=2, seed=5, approach_share=0.0, distance=(0.4, 0.5), durations=(12.0,))
 
 
+@pytest.mark.slow
 def test_two_workers_solve_each_plan_once_and_a_rebuild_reuses_them(tmp_path, capfd):
     dirs = build_library(tmp_path, SMALL, log=print, jobs=2)
     assert [d.name for d in dirs] == ["plan_000", "plan_001"]

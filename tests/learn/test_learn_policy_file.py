@@ -63,6 +63,7 @@ def test_pickled_code_is_refused_and_never_runs(tmp_path):
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_cli_refuses_a_code_carrying_policy_in_one_line(tmp_path):
     """`track --policy` on a pickle with a payload: exit 1, one line, the payload did not run."""
     marker = tmp_path / "ran"

@@ -43,6 +43,7 @@ def collected(cfg, plans, seed=0):
     return alg, env
 
 
+@pytest.mark.slow
 def test_kl_clip_fraction_and_explained_variance_equal_a_hand_computation(two_crawls):
     cfg = direct_cfg(actor_learning_rate=1e-3, schedule="fixed", kl_stop=0.0)
     alg, _ = collected(cfg, two_crawls)
@@ -67,6 +68,7 @@ def test_kl_clip_fraction_and_explained_variance_equal_a_hand_computation(two_cr
     assert set(out) >= {"gradient_cosine", "actor_grad_norm", "critic_grad_norm", "std/joints", "std/thrust"}
 
 
+@pytest.mark.slow
 def test_actor_and_critic_learn_at_their_own_rates(two_crawls):
     cfg = direct_cfg(actor_learning_rate=2e-6, critic_learning_rate=5e-4, schedule="adaptive", lr_min=1e-9)
     alg, _ = collected(cfg, two_crawls)
@@ -90,6 +92,7 @@ def test_actor_and_critic_learn_at_their_own_rates(two_crawls):
     assert alg2.actor_optimizer.param_groups[0]["lr"] == alg2.learning_rate != 2e-6
 
 
+@pytest.mark.slow
 def test_per_group_exploration_std(two_crawls):
     cfg = direct_cfg()
     cfg = replace(cfg, policy=replace(cfg.policy, init_std=0.03, init_std_thrust=0.25))
@@ -100,6 +103,7 @@ def test_per_group_exploration_std(two_crawls):
     assert torch.allclose(std[groups["thrust"]], torch.tensor(0.25)) and len(std[groups["thrust"]]) == 3
 
 
+@pytest.mark.slow
 def test_anchor_gradient_points_at_the_imitation_actor(two_crawls):
     mu = torch.randn(16, 27, requires_grad=True)
     mu_anchor, std = torch.randn(16, 27), torch.full((16, 27), 0.05)
@@ -123,6 +127,7 @@ def test_anchor_gradient_points_at_the_imitation_actor(two_crawls):
     assert gap1 < 0.7 * gap0
 
 
+@pytest.mark.slow
 def test_the_anchor_weight_decays_with_actor_updates(two_crawls):
     cfg = direct_cfg(anchor_weight=0.4, anchor_decay=4)
     alg, _ = collected(cfg, two_crawls)
@@ -135,6 +140,7 @@ def test_the_anchor_weight_decays_with_actor_updates(two_crawls):
     assert weights == pytest.approx([0.4, 0.3, 0.2, 0.1, 0.0])
 
 
+@pytest.mark.slow
 def test_a_short_run_from_an_imitation_checkpoint_keeps_kl_under_its_bound_and_the_normalizer_frozen(
         tmp_path, two_crawls):
     """A rate far too large for the std (1e-3 at std 0.02): the KL-bounded step still holds every

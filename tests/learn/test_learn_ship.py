@@ -27,6 +27,7 @@ def run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_ship_a_picked_checkpoint_with_its_validation(run, tmp_path, capsys):
     val = tmp_path / "val.jsonl"
     ratios = {"base": 0.9, "LF": 1.0, "LH": 1.0, "RF": 1.0, "RH": 1.0}

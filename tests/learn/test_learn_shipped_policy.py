@@ -30,6 +30,7 @@ MEASURED_PAPER = {"base": 4.25e-3, "LF": 8.39e-3, "LH": 7.10e-3, "RF": 7.05e-3, 
 
 @pytest.mark.parametrize("controller, shipped, measured", [("rl", SHIPPED_POLICY, MEASURED),
                                                            ("rl-paper", SHIPPED_PAPER_POLICY, MEASURED_PAPER)])
+@pytest.mark.slow
 def test_shipped_policy_tracks_case1x_under_its_regression_threshold(controller, shipped, measured):
     assert (shipped / "policy.pt").is_file(), f"no policy shipped in {shipped}"
     res = run_tracking(load_track_plan(PLAN), controller)

@@ -31,6 +31,7 @@ def synthetic_plans():
     return [crawl_plan(desc, T=3.0, dx=0.05).subsampled(desc.policy_hz)]
 
 
+@pytest.mark.slow
 def test_two_iterations_checkpoint_resume_export(tmp_path):
     out = tmp_path / "run"
     plans = synthetic_plans()
@@ -79,6 +80,7 @@ def test_two_iterations_checkpoint_resume_export(tmp_path):
     assert (tmp_path / "shipped" / "curve.png").is_file() and (tmp_path / "shipped" / "policy.pt").is_file()
 
 
+@pytest.mark.slow
 def test_critic_warmup_trains_the_critic_alone(tmp_path):
     cfg = tiny(2)
     cfg = replace(cfg, ppo=replace(cfg.ppo, critic_warmup=2))
@@ -119,6 +121,7 @@ def test_configs_load_and_reject_unknown_keys(tmp_path):
         load_train_config(bad)
 
 
+@pytest.mark.slow
 def test_policy_runs_in_the_tracking_harness(tmp_path):
     """A policy trained on synthetic crawls (targets = "crawl"), behind the harness, tracks a
     synthetic crawl plan to its end (an untrained policy: only the plumbing is checked here)."""
@@ -138,6 +141,7 @@ def test_policy_runs_in_the_tracking_harness(tmp_path):
     assert np.isfinite(res.series["achieved_base_pos"]).all()
 
 
+@pytest.mark.slow
 def test_symmetry_augmentation_trains(tmp_path, monkeypatch):
     """With ppo.symmetry every mini-batch carries its mirror image (learn/symmetry.py)."""
     import spacecrawl.learn.symmetry as sym
@@ -167,6 +171,7 @@ def test_symmetry_augmentation_trains(tmp_path, monkeypatch):
     assert sizes == [(16, 32), (16, 32)]
 
 
+@pytest.mark.slow
 def test_direct_actions_train_and_deploy_on_the_nominal_stance(tmp_path):
     """The paper's formulation (configs/training/direct.toml): no base controller; the exported
     policy runs behind `--controller rl-paper`, and its zero action is the nominal stance."""

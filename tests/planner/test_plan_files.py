@@ -94,6 +94,7 @@ def _mark(d: Path, **summary) -> None:
     (d / "plan.json").write_text(json.dumps(s))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["failed", "cut-short"])
 def test_track_refuses_untrackable_plans_unless_forced(tmp_path, capsys, kind):
     d = _copy(tmp_path)

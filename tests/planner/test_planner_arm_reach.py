@@ -67,6 +67,7 @@ def test_rows_are_the_squared_reach(tmp_path):
     assert np.sqrt(vals.min()) == pytest.approx(nominal[0] - 0.25 * np.sqrt(2), abs=1e-6)
 
 
+@pytest.mark.slow
 def test_solved_plan_keeps_its_reach_and_the_checker_flags_one_that_does_not(tmp_path):
     free = solved(True).plan  # the same small problem with the reference robot's (smaller) limit
     model0 = robot_model("reference")

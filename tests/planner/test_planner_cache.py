@@ -25,6 +25,7 @@ def _entries(cache):
     return sorted(cache.glob("*.casadi.gz"))
 
 
+@pytest.mark.slow
 def test_disk_cache_is_reused_across_processes(cache):
     sc = small_scenario()
     first = solve_mod.solve(sc)
@@ -38,6 +39,7 @@ def test_disk_cache_is_reused_across_processes(cache):
     assert np.allclose(second.x, first.x, atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "flip"])
 def test_corrupt_entry_is_rebuilt(cache, damage):
     sc = small_scenario()
@@ -62,6 +64,7 @@ def test_corrupt_entry_is_rebuilt(cache, damage):
     assert solve_mod.solve(sc).plan.summary["solver_source"] == "disk cache"  # and rewritten whole
 
 
+@pytest.mark.slow
 def test_goal_change_does_not_rebuild(cache, monkeypatch):
     sc = small_scenario()
     solve_mod.solve(sc)
@@ -121,6 +124,7 @@ def test_key_follows_robot_numbers():
     assert solver_cache.entry_key("s", m) != solver_cache.entry_key("t", m)
 
 
+@pytest.mark.slow
 def test_a_start_in_motion_is_a_new_bound_not_a_new_structure(cache):
     """A replan starts where the robot is, moving: the start velocity is a bound on the first node,
     on the same compiled structure, and the plan leaves with that velocity."""

@@ -55,6 +55,7 @@ def test_missing_plan(tmp_path, capsys):
     assert "no plan" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_ipopt_failure_is_one_line(tmp_path, capsys):
     """An IPOPT failure names its status and the worst violated constraint, exit 1, no traceback."""
     text = (CASE.replace("duration = 20.0", "duration = 8.0").replace("base_pos = [1.2, 0.0, 0.65]", "base_pos = [0.15, 0.0, 0.65]")

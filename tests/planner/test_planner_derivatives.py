@@ -20,6 +20,7 @@ def problem():
     return build(small_scenario(thrusters=True)).prob
 
 
+@pytest.mark.slow
 def test_dynamics_and_box_are_sampled(problem):
     fams = {s.family for s in problem.sampled}
     assert fams == {dynamics.NAME, kinematic_box.NAME, arm_reach.NAME}  # the reference robot sets min_reach
@@ -29,6 +30,7 @@ def test_dynamics_and_box_are_sampled(problem):
         assert s.index.max() < problem.n_x and (s.index >= -1).all()
 
 
+@pytest.mark.slow
 def test_assembled_derivatives_equal_casadis(problem):
     x, g, f = problem.xvec(), problem.gvec(), problem.objective()
     lam_f, lam_g = ca.SX.sym("lf"), ca.SX.sym("lg", problem.n_g)
@@ -49,6 +51,7 @@ def test_assembled_derivatives_equal_casadis(problem):
     assert np.allclose(np.triu(H_asm), H_asm)  # the upper triangle, as IPOPT reads it
 
 
+@pytest.mark.slow
 def test_box_samples_between_body_knots_build_and_differentiate():
     """box_dt finer than dynamics_dt puts box samples inside a body piece (local time 0.5): one
     function per local time, each with a valid CasADi name, derivatives as written out."""

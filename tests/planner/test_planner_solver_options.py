@@ -47,6 +47,7 @@ def test_options_reach_ipopt():
     assert ipopt_options(parse_scenario(BASE), False)["ipopt.linear_solver"] == "mumps"
 
 
+@pytest.mark.slow
 def test_extra_option_changes_the_solve():
     """An option from [solver.ipopt] is applied to the solve: adaptive mu takes another path."""
     base = solve(small_scenario())

@@ -4,6 +4,8 @@ accelerates, rotates and oscillates more (paper Figs. 5-7)."""
 
 from __future__ import annotations
 
+import pytest
+
 import numpy as np
 from test_planner_common import solved
 
@@ -11,6 +13,7 @@ from spacecrawl.planner.checker import check_plan
 from spacecrawl.planner.formulation import robot_model
 
 
+@pytest.mark.slow
 def test_thrusters_off_needs_larger_forces_and_accelerations():
     on, off = solved(True), solved(False)
     assert on.status == off.status == "solved"

@@ -93,6 +93,7 @@ def test_an_undocked_arm_pulls_no_force_at_its_next_nodes(running):
     assert np.abs(running.plan.ee_force[k, a]).max() > 1e-2  # the running plan pulled on that arm there (microgravity: tens of mN)
 
 
+@pytest.mark.slow
 def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(running):
     from spacecrawl.plan.track import from_planner_plan
     from spacecrawl.evaluate.faults import make_fault
@@ -133,6 +134,7 @@ segments = 2
 """
 
 
+@pytest.mark.slow
 def test_track_replan_from_a_plan_file(tmp_path, capsys):
     """The CLI path: `plan` stores the NLP solution, `track --replan --video` rebuilds the scenario
     from plan.json, replans from the stored solution (no second solve), records it and films it."""

@@ -45,6 +45,7 @@ def _frames(path):
     return np.stack([np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader])
 
 
+@pytest.mark.slow
 def test_mp4_decodes_with_plan_markers(tmp_path):
     plain, marked = _video(tmp_path, False), _video(tmp_path, True)
     a, b = _frames(plain), _frames(marked)

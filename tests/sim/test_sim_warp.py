@@ -14,6 +14,8 @@ pytest.importorskip("mujoco_warp")
 
 from spacecrawl.sim.engine import BatchSim  # noqa: E402
 
+pytestmark = pytest.mark.slow  # Warp kernels compile on first use (~20 s)
+
 N, STEPS = 2, 50  # worlds; policy steps (1 s at 50 Hz)
 # Warp's device for these tests: its CPU device in CI; a GPU check sets cuda:0 (benchmarks/gpu/check.sh)
 WARP_DEVICE = os.environ.get("SPACECRAWL_WARP_DEVICE", "cpu")
