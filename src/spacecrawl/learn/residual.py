@@ -35,7 +35,7 @@ from spacecrawl.learn.observations import ObsState, build_obs
 from spacecrawl.plan.bank import PlanBank
 from spacecrawl.plan.targets import Targets
 from spacecrawl.surface import Surface
-from spacecrawl.geometry import tensors as torch_frames
+from spacecrawl.geometry import tensors as torch_geometry
 
 ACTION_CLIP = 5.0  # raw action units; keeps a wild Gaussian sample from saturating everything
 
@@ -150,7 +150,7 @@ def joint_vectors(desc) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def obs_state(s: RobotState) -> ObsState:
     """What the observation reads of a state (NumPy arrays or tensors)."""
-    q2m = torch_frames.quat_to_matrix if torch.is_tensor(s.base_quat) else quat_to_matrix
+    q2m = torch_geometry.quat_to_matrix if torch.is_tensor(s.base_quat) else quat_to_matrix
     return ObsState(s.base_pos, q2m(s.base_quat), s.base_lin_vel, s.base_ang_vel, s.joint_pos,
                     s.joint_vel, s.ee_pos, q2m(s.ee_quat)[..., :, 2], s.docked)
 

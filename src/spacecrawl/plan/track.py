@@ -109,7 +109,7 @@ class TrackPlan:
 
 
 def load_track_plan(path: str | Path) -> TrackPlan:
-    """Read a plan directory written by `spacecrawl plan` (planner/plan_io.py)."""
+    """Read a plan directory written by `spacecrawl plan` (plan/file.py)."""
     from spacecrawl.plan import file as plan_io
 
     p = Path(path)
