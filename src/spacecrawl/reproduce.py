@@ -11,13 +11,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate.controllers import default_controllers
+from spacecrawl.executor import run_cli_logged, run_tasks
 
 CASES = ("case1-x", "case1-xy", "case2-approach")
 BODIES = ("base", "LF", "LH", "RF", "RH")
@@ -48,9 +47,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="also track each case with --randomize (Appendix A.3) for seeds 1..N and tabulate "
                           "mean and worst errors (default 0: skip)")
     rep.set_defaults(func=_reproduce)
-    demo = sub.add_parser("demo", help="the main job on built-in defaults: plan case1-x and track it")
+    demo = sub.add_parser("demo", help="the main job on built-in defaults: plan case1-x, track it with the "
+                                       "shipped learned controller beside a baseline, film it")
     demo.add_argument("--out", type=Path, default=Path("out/demo"))
-    demo.add_argument("--controller", default="diffik")
+    demo.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
+                      help="controllers to track with, the first one filmed (default: rl and impedance, or "
+                           "impedance and diffik where no policy is shipped)")
     demo.add_argument("--no-video", action="store_true", help="skip the MP4 of the run (about a minute to render)")
     demo.set_defaults(func=_demo)
 
@@ -69,40 +71,29 @@ MAX_JOBS = 4  # a plan takes up to about 1 GB; four at once fit the smallest mac
 
 def _run_all(todo: list[list[str]], jobs: int, logs: Path) -> None:
     """Run independent spacecrawl commands: in this process one after another (jobs = 1), or up to
-    `jobs` at once in child processes, each writing its output to a log in `logs`. A failed command
-    does not stop the others (what they write is kept); the failures are reported together."""
+    `jobs` at once on worker processes (spacecrawl/executor.py), each writing its output to a log in
+    `logs`. A failed command does not stop the others (what they write is kept); the failures are
+    reported together."""
     if jobs == 1 or len(todo) <= 1:
         for argv in todo:
             _run(argv)
         return
     logs.mkdir(parents=True, exist_ok=True)
-    pending, running, failed, t0, n = list(todo), {}, [], time.perf_counter(), len(todo)
-    try:
-        while pending or running:
-            while pending and len(running) < jobs:
-                argv = pending.pop(0)
-                log = logs / f"{_log_name(argv, logs.parent)}.log"
-                fh = open(log, "w")
-                proc = subprocess.Popen([sys.executable, "-m", "spacecrawl", *argv], stdout=fh, stderr=subprocess.STDOUT)
-                running[proc] = (argv, log, fh)
-            time.sleep(0.2)
-            for proc in [p for p in running if p.poll() is not None]:
-                argv, log, fh = running.pop(proc)
-                fh.close()
-                done = n - len(pending) - len(running)
-                el = time.perf_counter() - t0
-                line = f"[{done}/{n}] spacecrawl {' '.join(argv)}"
-                if proc.returncode != 0:
-                    failed.append(f"'spacecrawl {' '.join(argv)}' (exit {proc.returncode}, log {log})")
-                    tail = log.read_text().strip().splitlines()[-3:]
-                    print(f"{line}: FAILED, exit {proc.returncode}; its log ends:\n    " + "\n    ".join(tail), flush=True)
-                else:
-                    print(f"{line}: done (elapsed {el:.0f} s, ETA {el / done * (n - done):.0f} s)", flush=True)
-    finally:
-        for proc, (_, _, fh) in running.items():  # interrupted: stop what still runs
-            proc.terminate()
-            proc.wait()
-            fh.close()
+    tasks = [(argv, logs / f"{_log_name(argv, logs.parent)}.log") for argv in todo]
+    failed, n = [], len(todo)
+
+    def report(i: int, rc: int, elapsed: float) -> None:
+        argv, log = tasks[i]
+        line = f"[{i + 1}/{n}] spacecrawl {' '.join(argv)}"
+        if rc != 0:
+            failed.append(f"'spacecrawl {' '.join(argv)}' (exit {rc}, log {log})")
+            tail = log.read_text().strip().splitlines()[-3:]
+            print(f"{line}: FAILED, exit {rc}; its log ends:\n    " + "\n    ".join(tail), flush=True)
+        else:
+            print(f"{line}: done (elapsed {elapsed:.0f} s, ETA {elapsed / (i + 1) * (n - i - 1):.0f} s)", flush=True)
+
+    for _ in run_tasks(run_cli_logged, tasks, jobs, on_done=report):
+        pass
     if failed:
         raise SpacecrawlError(f"{len(failed)} of {n} commands failed: " + "; ".join(failed))
 
@@ -133,13 +124,21 @@ def _demo(args: argparse.Namespace) -> int:
         if problem:
             print(f"note: no video of the run: {problem}")
             video = False
-    _run(["track", str(out / "plan"), "--controller", args.controller, "--out", str(out / "track")]
-         + (["--video"] if video else []))
-    tr = json.loads((out / "track" / "tracking.json").read_text())
-    print(f"\ndemo done: plan and figures in {out / 'plan'}, tracking in {out / 'track'}")
+    ctrls = args.controllers or (["rl", "impedance"] if "rl" in default_controllers() else ["impedance", "diffik"])
+    rows = {}
+    for i, name in enumerate(ctrls):
+        run_dir = out / f"track_{name}"
+        _run(["track", str(out / "plan"), "--controller", name, "--out", str(run_dir)]
+             + (["--video"] if video and i == 0 else []))
+        rows[name] = json.loads((run_dir / "tracking.json").read_text())["mean_error_m"]
+    print(f"\ndemo done: plan and figures in {out / 'plan'}, tracking in "
+          + ", ".join(str(out / f"track_{n}") for n in ctrls))
     if video:
-        print(f"watch the run: {out / 'track' / 'tracking.mp4'}")
-    print("mean tracking error (m): " + ", ".join(f"{k} {v:.2e}" for k, v in tr["mean_error_m"].items()))
+        print(f"watch the run: {out / f'track_{ctrls[0]}' / 'tracking.mp4'}")
+    bodies = list(rows[ctrls[0]])
+    print("\nmean tracking error (mm) | " + " | ".join(f"{b:>5s}" for b in bodies))
+    for name, err in rows.items():
+        print(f"{name:24s} | " + " | ".join(f"{1e3 * err[b]:5.1f}" for b in bodies))
     return 0
 
 

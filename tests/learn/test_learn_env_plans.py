@@ -15,7 +15,7 @@ pytest.importorskip("rsl_rl")
 
 from synthetic_plans import crawl_plan  # noqa: E402
 
-from spacecrawl.config import ConfigError, resolve_config  # noqa: E402
+from spacecrawl.config import ConfigError  # noqa: E402
 from spacecrawl.control.impedance import ImpedanceController  # noqa: E402
 from spacecrawl.learn.controller import ResidualPolicyController, make_policy_controller  # noqa: E402
 from spacecrawl.control.lead import LeadImpedanceController, LeadOptions  # noqa: E402

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-import dataclasses
 import re
 
 from spacecrawl.learn.config import LibraryConfig
-from spacecrawl.learn.plan_library import _solve_claimed, build_library, draw_scenarios
+from spacecrawl.learn.plan_library import build_library
 
 # two short docked crawls: the smallest library that gives two workers one plan each
 SMALL = LibraryConfig(n_plans=2, seed=5, approach_share=0.0, distance=(0.4, 0.5), durations=(12.0,))
@@ -21,17 +20,9 @@ def test_two_workers_solve_each_plan_once_and_a_rebuild_reuses_them(tmp_path, ca
     assert all((d / "plan.npz").is_file() and (d / "plan.json").is_file() for d in dirs)
     solved = re.findall(r"plan library: (plan_\d+) solved", capfd.readouterr().out)
     assert sorted(solved) == ["plan_000", "plan_001"]  # both workers' lines, no plan twice
-    assert not list(tmp_path.glob(".claims-*")) and not list(tmp_path.rglob("*.part"))
+    assert not list(tmp_path.rglob("*.part"))
 
     again = build_library(tmp_path, SMALL, log=print, jobs=2)
     assert again == dirs and "solved" not in capfd.readouterr().out
 
 
-def test_a_plan_claimed_by_another_worker_is_left_to_it(tmp_path):
-    claims = tmp_path / ".claims-x"
-    claims.mkdir()
-    (claims / "plan_000").touch()
-    lines: list[str] = []
-    todo = draw_scenarios(dataclasses.replace(SMALL, n_plans=1))
-    _solve_claimed(tmp_path, claims, todo, 1, 0.0, lines.append)
-    assert lines == [] and not (tmp_path / "plan_000").exists()

@@ -21,6 +21,7 @@ import numpy as np
 
 from spacecrawl.plan.track import load_track_plan
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.executor import run_tasks
 
 
 def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
@@ -86,28 +87,18 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
     groups: dict[tuple[str, str | None], list] = {}
     for key, plan_dir, kind, policy in todo:
         groups.setdefault((kind, policy), []).append((key, plan_dir))
-    pool = _pool(jobs)
-    try:
-        pending = []
-        for (kind, policy), runs in groups.items():
-            for chunk in _chunks(runs, jobs):
-                dirs_c = [d for _, d in chunk]
-                fut = pool.submit(_track, dirs_c, kind, policy) if pool else None
-                pending.append((kind, policy, chunk, fut))
-        for kind, policy, chunk, fut in pending:  # in order: the baselines, then each policy's plans
-            errors = fut.result() if fut else _track([d for _, d in chunk], kind, policy)
-            for (key, plan_dir), err in zip(chunk, errors):
-                if key is not None:
-                    store[key] = err
-                else:
-                    results[(plan_dir, policy)] = err
-            if cache and chunk[0][0] is not None:
-                Path(cache).write_text(json.dumps(store))
-            if policy is not None and kind == "rl" and all((d, policy) in results for d in dirs):
-                score(policy)  # the policy's plans are all tracked: its scores are complete
-    finally:
-        if pool:
-            pool.shutdown(cancel_futures=True)
+    batches = [(kind, policy, chunk) for (kind, policy), runs in groups.items() for chunk in _chunks(runs, jobs)]
+    tasks = [([d for _, d in chunk], kind, policy) for kind, policy, chunk in batches]
+    for (kind, policy, chunk), errors in zip(batches, run_tasks(_track, tasks, jobs)):
+        for (key, plan_dir), err in zip(chunk, errors):  # in order: the baselines, then each policy's plans
+            if key is not None:
+                store[key] = err
+            else:
+                results[(plan_dir, policy)] = err
+        if cache and chunk[0][0] is not None:
+            Path(cache).write_text(json.dumps(store))
+        if policy is not None and kind == "rl" and all((d, policy) in results for d in dirs):
+            score(policy)  # the policy's plans are all tracked: its scores are complete
     return out
 
 
@@ -136,19 +127,6 @@ def _track(plan_dirs: list[Path], kind: str, policy: str | None) -> list[dict]:
     plans = [load_track_plan(d) for d in plan_dirs]
     results = runner.run_tracking_batch(plans, make_controller(kind, policy=policy))
     return [r.summary["mean_error_m"] for r in results]
-
-
-def _pool(jobs: int):
-    """A pool of `jobs` fresh processes (spawned: the parent's torch and MuJoCo threads are not
-    forked), or None for jobs = 1 (everything in this process)."""
-    if jobs < 1:
-        raise SpacecrawlError(f"--jobs must be at least 1 (got {jobs})")
-    if jobs == 1:
-        return None
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
 def _stats(ratios: list[dict], how) -> dict:

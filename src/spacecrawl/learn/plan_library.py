@@ -15,13 +15,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import json
 import os
-import shutil
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -60,54 +56,45 @@ def draw_scenarios(spec: LibraryConfig) -> list[tuple[str, dict]]:
 
 def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int = 1) -> list[Path]:
     """Solve every library scenario that is not cached in `out_dir` yet; returns the plan dirs.
-    jobs > 1 solves plans in that many processes at once (forked workers, one core each): each
-    worker claims the next unsolved plan, so long and short plans balance across them."""
-    from spacecrawl import background
+    jobs > 1 solves plans in that many processes at once (spacecrawl/executor.py), one plan a
+    task, so long and short plans balance across them."""
+    from spacecrawl.executor import run_tasks
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "spec.json").write_text(json.dumps(dataclasses.asdict(spec), indent=1))
     drawn = draw_scenarios(spec)
     todo = [(name, data) for name, data in drawn if not (out / name / "plan.npz").is_file()]
-    if todo:
-        t0 = time.perf_counter()
-        claims = Path(tempfile.mkdtemp(prefix=".claims-", dir=out))  # this build's only: a crashed build's claims die with it
-        try:
-            workers = [background.start(functools.partial(_solve_claimed, out, claims, todo, len(drawn), t0, log))
-                       for _ in range(max(1, min(jobs, len(todo))) - 1)]
-            _solve_claimed(out, claims, todo, len(drawn), t0, log)
-            if any(code != 0 for code in background.wait(workers)):
-                log("plan library: a worker stopped early; run the command again to solve the plans it left")
-        finally:
-            shutil.rmtree(claims, ignore_errors=True)
+    done = 0
+
+    def report(i: int, result: tuple[str, bool, str, float], elapsed: float) -> None:
+        nonlocal done
+        name, ok, status, solve_s = result
+        if not ok:
+            log(f"plan library: {name} failed ({status}); skipped")
+            return
+        done += 1
+        log(f"plan library: {name} solved in {solve_s:.1f} s, {done}/{len(todo)} new of {len(drawn)} "
+            f"(elapsed {elapsed:.0f} s, ETA {elapsed / (i + 1) * (len(todo) - i - 1):.0f} s)")
+
+    for _ in run_tasks(solve_one, [(out, name, data) for name, data in todo], jobs, on_done=report):
+        pass
     dirs = [out / name for name, _ in drawn if (out / name / "plan.npz").is_file()]
     if not dirs:
         raise SpacecrawlError(f"plan library in {out} is empty: no scenario solved")
     return dirs
 
 
-def _solve_claimed(out: Path, claims: Path, todo: list[tuple[str, dict]], n_drawn: int, t0: float, log) -> None:
-    """Solve, one after another, the plans of `todo` that no other worker has claimed yet."""
+def solve_one(out: Path, name: str, data: dict) -> tuple[str, bool, str, float]:
+    """Solve one library scenario and save its plan in out/name: (name, success, status, solve s)."""
     from spacecrawl.plan.file import save_plan
     from spacecrawl.planner.scenario import parse_scenario
     from spacecrawl.planner.solve import solve
 
-    for name, data in todo:
-        try:  # an exclusive create: exactly one worker gets each plan
-            os.close(os.open(claims / name, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-        except FileExistsError:
-            continue
-        r = solve(parse_scenario(data, source=f"library {name}", name=name))
-        if not r.success:
-            log(f"plan library: {name} failed ({r.status}); skipped")
-            sys.stdout.flush()
-            continue
-        save_plan(r.plan, out / name)
-        done = sum((out / n / "plan.npz").is_file() for n, _ in todo)
-        el = time.perf_counter() - t0
-        log(f"plan library: {name} solved in {r.solve_s:.1f} s, {done}/{len(todo)} new of {n_drawn} "
-            f"(elapsed {el:.0f} s, ETA {el / done * (len(todo) - done):.0f} s)")
-        sys.stdout.flush()  # a forked worker leaves by os._exit, which flushes nothing
+    r = solve(parse_scenario(data, source=f"library {name}", name=name))
+    if r.success:
+        save_plan(r.plan, Path(out) / name)
+    return name, bool(r.success), str(r.status), float(r.solve_s)
 
 
 def load_library(dirs: list[Path]) -> list[TrackPlan]:

@@ -122,7 +122,7 @@ def load_track_plan(path: str | Path) -> TrackPlan:
 
 
 def from_planner_plan(plan, name: str = "plan", base_dir: Path | None = None) -> TrackPlan:
-    """Convert a `planner.plan_io.Plan` to a TrackPlan: resolve its robot (config name or path)
+    """Convert a `plan.file.Plan` to a TrackPlan: resolve its robot (config name or path)
     and surface (config table) to objects, and check the arrays."""
     from spacecrawl.config import Section
     from spacecrawl.robot import load_robot
