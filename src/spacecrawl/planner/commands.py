@@ -16,8 +16,10 @@ def register(sub) -> None:
     p = sub.add_parser("plan", help="plan a scenario by trajectory optimization (paper §3)",
                        description="Solve SCENARIO (a built-in name: case1-x, case1-xy, case2-approach; or a "
                                    ".toml path) with IPOPT, showing its progress on one line, and write "
-                                   "DIR/plan.npz, DIR/plan.json and figures. SPACECRAWL_CACHE_DIR=DIR keeps the "
-                                   "solver's derivatives on disk (off by default: they build faster than they load).")
+                                   "DIR/plan.npz, DIR/plan.json and figures. A plan near a remembered one starts "
+                                   "from it (the plan memory, planner/memory.py, in SPACECRAWL_CACHE_DIR or the "
+                                   "user's cache folder; SPACECRAWL_CACHE_DIR=off turns it off); with "
+                                   "SPACECRAWL_CACHE_DIR=DIR the solver's derivatives are kept on disk too.")
     p.add_argument("scenario")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-thrusters", action="store_true", help="plan without thrusters (paper's previous work)")
@@ -27,6 +29,9 @@ def register(sub) -> None:
     p.add_argument("--contacts", type=int, help="contact phases per arm")
     p.add_argument("--verbose", action="store_true", help="show IPOPT's own iteration log")
     p.add_argument("--quiet", action="store_true", help="no progress line, only the summary")
+    p.add_argument("--cold", action="store_true",
+                   help="solve from the crawl guess, ignoring the plan memory (and not adding to it)")
+    p.add_argument("--no-plots", action="store_true", help="write the plan without figures")
     p.set_defaults(func=cmd_plan)
 
     c = sub.add_parser("check", help="check a plan's physics from its sampled arrays",
@@ -59,7 +64,6 @@ def cmd_plan(args) -> int:
     from spacecrawl.plan.file import save_plan
     from spacecrawl.paths import prepare_out_dir
     from spacecrawl.planner.formulation import robot_model, validate
-    from spacecrawl.planner.plots import plan_figures
     from spacecrawl.planner.solve import solve
 
     sc = _scenario(args)
@@ -68,23 +72,29 @@ def cmd_plan(args) -> int:
     if not args.verbose:
         sc = sc.with_changes(print_level=0)
     progress = not args.quiet and not args.verbose
-    r = solve(sc, progress=progress)
+    r = solve(sc, progress=progress, memory=not args.cold)
     save_plan(r.plan, out)
     plans = {"thrusters on" if sc.thrusters.enabled else "thrusters off": r.plan}
     if args.compare and sc.thrusters.enabled:
-        r_off = solve(sc.with_changes(thrusters=False), progress=progress)
+        r_off = solve(sc.with_changes(thrusters=False), progress=progress, memory=not args.cold)
         save_plan(r_off.plan, out / "no_thrusters")
         plans["thrusters off"] = r_off.plan
         print(f"thrusters off: status {r_off.status}, peak contact force {r_off.plan.summary['peak_contact_force_N']:.3g} N, "
               f"rms body acc {r_off.plan.summary['rms_base_acc']:.3g} m/s^2")
-    plan_figures(plans, out)
+    if not args.no_plots:
+        from spacecrawl.planner.plots import plan_figures
+
+        plan_figures(plans, out)
     s = r.plan.summary
     print(f"{sc.name}: {r.status} in {r.iterations} iterations, IPOPT {r.solve_s:.2f} s "
           f"(build {r.build_s:.2f} s, solver set-up {r.setup_s:.2f} s), {r.n_x} variables, {r.n_g} constraints")
     print(f"  cost {r.cost:.5g}, max violation {r.max_violation:.2e}, final position error "
           f"{s['final_base_pos_error_m']:.2e} m, peak contact force {s['peak_contact_force_N']:.3g} N, "
           f"rms body acc {s['rms_base_acc']:.3g} m/s^2")
-    print(f"  wrote {out / 'plan.npz'}, {out / 'plan.json'} and figures")
+    if "warm_start_from" in s:
+        print(f"  warm start from the remembered {s['warm_start_from']} (distance {s['warm_start_distance']:.3f}), "
+              + ", ".join(f"{st['durations']} {st['iterations']} it" for st in s["stages"]))
+    print(f"  wrote {out / 'plan.npz'}, {out / 'plan.json'}" + ("" if args.no_plots else " and figures"))
     if not r.success:
         raise SpacecrawlError(f"IPOPT failed on {sc.name}: status {r.status}; worst violated constraint {r.worst} "
                               f"(plan written to {out} for inspection)")

@@ -8,6 +8,7 @@ A warm start passes a previous solution and its multipliers.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -16,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.planner import heap, solver_cache
+from spacecrawl.planner import heap, memory, solver_cache
 from spacecrawl.planner.derivatives import nlp_derivatives
 from spacecrawl.planner.formulation import Formulation, build
 from spacecrawl.planner.kinematics import omega_np
@@ -77,7 +78,7 @@ class Compiled:
     lift_fn: Any  # x -> the lifted samples' values (a consistent initial guess for a new pose)
     progress: IterationProgress  # IPOPT's iteration callback, on for solves that show progress
     mx: MXProblem  # the same NLP on MX symbols, for solvers built from `derivatives`
-    warm_solver: Any = None  # built on first use from the same derivatives
+    warm_solvers: dict = dataclasses.field(default_factory=dict)  # mu_init -> warm-start solver, built on first use
 
 
 @dataclass
@@ -114,7 +115,13 @@ def structure_key(sc: Scenario) -> str:
     return repr(s)
 
 
-def ipopt_options(sc: Scenario, warm: bool) -> dict:
+WARM_MU = 1e-3  # stage 2 (free durations) from stage 1's optimum
+MEMORY_MU = 1e-5  # a remembered neighbour's solution: already near the optimum (planner/memory.py)
+MEMORY_MAX_DISTANCE = 0.6  # planner/memory.py's distance beyond which a cold solve is as fast
+POLISH_DISTANCE = 0.15  # beyond it the held-timing warm solve is followed by a free-timing polish
+
+
+def ipopt_options(sc: Scenario, warm: bool, mu_init: float = WARM_MU) -> dict:
     so = sc.solver
     # constr_viol_tol stays 1e-6 whatever the optimality tolerance: a plan is as feasible at tol 1e-4
     opts = {"ipopt.max_iter": so.max_iter, "ipopt.tol": so.tol, "ipopt.constr_viol_tol": 1e-6,
@@ -128,7 +135,7 @@ def ipopt_options(sc: Scenario, warm: bool) -> dict:
     if warm:
         # mu_init 1e-3: stage 2 (free durations) from stage 1's optimum took 29 iterations on case1-x,
         # against 36 at 1e-5 and 42 at 1e-6 (the timing moves the solution more than a tiny mu allows)
-        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.max_iter": min(so.max_iter, 150),
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": mu_init, "ipopt.max_iter": min(so.max_iter, 150),
                      "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
     opts.update({f"ipopt.{k}": v for k, v in so.ipopt})  # [solver.ipopt], after ours
     return opts
@@ -194,20 +201,21 @@ def arrays_for(comp: Compiled, sc: Scenario) -> dict[str, np.ndarray]:
     return arr
 
 
-def solver_for(comp: Compiled, warm: bool) -> Any:
-    """The cold solver, or the warm-start one (IPOPT's warm-start options) built on the same
-    derivative functions, so that a staged solve differentiates the problem once."""
+def solver_for(comp: Compiled, warm: bool, mu_init: float = WARM_MU) -> Any:
+    """The cold solver, or a warm-start one (IPOPT's warm-start options at this mu_init) built on
+    the same derivative functions, so that every solve of a structure differentiates it once."""
     if not warm:
         return comp.solver
-    if comp.warm_solver is None:
+    if mu_init not in comp.warm_solvers:
         form = comp.form
-        opts = {**ipopt_options(form.scenario, True), "iteration_callback": comp.progress}
+        opts = {**ipopt_options(form.scenario, True, mu_init), "iteration_callback": comp.progress}
+        name = f"spacecrawl_warm_{len(comp.warm_solvers)}"
         if comp.derivatives:
-            comp.warm_solver = comp.mx.solver("spacecrawl_warm", {**opts, **comp.derivatives})
+            comp.warm_solvers[mu_init] = comp.mx.solver(name, {**opts, **comp.derivatives})
         else:  # limited-memory Hessian: no derivative functions to share
-            comp.warm_solver = _nlpsol("spacecrawl_warm", {"x": form.prob.xvec(), "f": form.prob.objective(),
-                                                           "g": form.prob.gvec()}, opts)
-    return comp.warm_solver
+            comp.warm_solvers[mu_init] = _nlpsol(name, {"x": form.prob.xvec(), "f": form.prob.objective(),
+                                                        "g": form.prob.gvec()}, opts)
+    return comp.warm_solvers[mu_init]
 
 
 def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
@@ -232,13 +240,81 @@ def switch_blocks(form: Formulation) -> list[str]:
     return [n for n in form.prob.blocks if n.endswith(".switch")]
 
 
-def solve(sc: Scenario, warm: Result | None = None, staged: bool = True, progress: bool = False) -> Result:
-    """Plan `sc`. With free switch times and no warm start the solve is staged: first with the
-    durations fixed at the initial-guess gait (IPOPT converges in ~20 iterations), then with the
-    durations free, warm-started from it (optimizing both at once from the cold guess measured
-    31-366 iterations). If stage 2 fails, stage 1's plan is returned (feasible for the full
-    problem too: its durations lie inside the windows) and the summary says so. progress shows a
+def solve(sc: Scenario, warm: Result | None = None, staged: bool = True, progress: bool = False,
+          memory: bool = True) -> Result:
+    """Plan `sc`. From the plan memory (planner/memory.py) when it holds a solution of sc's
+    structure within MEMORY_MAX_DISTANCE: a warm start with the neighbour's switch times held,
+    then (beyond POLISH_DISTANCE) a free-timing polish; if that fails, the cold solve runs.
+    Cold, with free switch times, the solve is staged: first with the durations fixed at the
+    initial-guess gait (IPOPT converges in ~20 iterations), then with the durations free,
+    warm-started from it (optimizing both at once from the cold guess measured 31-366
+    iterations). If stage 2 fails, stage 1's plan is returned (feasible for the full problem too:
+    its durations lie inside the windows) and the summary says so. Every solved plan is
+    remembered unless memory=False (`plan --cold`: neither read nor written). progress shows a
     line per stage on stderr (planner/progress.py)."""
+    if warm is None and memory:
+        r = _solve_from_memory(sc, progress)
+        if r is not None:
+            _remember(sc, r)
+            return r
+    r = _solve_cold(sc, warm, staged, progress)
+    if memory and warm is None and r.success:
+        _remember(sc, r)
+    return r
+
+
+def _memory_digest(sc: Scenario) -> tuple[str, Compiled]:
+    comp, _ = compile_problem(sc)
+    return memory.structure_digest(structure_key(sc), comp.form.parts.model), comp
+
+
+def _remember(sc: Scenario, r: Result) -> None:
+    digest, _ = _memory_digest(sc)
+    memory.remember(digest, sc, r.x, r.lam_x, r.lam_g, r.cost)
+
+
+def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
+    """The warm path of `solve`, or None (no neighbour near enough, or its warm solve failed)."""
+    if not memory.memory_dirs():
+        return None
+    digest, comp = _memory_digest(sc)
+    hit = memory.nearest(digest, sc, comp.form.prob.n_x, comp.form.prob.n_g)
+    if hit is None or hit[1] > MEMORY_MAX_DISTANCE:
+        return None
+    entry, dist = hit
+    r1 = _solve_once(sc, entry, fixed_timing=True, progress=progress, label=f"{sc.name} (from memory, timing held)",
+                     mu_init=MEMORY_MU)
+    if not r1.success:
+        print(f"note: the warm start from {entry.scenario} ({entry.path.name}) failed ({r1.status}); solving cold",
+              file=sys.stderr)
+        return None
+    runs = [r1]
+    free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
+    if free and dist > POLISH_DISTANCE:
+        r2 = _solve_once(sc, r1, progress=progress, label=f"{sc.name} (from memory, timing free)", mu_init=MEMORY_MU)
+        if r2.success:
+            runs.append(r2)
+    best = runs[-1]
+    _combine(best, runs, [("held (from memory)", r1), ("free (polish)", runs[-1])][:len(runs)])
+    best.plan.summary.update({"warm_start_from": entry.scenario, "warm_start_entry": entry.path.name,
+                              "warm_start_distance": dist, "durations_optimized": len(runs) > 1})
+    return best
+
+
+def _combine(best: Result, runs: list[Result], stages: list[tuple[str, Result]]) -> None:
+    """Sum the runs' times and iterations into `best` and record each stage in its summary."""
+    best.solve_s = sum(r.solve_s for r in runs)
+    best.iterations = sum(r.iterations for r in runs)
+    best.build_s, best.setup_s = sum(r.build_s for r in runs), sum(r.setup_s for r in runs)
+    best.timings = {k: sum(r.timings.get(k, 0) for r in runs) for k in set().union(*(r.timings for r in runs))}
+    best.plan.summary.update({
+        "solve_time_s": best.solve_s, "iterations": best.iterations, "build_time_s": best.build_s,
+        "setup_time_s": best.setup_s, "solver_source": runs[0].plan.summary["solver_source"],
+        "stages": [{"durations": what, "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
+                    "cost": r.cost} for what, r in stages]})
+
+
+def _solve_cold(sc: Scenario, warm: Result | None, staged: bool, progress: bool) -> Result:
     free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
     if warm is not None or not staged or not free:
         return _solve_once(sc, warm, progress=progress)
@@ -246,26 +322,18 @@ def solve(sc: Scenario, warm: Result | None = None, staged: bool = True, progres
     if not r1.success:
         return r1
     r2 = _solve_once(sc, r1, progress=progress, label=f"{sc.name} (durations free)")
-    stages = [{"durations": "fixed", "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
-               "cost": r.cost} for r in (r1, r2)]
-    stages[1]["durations"] = "free (warm start)"
     best = r2 if r2.success else r1
-    best.solve_s = r1.solve_s + r2.solve_s
-    best.iterations = r1.iterations + r2.iterations
-    best.build_s, best.setup_s = r1.build_s + r2.build_s, r1.setup_s + r2.setup_s
-    best.timings = {k: r1.timings.get(k, 0) + r2.timings.get(k, 0) for k in set(r1.timings) | set(r2.timings)}
-    best.plan.summary.update({
-        "solve_time_s": best.solve_s, "iterations": best.iterations, "build_time_s": best.build_s,
-        "setup_time_s": best.setup_s, "durations_optimized": r2.success, "solver_source": r1.plan.summary["solver_source"],
-        "stages": stages})
+    _combine(best, [r1, r2], [("fixed", r1), ("free (warm start)", r2)])
+    best.plan.summary["durations_optimized"] = r2.success
     best.plan.summary["scenario"] = sc.name
     return best
 
 
-def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = False, progress: bool = False,
-                label: str | None = None) -> Result:
-    """One IPOPT call. fixed_timing holds every switch time at its initial guess (by its bounds:
-    the same compiled problem serves both stages)."""
+def _solve_once(sc: Scenario, warm: Any = None, fixed_timing: bool = False, progress: bool = False,
+                label: str | None = None, mu_init: float = WARM_MU) -> Result:
+    """One IPOPT call. fixed_timing holds every switch time at its initial guess, or at the warm
+    start's (by its bounds: the same compiled problem serves every stage). warm: a Result, or
+    anything with x, lam_x and lam_g (a remembered solution)."""
     try:  # IPOPT checks its options where a solver is built: here, or for the warm solver below
         comp, cached = compile_problem(sc)
         build_s, setup_s = (0.0, 0.0) if cached else (comp.form.build_s, comp.setup_s)
@@ -275,18 +343,19 @@ def _solve_once(sc: Scenario, warm: Result | None = None, fixed_timing: bool = F
         if cached:
             build_s = time.perf_counter() - t0
         if fixed_timing:
+            held = arr["x0"] if warm is None else np.asarray(warm.x, float)
             for name in switch_blocks(form):
                 b = form.prob.blocks[name]
                 sl = slice(b.offset, b.offset + int(np.prod(b.shape)))
-                arr["lbx"][sl] = arr["ubx"][sl] = arr["x0"][sl]
+                arr["lbx"][sl] = arr["ubx"][sl] = held[sl]
         args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
         if warm is not None:
             args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
-        if warm is not None and comp.warm_solver is None:
+        if warm is not None and mu_init not in comp.warm_solvers:
             t0 = time.perf_counter()
-            solver_for(comp, True)
+            solver_for(comp, True, mu_init)
             setup_s += time.perf_counter() - t0
-        solver = solver_for(comp, warm is not None)
+        solver = solver_for(comp, warm is not None, mu_init)
     except OptionsRejected as e:
         raise rejected_options(sc, str(e)) from None
     comp.progress.start(label or sc.name, arr["lbg"], arr["ubg"], progress)
