@@ -168,10 +168,11 @@ def _reproduce(args: argparse.Namespace) -> int:
         return out_cmds
 
     # stage 1: the plans and the studies, independent of each other
-    first = [(["plan", case, "--out", str(plans / case)], plans / case / "plan.npz") for case in args.cases]
+    # cold plans: the paper's solves, the same costs on every machine whatever its plan memory holds
+    first = [(["plan", case, "--cold", "--out", str(plans / case)], plans / case / "plan.npz") for case in args.cases]
     if "case1-x" in args.cases:
         d = plans / "case1-x-no-thrusters"
-        first.append((["plan", "case1-x", "--no-thrusters", "--out", str(d)], d / "plan.npz"))
+        first.append((["plan", "case1-x", "--no-thrusters", "--cold", "--out", str(d)], d / "plan.npz"))
     if not args.no_studies:
         for kind in ("polys", "contacts"):
             d = out / "studies" / kind

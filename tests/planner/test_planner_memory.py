@@ -99,3 +99,16 @@ def test_plan_cold_neither_reads_nor_writes(memory_dir, tmp_path):
     summary = json.loads((tmp_path / "p" / "plan.json").read_text())
     assert "warm_start_from" not in summary and not list((tmp_path / "p").glob("*.png"))
     assert len(list(memory_dir.rglob("*.npz"))) == n_before
+
+
+def test_the_shipped_memory_holds_each_builtin_scenario(monkeypatch, tmp_path):
+    """A fresh install (empty user cache) finds case1-x's own solution at distance 0, of the right
+    size for today's formulation (`python -m spacecrawl.planner.memory` rewrites it when not)."""
+    monkeypatch.setenv("SPACECRAWL_CACHE_DIR", str(tmp_path / "empty"))
+    from spacecrawl.planner.scenario import load_scenario
+
+    sc = load_scenario("case1-x")
+    digest, comp, _ = solve_mod._memory_digest(sc)
+    hit = memory.nearest(digest, sc, comp.form.prob.n_x, comp.form.prob.n_g)
+    assert hit is not None and hit[0].scenario == "case1-x" and hit[1] == 0.0
+    assert hit[0].path.is_relative_to(memory.SHIPPED)

@@ -131,3 +131,33 @@ def nearest(digest: str, sc, n_x: int, n_g: int) -> tuple[Entry, float] | None:
         return None
     e = _load(best[0], n_x, n_g)
     return None if e is None else (e, distance(e.poses, target))
+
+
+def ship_builtin(names: list[str] | None = None) -> list[Path]:
+    """Solve the built-in scenarios cold and write their solutions into the package's shipped
+    memory (`python -m spacecrawl.planner.memory`, run when the planner's formulation changes)."""
+    from spacecrawl import config_dir
+    from spacecrawl.planner.scenario import load_scenario
+    from spacecrawl.planner.solve import _memory_digest, solve
+
+    names = names or sorted(p.stem for p in (config_dir() / "scenarios").glob("*.toml"))
+    written = []
+    for name in names:
+        sc = load_scenario(name)
+        sc = sc.with_changes(print_level=0)
+        r = solve(sc, memory=False)
+        if not r.success:
+            raise SystemExit(f"{name}: {r.status}; not shipped")
+        digest, _, _ = _memory_digest(sc)
+        d = SHIPPED / digest
+        d.mkdir(parents=True, exist_ok=True)
+        path = d / f"{name}.npz"
+        np.savez_compressed(path, x=r.x, lam_x=r.lam_x, lam_g=r.lam_g, poses=poses_of(sc), cost=np.array(r.cost),
+                            scenario=np.array(name), format=np.array(FORMAT))
+        print(f"{name}: cost {r.cost:.6g}, {r.iterations} iterations -> {path} ({path.stat().st_size // 1024} KB)")
+        written.append(path)
+    return written
+
+
+if __name__ == "__main__":
+    ship_builtin(sys.argv[1:] or None)

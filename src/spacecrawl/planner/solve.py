@@ -118,7 +118,10 @@ def structure_key(sc: Scenario) -> str:
 WARM_MU = 1e-3  # stage 2 (free durations) from stage 1's optimum
 MEMORY_MU = 1e-5  # a remembered neighbour's solution: already near the optimum (planner/memory.py)
 MEMORY_MAX_DISTANCE = 0.6  # planner/memory.py's distance beyond which a cold solve is as fast
-POLISH_DISTANCE = 0.15  # beyond it the held-timing warm solve is followed by a free-timing polish
+# beyond it the held-timing warm solve is followed by a free-timing polish: at 0.16 (case1-x's goal
+# moved 12 cm, 6 cm and 0.06 rad) the held solve alone ended 0.06 % above the cold optimum in 9
+# iterations, the polish 11 more for -0.08 %
+POLISH_DISTANCE = 0.3
 
 
 def ipopt_options(sc: Scenario, warm: bool, mu_init: float = WARM_MU) -> dict:
@@ -263,13 +266,13 @@ def solve(sc: Scenario, warm: Result | None = None, staged: bool = True, progres
     return r
 
 
-def _memory_digest(sc: Scenario) -> tuple[str, Compiled]:
-    comp, _ = compile_problem(sc)
-    return memory.structure_digest(structure_key(sc), comp.form.parts.model), comp
+def _memory_digest(sc: Scenario) -> tuple[str, Compiled, bool]:
+    comp, cached = compile_problem(sc)
+    return memory.structure_digest(structure_key(sc), comp.form.parts.model), comp, cached
 
 
 def _remember(sc: Scenario, r: Result) -> None:
-    digest, _ = _memory_digest(sc)
+    digest, _, _ = _memory_digest(sc)
     memory.remember(digest, sc, r.x, r.lam_x, r.lam_g, r.cost)
 
 
@@ -277,7 +280,7 @@ def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
     """The warm path of `solve`, or None (no neighbour near enough, or its warm solve failed)."""
     if not memory.memory_dirs():
         return None
-    digest, comp = _memory_digest(sc)
+    digest, comp, cached = _memory_digest(sc)
     hit = memory.nearest(digest, sc, comp.form.prob.n_x, comp.form.prob.n_g)
     if hit is None or hit[1] > MEMORY_MAX_DISTANCE:
         return None
@@ -288,6 +291,9 @@ def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
         print(f"note: the warm start from {entry.scenario} ({entry.path.name}) failed ({r1.status}); solving cold",
               file=sys.stderr)
         return None
+    if not cached:  # the structure was built here, before the memory could be looked up
+        r1.build_s += comp.form.build_s
+        r1.setup_s += comp.setup_s
     runs = [r1]
     free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
     if free and dist > POLISH_DISTANCE:
@@ -303,6 +309,8 @@ def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
 
 def _combine(best: Result, runs: list[Result], stages: list[tuple[str, Result]]) -> None:
     """Sum the runs' times and iterations into `best` and record each stage in its summary."""
+    stage_rows = [{"durations": what, "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
+                   "cost": r.cost} for what, r in stages]
     best.solve_s = sum(r.solve_s for r in runs)
     best.iterations = sum(r.iterations for r in runs)
     best.build_s, best.setup_s = sum(r.build_s for r in runs), sum(r.setup_s for r in runs)
@@ -310,8 +318,7 @@ def _combine(best: Result, runs: list[Result], stages: list[tuple[str, Result]])
     best.plan.summary.update({
         "solve_time_s": best.solve_s, "iterations": best.iterations, "build_time_s": best.build_s,
         "setup_time_s": best.setup_s, "solver_source": runs[0].plan.summary["solver_source"],
-        "stages": [{"durations": what, "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
-                    "cost": r.cost} for what, r in stages]})
+        "stages": stage_rows})
 
 
 def _solve_cold(sc: Scenario, warm: Result | None, staged: bool, progress: bool) -> Result:

@@ -40,7 +40,7 @@ def run_study(kind: str, sc: Scenario, out_dir: str | Path, values: tuple[int, .
     for v in values:
         var = sc.with_changes(**{field: v})
         log(f"study {kind}: {field} = {v} ...")
-        r = solve(var)
+        r = solve(var, memory=False)  # the study compares cold solves, as the paper's
         p = r.plan
         save_plan(p, d / f"{kind}_{v}")
         label = f"{v} {'polys/phase' if kind == 'polys' else 'contacts'}"
