@@ -2,6 +2,11 @@
 
     python benchmarks/planner.py --json [--cases case1-x ...] [--repeats 3] [--no-first-plan]
 
+warm_near_* and warm_far_* are the plan memory's (planner/memory.py): the case's goal moved by NEAR
+(12 cm, 6 cm, 0.06 rad) and FAR (30 cm, 20 cm), solved from the case's remembered solution and cold;
+warm_near_over_cold is its IPOPT time over the case's cold solve; first_plan_near_from_shipped_s
+is `spacecrawl plan NEAR --no-plots` in a fresh process with only the shipped memory.
+
 first_plan_* is what a user waits for: `spacecrawl plan CASE` in a new process, wall time and peak
 memory (the largest of the process and the children it waited for; measured through a small
 launcher process, see LAUNCH): as a user runs it, with no
@@ -34,6 +39,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -148,7 +154,8 @@ def first_plan(name: str, thrusters: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for label in ("default", "cold", "warm"):
             env = {**os.environ, "SPACECRAWL_CACHE_DIR": "off" if label == "default" else os.path.join(tmp, "cache")}
-            cmd = [sys.executable, "-m", "spacecrawl", "plan", name, "--out", os.path.join(tmp, label), "--quiet"]
+            cmd = [sys.executable, "-m", "spacecrawl", "plan", name, "--out", os.path.join(tmp, label), "--quiet",
+                   "--cold"]  # the derivative cache's effect alone, not the plan memory's
             if not thrusters:
                 cmd.append("--no-thrusters")
             res = json.loads(subprocess.run([sys.executable, "-c", LAUNCH, *cmd], env=env, capture_output=True,
@@ -160,6 +167,61 @@ def first_plan(name: str, thrusters: bool) -> dict:
     return out
 
 
+NEAR = ((0.12, 0.06, 0.0), 0.06)  # a neighbour's goal: moved (m) and yawed (rad) from the case's
+FAR = ((0.30, 0.20, 0.0), 0.0)
+
+
+def _neighbour(sc, move):
+    (dx, dy, dz), dyaw = move
+    gx, gy, gz = sc.goal_pos
+    r, p, y = sc.goal_euler
+    return dataclasses.replace(sc, name=f"{sc.name}-neighbour", goal_pos=(gx + dx, gy + dy, gz + dz),
+                               goal_euler=(r, p, y + dyaw))
+
+
+def warm_rows(name: str, thrusters: bool) -> dict:
+    """The plan memory (planner/memory.py): a neighbour NEAR and FAR of the case solved from the
+    case's remembered solution, against the same neighbour solved cold; and `spacecrawl plan` of
+    the near neighbour in a fresh process with an empty user memory (the shipped one only)."""
+    from spacecrawl.planner import memory
+
+    sc = load_scenario(name).with_changes(print_level=0, thrusters=None if thrusters else False)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        saved = os.environ.get("SPACECRAWL_CACHE_DIR")
+        os.environ["SPACECRAWL_CACHE_DIR"] = tmp
+        try:
+            old_shipped, memory.SHIPPED = memory.SHIPPED, Path(tmp) / "none"  # only the case's own entry
+            solve(sc)  # remembered
+            for label, move in (("near", NEAR), ("far", FAR)):
+                nb = _neighbour(sc, move)
+                warm, cold = solve(nb), solve(nb, memory=False)
+                out.update({f"warm_{label}_s": round(warm.solve_s, 3), f"warm_{label}_iterations": warm.iterations,
+                            f"warm_{label}_from": warm.plan.summary.get("warm_start_from"),
+                            f"warm_{label}_cold_s": round(cold.solve_s, 3), f"warm_{label}_cold_iterations": cold.iterations,
+                            f"warm_{label}_cost_over_cold": round(warm.cost / cold.cost, 5)})
+        finally:
+            memory.SHIPPED = old_shipped
+            if saved is None:
+                os.environ.pop("SPACECRAWL_CACHE_DIR", None)
+            else:
+                os.environ["SPACECRAWL_CACHE_DIR"] = saved
+        (dx, dy, dz), dyaw = NEAR
+        toml = os.path.join(tmp, "near.toml")
+        with open(toml, "w") as f:
+            g = sc.goal_pos
+            f.write(f'extends = "{name}"\n\n[goal]\nbase_pos = [{g[0] + dx}, {g[1] + dy}, {g[2] + dz}]\n'
+                    f"base_euler = [{sc.goal_euler[0]}, {sc.goal_euler[1]}, {sc.goal_euler[2] + dyaw}]\n")
+        env = {**os.environ, "SPACECRAWL_CACHE_DIR": os.path.join(tmp, "fresh-user")}
+        cmd = [sys.executable, "-m", "spacecrawl", "plan", toml, "--out", os.path.join(tmp, "near"), "--quiet", "--no-plots"]
+        if not thrusters:
+            cmd.append("--no-thrusters")
+        res = json.loads(subprocess.run([sys.executable, "-c", LAUNCH, *cmd], env=env, capture_output=True, text=True,
+                                        check=True).stdout)
+        out["first_plan_near_from_shipped_s"] = round(res["wall"], 2) if res["rc"] == 0 else None
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON line per case (the default output)")
@@ -167,12 +229,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-thrusters", action="store_true")
     ap.add_argument("--no-first-plan", action="store_true", help="skip the fresh-process first_plan_* timings")
+    ap.add_argument("--no-warm", action="store_true", help="skip the plan memory's warm_* rows")
     a = ap.parse_args(argv)
     for c in a.cases:
         ref = reference_seconds()
         row = bench(c, a.repeats, not a.no_thrusters)
         if not a.no_first_plan:
             row.update(first_plan(c, not a.no_thrusters))
+        if not a.no_warm:
+            row.update(warm_rows(c, not a.no_thrusters))
+            row["warm_near_over_cold"] = round(row["warm_near_s"] / row["solve_time_s"], 3)
         row.update({"reference_s": round(ref, 3), "solve_over_reference": round(row["solve_time_s"] / ref, 2)})
         if "first_plan_default_s" in row:
             row["first_plan_over_reference"] = round(row["first_plan_default_s"] / ref, 2)
