@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from test_planner_common import small_scenario
 
+from spacecrawl.planner import memory
 from spacecrawl.planner import solve as solve_mod
 from spacecrawl.planner import solver_cache
 
@@ -17,6 +18,7 @@ from spacecrawl.planner import solver_cache
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv(solver_cache.CACHE_ENV, str(tmp_path))
     monkeypatch.setattr(solve_mod, "_CACHE", {})  # a fresh process, as far as the solver is concerned
+    monkeypatch.setattr(memory, "memory_dirs", lambda: [])  # the derivative cache alone, every solve cold
     return tmp_path / "solvers"
 
 
