@@ -91,8 +91,9 @@ def test_a_batch_of_plans_tracks_each_as_its_own_run(controller):
     from spacecrawl.evaluate.controllers import make_controller
     from spacecrawl.evaluate.runner import run_tracking_batch
 
-    long_ = load_track_plan(PLAN)
-    short = dataclasses.replace(long_._sliced(slice(0, 301)), name="crawl-first-3s")
+    full = load_track_plan(PLAN)
+    long_ = dataclasses.replace(full._sliced(slice(0, 401)), name="crawl-first-4s")
+    short = dataclasses.replace(full._sliced(slice(0, 201)), name="crawl-first-2s")
     both = run_tracking_batch([short, long_], make_controller(controller))
     for plan, res in zip((short, long_), both):
         one = run_tracking(plan, make_controller(controller))
