@@ -120,8 +120,8 @@ MEMORY_MU = 1e-5  # a remembered neighbour's solution: already near the optimum 
 MEMORY_MAX_DISTANCE = 0.6  # planner/memory.py's distance beyond which a cold solve is as fast
 # beyond it the held-timing warm solve is followed by a free-timing polish: at 0.16 (case1-x's goal
 # moved 12 cm, 6 cm and 0.06 rad) the held solve alone ended 0.06 % above the cold optimum in 9
-# iterations, the polish 11 more for -0.08 %
-POLISH_DISTANCE = 0.3
+# iterations (the polish: 11 more for -0.08 %); at 0.25 it ended 1.5 % above
+POLISH_DISTANCE = 0.2
 
 
 def ipopt_options(sc: Scenario, warm: bool, mu_init: float = WARM_MU) -> dict:
