@@ -134,12 +134,12 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
     rec = {k: np.full((K, N) + shape, np.nan) for k, shape in (
         ("achieved_base_pos", (3,)), ("achieved_base_quat", (4,)), ("achieved_ee_pos", (zeta, 3)),
         ("joint_pos", (nq_arm,)), ("dock_force_norm", (zeta,)), ("qpos", (sim.model.nq,)))}
-    docked = np.zeros((K, N, zeta), bool)
-    cmd_q = np.full((K - 1, N, nq_arm), np.nan)
-    cmd_thrust = np.full((K - 1, N, 3), np.nan)
-    cmd_dock = np.zeros((K - 1, N, zeta), bool)
-    engaged, released, broken = (np.zeros((K - 1, N, zeta), bool) for _ in range(3))
-    collision = np.zeros((K - 1, N), bool)
+    rec["docked"] = np.zeros((K, N, zeta), bool)
+    # per step (K - 1 of them): the commands sent and the events they caused
+    steps = {"cmd_joint_targets": np.full((K - 1, N, nq_arm), np.nan), "cmd_thrust": np.full((K - 1, N, 3), np.nan),
+             **{key: np.zeros((K - 1, N, zeta), bool) for key in ("cmd_dock", "dock_engaged", "dock_released",
+                                                                 "dock_broken")},
+             "body_collision": np.zeros((K - 1, N), bool)}
 
     def record(k: int) -> bool:
         rec["achieved_base_pos"][k] = sim.base_pos
@@ -148,7 +148,7 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
         rec["joint_pos"][k] = sim.joint_pos
         rec["dock_force_norm"][k] = sim.dock_force_norm()
         rec["qpos"][k] = sim.qpos
-        docked[k] = sim.docked
+        rec["docked"][k] = sim.docked
         return bool(np.all(np.isfinite(sim.qpos)))
 
     bank = PlanBank(subs)
@@ -176,37 +176,34 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
             cmd = pending.pop(0) if len(pending) > delay else pending[0]
         fault.before_step(sim, t)
         ev = sim.step(cmd.joint_targets, cmd.thrust, cmd.dock, cmd.joint_torque)
-        cmd_q[k], cmd_thrust[k], cmd_dock[k] = cmd.joint_targets, cmd.thrust, cmd.dock
-        engaged[k], released[k], broken[k] = ev.dock_engaged, ev.dock_released, ev.dock_broken
-        collision[k] = ev.body_collision
+        for key, v in (("cmd_joint_targets", cmd.joint_targets), ("cmd_thrust", cmd.thrust), ("cmd_dock", cmd.dock),
+                       ("dock_engaged", ev.dock_engaged), ("dock_released", ev.dock_released),
+                       ("dock_broken", ev.dock_broken), ("body_collision", ev.body_collision)):
+            steps[key][k] = v
         ok = record(k + 1)
         n_done = k + 1
         if not ok:
             break
     wall = time.perf_counter() - wall0
     name = getattr(ctrl, "name", type(ctrl).__name__)
-    peak = sim.docks.peak_force.max(-1).values.cpu().numpy() if hasattr(sim.docks.peak_force, "cpu") \
-        else np.asarray(sim.docks.peak_force).max(-1)
+    peak = sim.docks.peak_force.max(-1).values.cpu().numpy()  # (N,) over each run's arms
     return [_result(b, plans[b], in_force[b], subs[b], min(n_done + 1, int(lengths[b])), int(lengths[b]), rec,
-                    docked, cmd_q, cmd_thrust, cmd_dock, engaged, released, broken, collision, applied_offset[b],
+                    steps, applied_offset[b],
                     perts[b], name, desc, float(peak[b]), sim.dt, wall, fault, loop, seed, spec)
             for b in range(N)]
 
 
-def _result(b: int, plan: TrackPlan, in_force: TrackPlan, sub: TrackPlan, n: int, K: int, rec: dict, docked, cmd_q,
-            cmd_thrust, cmd_dock, engaged, released, broken, collision, applied_offset, pert, name: str, desc,
+def _result(b: int, plan: TrackPlan, in_force: TrackPlan, sub: TrackPlan, n: int, K: int, rec: dict, steps: dict,
+            applied_offset, pert, name: str, desc,
             peak_force: float, dt: float, wall: float, fault: Fault, loop, seed: int, spec) -> TrackingResult:
     """Run b's series and summary: its first K samples (n of them hold data)."""
     r = {key: v[:K, b] for key, v in rec.items()}
-    steps = slice(0, K - 1)
     ach_R = quat_to_matrix(r["achieved_base_quat"][:n])
     series = {
         "t": sub.t, **{f"planned_{key}": getattr(in_force, key) for key in PLANNED},
         **r, "achieved_base_euler": np.vstack([matrix_to_euler(ach_R), np.full((K - n, 3), np.nan)]),
-        "docked": docked[:K, b], "cmd_joint_targets": cmd_q[steps, b], "cmd_thrust": cmd_thrust[steps, b],
-        "cmd_dock": cmd_dock[steps, b], "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
-        "dock_engaged": engaged[steps, b], "dock_released": released[steps, b], "dock_broken": broken[steps, b],
-        "body_collision": collision[steps, b],
+        **{key: v[:K - 1, b] for key, v in steps.items()},
+        "initial_base_offset": applied_offset, "mass_scale": np.array(pert.mass_scale),
     }
     errs = tracking_errors(desc.arm_names, in_force.base_pos[:n], r["achieved_base_pos"][:n], in_force.ee_pos[:n],
                            r["achieved_ee_pos"][:n], in_force.base_euler[:n], r["achieved_base_quat"][:n])

@@ -18,6 +18,9 @@ from spacecrawl.plan.targets import Targets
 from spacecrawl.plan.track import TrackPlan
 
 
+SAMPLE_KEYS = ("base_pos", "base_euler", "base_vel", "ee_pos", "contact", "thrust_body")  # what `sample` reads
+
+
 class PlanBank:
     """Plans stacked into (P, K_max, ...) arrays (each padded with its last sample), so that the
     targets of many environments, each at its own plan and sample, are gathered in one call."""
@@ -84,8 +87,7 @@ class PlanBank:
         NumPy indices give NumPy targets; tensor indices give tensors on their device (`on`)."""
         if torch.is_tensor(plan_id):
             return self.on(plan_id.device).sample(plan_id, k)
-        g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
-                                                          "contact", "thrust_body")}
+        g = {key: self.gather(key, plan_id, k) for key in SAMPLE_KEYS}
         return Targets(base_pos=g["base_pos"], base_rot=euler_to_matrix(g["base_euler"]), base_vel=g["base_vel"],
                        ee_pos=g["ee_pos"], contact=g["contact"].astype(bool), thrust_body=g["thrust_body"])
 
@@ -113,7 +115,6 @@ class TensorPlanBank:
         return self.arrays[key][plan_id, torch.minimum(k, self.lengths[plan_id] - 1)]
 
     def sample(self, plan_id: torch.Tensor, k: torch.Tensor) -> Targets:
-        g = {key: self.gather(key, plan_id, k) for key in ("base_pos", "base_euler", "base_vel", "ee_pos",
-                                                          "contact", "thrust_body")}
+        g = {key: self.gather(key, plan_id, k) for key in SAMPLE_KEYS}
         return Targets(base_pos=g["base_pos"], base_rot=torch_geometry.euler_to_matrix(g["base_euler"]),
                        base_vel=g["base_vel"], ee_pos=g["ee_pos"], contact=g["contact"], thrust_body=g["thrust_body"])

@@ -294,21 +294,26 @@ def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
     if not cached:  # the structure was built here, before the memory could be looked up
         r1.build_s += comp.form.build_s
         r1.setup_s += comp.setup_s
-    runs = [r1]
-    free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
-    if free and dist > POLISH_DISTANCE:
+    stages = [("held (from memory)", r1)]
+    if _free_timing(sc) and dist > POLISH_DISTANCE:
         r2 = _solve_once(sc, r1, progress=progress, label=f"{sc.name} (from memory, timing free)", mu_init=MEMORY_MU)
         if r2.success:
-            runs.append(r2)
-    best = runs[-1]
-    _combine(best, runs, [("held (from memory)", r1), ("free (polish)", runs[-1])][:len(runs)])
+            stages.append(("free (polish)", r2))
+    best = stages[-1][1]
+    _combine(best, stages)
     best.plan.summary.update({"warm_start_from": entry.scenario, "warm_start_entry": entry.path.name,
-                              "warm_start_distance": dist, "durations_optimized": len(runs) > 1})
+                              "warm_start_distance": dist, "durations_optimized": len(stages) > 1})
     return best
 
 
-def _combine(best: Result, runs: list[Result], stages: list[tuple[str, Result]]) -> None:
-    """Sum the runs' times and iterations into `best` and record each stage in its summary."""
+def _free_timing(sc: Scenario) -> bool:
+    """Whether any switch time of sc may move (gait or thrust segments)."""
+    return sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
+
+
+def _combine(best: Result, stages: list[tuple[str, Result]]) -> None:
+    """Sum the stages' times and iterations into `best` and record each stage in its summary."""
+    runs = [r for _, r in stages]
     stage_rows = [{"durations": what, "status": r.status, "iterations": r.iterations, "solve_time_s": r.solve_s,
                    "cost": r.cost} for what, r in stages]
     best.solve_s = sum(r.solve_s for r in runs)
@@ -322,15 +327,14 @@ def _combine(best: Result, runs: list[Result], stages: list[tuple[str, Result]])
 
 
 def _solve_cold(sc: Scenario, warm: Result | None, staged: bool, progress: bool) -> Result:
-    free = sc.gait.window > 0 or (sc.thrusters.enabled and sc.thrusters.window > 0)
-    if warm is not None or not staged or not free:
+    if warm is not None or not staged or not _free_timing(sc):
         return _solve_once(sc, warm, progress=progress)
     r1 = _solve_once(sc, fixed_timing=True, progress=progress, label=f"{sc.name} (durations fixed)")
     if not r1.success:
         return r1
     r2 = _solve_once(sc, r1, progress=progress, label=f"{sc.name} (durations free)")
     best = r2 if r2.success else r1
-    _combine(best, [r1, r2], [("fixed", r1), ("free (warm start)", r2)])
+    _combine(best, [("fixed", r1), ("free (warm start)", r2)])
     best.plan.summary["durations_optimized"] = r2.success
     best.plan.summary["scenario"] = sc.name
     return best
