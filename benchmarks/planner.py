@@ -5,14 +5,16 @@
 warm_near_* and warm_far_* are the plan memory's (planner/memory.py): the case's goal moved by NEAR
 (12 cm, 6 cm, 0.06 rad) and FAR (30 cm, 20 cm), solved from the case's remembered solution and cold;
 warm_near_over_cold is its IPOPT time over the case's cold solve; first_plan_near_from_shipped_s
-is `spacecrawl plan NEAR --no-plots` in a fresh process with only the shipped memory.
+is `spacecrawl plan NEAR --no-plots` in a fresh process with only the shipped memory (a fresh install).
 
-first_plan_* is what a user waits for: `spacecrawl plan CASE` in a new process, wall time and peak
-memory (the largest of the process and the children it waited for; measured through a small
-launcher process, see LAUNCH): as a user runs it, with no
-solver cache (first_plan_default_s, the default), then with SPACECRAWL_CACHE_DIR set to an empty
-temporary directory (first_plan_cold_s: the entry is written beside the solve) and once more with
-the entry that run left (first_plan_warm_s).
+first_plan_* is what a user waits for: `spacecrawl plan CASE --cold --no-plots` in a new process,
+wall time and peak memory (the largest of the process and the children it waited for; measured
+through a small launcher process, see LAUNCH): with an empty user cache (first_plan_default_s: the
+symbolic build and its derivatives) and with the structure's compiled library
+(planner/compiled.py) in it (first_plan_compiled_s). first_plan_near_compiled_s is the near
+neighbour's `spacecrawl plan --no-plots` with the compiled library and the shipped memory, its
+IPOPT seconds first_plan_near_compiled_ipopt_s. Writing each library takes minutes (code
+generation and `cc`).
 
 solve_time_s is the median wall time of `repeats` cold IPOPT solves (default initial guess, no warm
 start) on one core, reusing the solver built once for the structure; build_time_s (symbolic
@@ -35,6 +37,7 @@ import argparse
 import dataclasses
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -45,8 +48,12 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 os.environ.setdefault("SPACECRAWL_CACHE_DIR", "off")  # the in-process rows measure the set-up itself
+from spacecrawl.planner import compiled  # noqa: E402
 from spacecrawl.planner.scenario import load_scenario  # noqa: E402
 from spacecrawl.planner.solve import solve  # noqa: E402
+
+# no background compilation beside the timings: the libraries the rows need are written in place
+compiled.build_in_background = lambda key, sc: False
 
 CASES = ("case1-x", "case1-xy", "case2-approach", "crawl-3m")
 EVALS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
@@ -147,21 +154,57 @@ LAUNCH = ("import json, resource, subprocess, sys, time\n"
           "print(json.dumps({'rc': rc.returncode, 'wall': wall, 'peak_kb': peak, 'err': rc.stderr.decode()[-300:]}))\n")
 
 
+def _launch(cmd: list[str], env: dict) -> dict:
+    res = json.loads(subprocess.run([sys.executable, "-c", LAUNCH, *cmd], env=env, capture_output=True, text=True,
+                                    check=True).stdout)
+    if res["rc"] != 0:
+        raise SystemExit(f"{' '.join(cmd[2:4])} failed: {res['err'].strip()}")
+    return res
+
+
+_LIBRARIES = tempfile.TemporaryDirectory()  # one compiled library per case, written once per run
+
+
+def library_cache(sc) -> str:
+    """A user cache holding the compiled library of sc's structure (planner/compiled.py), written
+    here on first use (a user's is written by a background child after their first plan of the
+    structure; minutes of code generation and `cc`). Copy it before writing into it."""
+    from spacecrawl.planner.solve import compile_problem, robot_model, structure_key
+
+    root = os.path.join(_LIBRARIES.name, sc.name + ("" if sc.thrusters.enabled else "-nothrust"))
+    if not os.path.isdir(root):
+        saved = os.environ.get("SPACECRAWL_CACHE_DIR")
+        os.environ["SPACECRAWL_CACHE_DIR"] = root
+        try:
+            comp, _ = compile_problem(sc, symbolic=True)
+            compiled.write(compiled.entry_key(structure_key(sc), robot_model(sc.robot)), comp)
+        finally:
+            os.environ["SPACECRAWL_CACHE_DIR"] = saved if saved is not None else "off"
+    return root
+
+
+def _with_library(sc, dest: str) -> str:
+    shutil.copytree(library_cache(sc), dest)
+    return dest
+
+
 def first_plan(name: str, thrusters: bool) -> dict:
     """Wall time and peak RSS (the largest of the process and the children it waited for) of
-    `spacecrawl plan` in a fresh process: no cache, empty cache, warm."""
+    `spacecrawl plan --cold` in a fresh process (the plan memory's effect left out): with an empty
+    user cache (first_plan_default_s; no background compilation is started, CC points nowhere),
+    and with the structure's compiled library in it (first_plan_compiled_s)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for label in ("default", "cold", "warm"):
-            env = {**os.environ, "SPACECRAWL_CACHE_DIR": "off" if label == "default" else os.path.join(tmp, "cache")}
+        for label in ("default", "compiled"):
+            cache = os.path.join(tmp, f"cache-{label}")
+            if label == "compiled":
+                _with_library(load_scenario(name).with_changes(thrusters=None if thrusters else False), cache)
+            env = {**os.environ, "SPACECRAWL_CACHE_DIR": cache, "CC": os.path.join(tmp, "no-compiler")}
             cmd = [sys.executable, "-m", "spacecrawl", "plan", name, "--out", os.path.join(tmp, label), "--quiet",
-                   "--cold"]  # the derivative cache's effect alone, not the plan memory's
+                   "--cold", "--no-plots"]
             if not thrusters:
                 cmd.append("--no-thrusters")
-            res = json.loads(subprocess.run([sys.executable, "-c", LAUNCH, *cmd], env=env, capture_output=True,
-                                            text=True, check=True).stdout)
-            if res["rc"] != 0:
-                raise SystemExit(f"spacecrawl plan {name} failed: {res['err'].strip()}")
+            res = _launch(cmd, env)
             out[f"first_plan_{label}_s"] = round(res["wall"], 2)
             out[f"first_plan_{label}_peak_mb"] = round(res["peak_kb"] / 1024, 1)  # KiB on Linux
     return out
@@ -212,13 +255,21 @@ def warm_rows(name: str, thrusters: bool) -> dict:
             g = sc.goal_pos
             f.write(f'extends = "{name}"\n\n[goal]\nbase_pos = [{g[0] + dx}, {g[1] + dy}, {g[2] + dz}]\n'
                     f"base_euler = [{sc.goal_euler[0]}, {sc.goal_euler[1]}, {sc.goal_euler[2] + dyaw}]\n")
-        env = {**os.environ, "SPACECRAWL_CACHE_DIR": os.path.join(tmp, "fresh-user")}
-        cmd = [sys.executable, "-m", "spacecrawl", "plan", toml, "--out", os.path.join(tmp, "near"), "--quiet", "--no-plots"]
+        cmd = [sys.executable, "-m", "spacecrawl", "plan", toml, "--quiet", "--no-plots"]
         if not thrusters:
             cmd.append("--no-thrusters")
-        res = json.loads(subprocess.run([sys.executable, "-c", LAUNCH, *cmd], env=env, capture_output=True, text=True,
-                                        check=True).stdout)
-        out["first_plan_near_from_shipped_s"] = round(res["wall"], 2) if res["rc"] == 0 else None
+        # a fresh install: an empty user cache, the shipped memory only (no background compilation)
+        env = {**os.environ, "SPACECRAWL_CACHE_DIR": os.path.join(tmp, "fresh"), "CC": os.path.join(tmp, "no-compiler")}
+        out["first_plan_near_from_shipped_s"] = round(_launch([*cmd, "--out", os.path.join(tmp, "n1")], env)["wall"], 2)
+        # a user who has planned the structure before: its compiled library, the shipped memory
+        env["SPACECRAWL_CACHE_DIR"] = _with_library(load_scenario(name).with_changes(
+            thrusters=None if thrusters else False), os.path.join(tmp, "user"))
+        res = _launch([*cmd, "--out", os.path.join(tmp, "n2")], env)
+        out["first_plan_near_compiled_s"] = round(res["wall"], 2)
+        with open(os.path.join(tmp, "n2", "plan.json")) as f:
+            summary = json.load(f)
+        out["first_plan_near_compiled_ipopt_s"] = round(sum(st["solve_time_s"] for st in summary["stages"]), 3)
+        out["first_plan_near_compiled_from"] = summary.get("warm_start_from")
     return out
 
 

@@ -5,6 +5,7 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # headless offscreen rendering
 os.environ["SPACECRAWL_CACHE_DIR"] = "off"  # the default, whatever the user's own cache; cache tests opt in
+os.environ["CC"] = "/nonexistent/cc"  # no background compilation of a structure (planner/compiled.py) unless a test asks
 
 
 @pytest.fixture(scope="session")

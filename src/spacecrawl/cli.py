@@ -41,6 +41,13 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if getattr(args, "renders", True) is False:
+        import spacecrawl
+
+        if spacecrawl.GL_DEFAULTED:  # nothing to render: MuJoCo imports no OpenGL backend
+            import os
+
+            os.environ["MUJOCO_GL"] = "disable"
     try:
         return int(args.func(args) or 0)
     except SpacecrawlError as e:

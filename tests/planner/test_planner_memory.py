@@ -112,3 +112,31 @@ def test_the_shipped_memory_holds_each_builtin_scenario(monkeypatch, tmp_path):
     hit = memory.nearest(digest, sc, comp.form.prob.n_x, comp.form.prob.n_g)
     assert hit is not None and hit[0].scenario == "case1-x" and hit[1] == 0.0
     assert hit[0].path.is_relative_to(memory.SHIPPED)
+
+
+def test_a_remembered_solution_is_moved_to_the_new_goal():
+    """retarget: the body's nodes end at the new goal and still start at the start, the footholds
+    follow the body (the last one by the goal's offset), heights kept, lifted samples consistent."""
+    import numpy as np
+
+    from spacecrawl.planner.retarget import retarget
+
+    sc = small_scenario()
+    r = solve(sc, memory=False)
+    nb = _neighbour(sc, dx=0.04, dy=0.03)
+    comp, _ = solve_mod.compile_problem(nb)
+    x = retarget(r.x, memory.poses_of(sc), comp, nb)
+    prob = comp.form.prob
+    P = prob.block_values(x, "base_pos.value")
+    assert np.allclose(P[-1], nb.goal_pos, atol=1e-12) and np.allclose(P[0], sc.start_pos, atol=1e-12)
+    for arm in comp.form.parts.arms:
+        old = prob.block_values(r.x, f"ee.{arm.arm}.contact_pos")
+        new = prob.block_values(x, f"ee.{arm.arm}.contact_pos")
+        assert np.allclose(new[:, 2], old[:, 2])
+        moved = (new[:, :2] - old[:, :2]) @ np.array([0.04, 0.03]) / 0.05 ** 2  # share of the goal's offset
+        assert abs(moved[0]) < 1e-9  # the docked start's foothold stays
+        assert np.all(np.diff(moved) >= -1e-9) and 0.5 < moved[-1] <= 1.0  # each later one further, with the body
+    g = np.array(comp.g_fn(x)).ravel()
+    for fam, first, n in prob.g_names:
+        if fam == "lifted_samples":
+            assert np.abs(g[first:first + n]).max() < 1e-12

@@ -68,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--plot", type=Path, metavar="PNG",
                    help="draw the held-out learning curves (rl / rl-base against samples, per run) of every "
                         "line in --out, or of this call's policies without --out")
-    v.set_defaults(func=_validate)
+    v.set_defaults(func=_validate, renders=False)
 
 
 class _FaultCatalogHelp(argparse.HelpFormatter):

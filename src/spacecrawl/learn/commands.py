@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="export OUT/checkpoints/latest.pt to OUT/export without training (e.g. after a kill)")
     p.add_argument("--checkpoint", type=Path, help="with --export-only: this checkpoint instead of latest.pt")
     p.add_argument("--export-dir", type=Path, help="with --export-only: write the export here instead of OUT/export")
-    p.set_defaults(func=_train)
+    p.set_defaults(func=_train, renders=False)
 
     from spacecrawl.learn import ship
 

@@ -32,13 +32,13 @@ def register(sub) -> None:
     p.add_argument("--cold", action="store_true",
                    help="solve from the crawl guess, ignoring the plan memory (and not adding to it)")
     p.add_argument("--no-plots", action="store_true", help="write the plan without figures")
-    p.set_defaults(func=cmd_plan)
+    p.set_defaults(func=cmd_plan, renders=False)
 
     c = sub.add_parser("check", help="check a plan's physics from its sampled arrays",
                        description="Re-derive dynamics residual, contact, clearance, box and thruster checks "
                                    "from PLAN_DIR/plan.npz; exit 1 when any check fails.")
     c.add_argument("plan_dir")
-    c.set_defaults(func=cmd_check)
+    c.set_defaults(func=cmd_check, renders=False)
 
     s = sub.add_parser("study", help="planning studies: polys (2,3,4,5 per phase) or contacts (4 vs 6)",
                        description="Run one of the paper's planning studies on SCENARIO and write each plan, "
@@ -48,7 +48,7 @@ def register(sub) -> None:
     s.add_argument("--out", required=True)
     s.add_argument("--no-thrusters", action="store_true")
     s.add_argument("--verbose", action="store_true", help="show IPOPT's iteration log")
-    s.set_defaults(func=cmd_study)
+    s.set_defaults(func=cmd_study, renders=False)
 
 
 def _scenario(args, thrusters: bool | None = None):

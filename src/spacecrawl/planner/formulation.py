@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from spacecrawl.errors import ConfigError
@@ -151,6 +152,24 @@ def build(sc: Scenario, families: tuple | None = None, layout_only: bool = False
             continue
         prob.cost(mod.NAME, w, mod.term(parts))
     return Formulation(sc, prob, parts, time.perf_counter() - t0)
+
+
+def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
+    """The plan's spline coefficients and switch times, named, as expressions of x (the `pack` function)."""
+    p = form.parts
+    names, outs = [], []
+    for sp in (p.base_pos, p.base_euler, p.thrust):
+        names.append(f"spline/{sp.name}")
+        outs.append(sp.packed())
+    for arm in p.arms:
+        for sp in (arm.motion, arm.force):
+            names.append(f"spline/{sp.name}")
+            outs.append(sp.packed())
+        names.append(f"switch/{arm.arm}")
+        outs.append(ca.vertcat(*[ca.SX(s) for s in arm.switch]))
+    names.append("switch/thrust")
+    outs.append(ca.vertcat(*[ca.SX(s) for s in p.thrust_switch]))
+    return names, outs
 
 
 def body_guess(sc: Scenario, tk: np.ndarray):

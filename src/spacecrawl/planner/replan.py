@@ -117,7 +117,7 @@ class Replanner:
         self.base = _solve.arrays_for(self.comp, sc)
         rows, cols = self.comp.derivatives["jac_g"].sparsity_out("jac_g_x").get_triplet()  # which row reads which variable
         self.jac_rows, self.jac_cols = np.asarray(rows, int), np.asarray(cols, int)
-        self.row_times = prob.row_time_function()
+        self.row_times = self.comp.row_time_function()
         family = np.empty(prob.n_g, object)
         for fam, first, n in prob.g_names:
             family[first:first + n] = fam

@@ -11,18 +11,20 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.planner import heap, memory, solver_cache
+from spacecrawl.planner import compiled, heap, memory
 from spacecrawl.planner.derivatives import nlp_derivatives
-from spacecrawl.planner.formulation import Formulation, build
+from spacecrawl.planner.formulation import Formulation, build, pack_outputs, robot_model
 from spacecrawl.planner.kinematics import omega_np
 from spacecrawl.plan.file import SAMPLE_HZ, Plan
 from spacecrawl.planner.progress import IterationProgress
+from spacecrawl.planner.retarget import retarget
 from spacecrawl.planner.scenario import Scenario
 from spacecrawl.planner.splines import eval_packed
 
@@ -36,9 +38,9 @@ class MXProblem:
     case1-x). Used for every exact-Hessian solver: a plan's, the warm start solver of a staged
     solve, and every replan's (planner/replan.py)."""
 
-    def __init__(self, prob, g_fn):
-        self.x, self.p = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0)
-        self.f_fn = ca.Function("f", [prob.xvec()], [prob.objective()])  # kept alive with the solvers
+    def __init__(self, n_x: int, f_fn: Any, g_fn: Any):
+        self.x, self.p = ca.MX.sym("x", n_x), ca.MX.sym("p", 0)
+        self.f_fn = f_fn  # kept alive with the solvers
         self.f, self.g = self.f_fn(self.x), g_fn(self.x)
         self.first = None
 
@@ -74,11 +76,17 @@ class Compiled:
     g_fn: Any
     setup_s: float  # derivative functions and the IPOPT solver (or the disk cache's load), after the build
     derivatives: dict[str, Any]  # nlpsol's grad_f, jac_g and hess_lag, shared by the warm solver
-    source: str  # where the derivatives came from: "built" or "disk cache" (solver_cache.py)
+    source: str  # where the functions came from: "built" (symbolic) or "compiled" (planner/compiled.py)
     lift_fn: Any  # x -> the lifted samples' values (a consistent initial guess for a new pose)
     progress: IterationProgress  # IPOPT's iteration callback, on for solves that show progress
     mx: MXProblem  # the same NLP on MX symbols, for solvers built from `derivatives`
     warm_solvers: dict = dataclasses.field(default_factory=dict)  # mu_init -> warm-start solver, built on first use
+    row_times: Any = None  # x -> each constraint row's sample time (planner/replan.py), built on first use
+
+    def row_time_function(self) -> Any:
+        if self.row_times is None:
+            self.row_times = self.form.prob.row_time_function()
+        return self.row_times
 
 
 @dataclass
@@ -153,38 +161,73 @@ def rejected_options(sc: Scenario, why: str) -> SpacecrawlError:
                            f"[solver.ipopt] {dict(so.ipopt)}): {why.rstrip('.')}; `spacecrawl plan --verbose` shows IPOPT's message")
 
 
-def compile_problem(sc: Scenario) -> tuple[Compiled, bool]:
-    """The cached solver for sc's structure (built on first use). Returns (compiled, was_cached)."""
+def compile_problem(sc: Scenario, symbolic: bool = False) -> tuple[Compiled, bool]:
+    """The cached solver for sc's structure (built on first use). Returns (compiled, was_cached).
+    From the structure's compiled library where the user's cache holds one (planner/compiled.py),
+    else built symbolically, and then compiled in the background for the next process. symbolic:
+    build it symbolically whatever the cache holds (what the library is written from)."""
     structure = structure_key(sc)
     key = structure + f"|print={sc.solver.print_level}"
     hit = _CACHE.get(key)
-    if hit is not None:
+    if hit is not None and not (symbolic and hit.source == "compiled"):
         return hit, True
+    exact = sc.solver.hessian == "exact"
+    lib_key = compiled.entry_key(structure, robot_model(sc.robot)) if exact else ""
+    entry = compiled.load(lib_key) if exact and not symbolic else None
+    c = _from_library(sc, entry, lib_key) if entry is not None else None
+    if c is None:
+        c = _from_symbols(sc)
+        if exact and not symbolic:
+            compiled.build_in_background(lib_key, sc)
+    _CACHE[key] = c
+    return c, False
+
+
+def _from_symbols(sc: Scenario) -> Compiled:
     form = build(sc)
     t0 = time.perf_counter()
     x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
-    exact = sc.solver.hessian == "exact"
-    disk_key = solver_cache.entry_key(structure, form.parts.model)
-    derivs = solver_cache.load(disk_key) if exact else None
-    source = "disk cache" if derivs else "built"
     progress = IterationProgress(form.prob.n_x, form.prob.n_g)
     g_fn = ca.Function("g", [x], [g])
-    mx = MXProblem(form.prob, g_fn)
+    mx = MXProblem(form.prob.n_x, ca.Function("f", [x], [f]), g_fn)
     opts = {**ipopt_options(sc, False), "iteration_callback": progress}
-    if exact and not derivs:  # differentiate (what the disk cache saves)
+    if sc.solver.hessian == "exact":  # differentiated here, per piece (planner/derivatives.py)
         derivs = nlp_derivatives(form.prob)
-        solver_cache.store_in_background(disk_key, derivs)
-    if derivs:
         solver = mx.solver("spacecrawl", {**opts, **derivs})
     else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian
+        derivs = {}
         solver = _nlpsol("spacecrawl", {"x": x, "f": f, "g": g}, opts)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     lift_fn = form.prob.lifted_function()
-    c = Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0, derivs or {}, source, lift_fn, progress,
-                 mx)
-    _CACHE[key] = c
-    return c, False
+    return Compiled(form, solver, pack, names, g_fn, time.perf_counter() - t0, derivs, "built", lift_fn, progress, mx)
+
+
+def _from_library(sc: Scenario, e: compiled.Entry, lib_key: str) -> Compiled | None:
+    """The structure from its compiled library: the variables laid out for sc (no symbolic
+    problem), the numbers of the rest from the entry; None when they do not match (then removed)."""
+    form = build(sc, layout_only=True)
+    t0 = time.perf_counter()
+    prob = form.prob
+    try:
+        compiled.restore(prob, e)
+    except ValueError as err:
+        print(f"note: compiled structure {lib_key} does not match this problem ({err}); ignored", file=sys.stderr)
+        compiled.remove(lib_key)
+        return None
+    fns = e.functions
+    if prob.lifted:  # a consistent initial guess of the lifted samples, as a symbolic build makes
+        first = prob.blocks[prob.lifted[0][0]].offset
+        vals = np.array(fns["lift"](np.concatenate(prob.x0))).ravel()
+        sizes = [int(np.prod(prob.blocks[name].shape)) for name, _ in prob.lifted]
+        prob.x0[-len(sizes):] = np.split(vals, np.cumsum(sizes)[:-1])
+        assert first + len(vals) == prob.n_x
+    progress = IterationProgress(prob.n_x, prob.n_g)
+    mx = MXProblem(prob.n_x, fns["f"], fns["g"])
+    derivs = {"grad_f": fns["nlp_grad_f"], "jac_g": fns["nlp_jac_g"], "hess_lag": fns["nlp_hess_l"]}
+    solver = mx.solver("spacecrawl", {**ipopt_options(sc, False), "iteration_callback": progress, **derivs})
+    return Compiled(form, solver, fns["pack"], e.pack_names, fns["g"], time.perf_counter() - t0, derivs, "compiled",
+                    fns["lift"], progress, mx, row_times=fns["row_times"])
 
 
 def arrays_for(comp: Compiled, sc: Scenario) -> dict[str, np.ndarray]:
@@ -219,23 +262,6 @@ def solver_for(comp: Compiled, warm: bool, mu_init: float = WARM_MU) -> Any:
             comp.warm_solvers[mu_init] = _nlpsol(name, {"x": form.prob.xvec(), "f": form.prob.objective(),
                                                         "g": form.prob.gvec()}, opts)
     return comp.warm_solvers[mu_init]
-
-
-def pack_outputs(form: Formulation) -> tuple[list[str], list[Any]]:
-    p = form.parts
-    names, outs = [], []
-    for sp in (p.base_pos, p.base_euler, p.thrust):
-        names.append(f"spline/{sp.name}")
-        outs.append(sp.packed())
-    for arm in p.arms:
-        for sp in (arm.motion, arm.force):
-            names.append(f"spline/{sp.name}")
-            outs.append(sp.packed())
-        names.append(f"switch/{arm.arm}")
-        outs.append(ca.vertcat(*[ca.SX(s) for s in arm.switch]))
-    names.append("switch/thrust")
-    outs.append(ca.vertcat(*[ca.SX(s) for s in p.thrust_switch]))
-    return names, outs
 
 
 def switch_blocks(form: Formulation) -> list[str]:
@@ -285,7 +311,8 @@ def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
     if hit is None or hit[1] > MEMORY_MAX_DISTANCE:
         return None
     entry, dist = hit
-    r1 = _solve_once(sc, entry, fixed_timing=True, progress=progress, label=f"{sc.name} (from memory, timing held)",
+    start = SimpleNamespace(x=retarget(entry.x, entry.poses, comp, sc), lam_x=entry.lam_x, lam_g=entry.lam_g)
+    r1 = _solve_once(sc, start, fixed_timing=True, progress=progress, label=f"{sc.name} (from memory, timing held)",
                      mu_init=MEMORY_MU)
     if not r1.success:
         print(f"note: the warm start from {entry.scenario} ({entry.path.name}) failed ({r1.status}); solving cold",
@@ -411,7 +438,7 @@ def _solve_once(sc: Scenario, warm: Any = None, fixed_timing: bool = False, prog
                         np.gradient(plan.base_omega, plan.t, axis=0) ** 2, 1)))),
                     "max_abs_base_euler_deg": np.degrees(np.abs(plan.base_euler).max(0)).tolist(),
                     "worst_constraint": worst, "build_time_s": build_s, "setup_time_s": setup_s,
-                    "solver_source": "memory" if cached else comp.source,
+                    "solver_source": comp.source, "setup_reused": cached,
                     "variables": form.prob.n_x, "constraints": form.prob.n_g,
                     "polys_per_phase": sc.gait.polys_per_phase, "contacts": sc.gait.contacts,
                     "duration_s": sc.duration, "goal_base_pos": list(sc.goal_pos), "scenario_source": sc.source,
