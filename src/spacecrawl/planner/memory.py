@@ -14,7 +14,9 @@ one line.
 Distance between two problems of one structure: |d start_pos| + |d goal_pos| (m) plus
 ROT_M_PER_RAD times (|d start_euler| + |d goal_euler|) (rad), the Euclidean norms of the
 differences. A rotation of 0.25 rad counts as 10 cm: about what it moves the EEs of the
-reference robot, whose hips sit ~0.4 m from the body's centre.
+reference robot, whose hips sit ~0.4 m from the body's centre. How far a neighbour may be, and
+how it is moved to the new poses before the warm start: planner/solve.py (MEMORY_MAX_DISTANCE) and
+planner/retarget.py.
 """
 
 from __future__ import annotations

@@ -70,7 +70,7 @@ def _nlpsol(name: str, nlp: dict, opts: dict) -> Any:
 @dataclass
 class Compiled:
     form: Formulation
-    solver: Any  # cold start
+    solver: Any  # cold start (None until first used, with the exact Hessian)
     pack: Any
     pack_names: list[str]
     g_fn: Any
@@ -80,7 +80,7 @@ class Compiled:
     lift_fn: Any  # x -> the lifted samples' values (a consistent initial guess for a new pose)
     progress: IterationProgress  # IPOPT's iteration callback, on for solves that show progress
     mx: MXProblem  # the same NLP on MX symbols, for solvers built from `derivatives`
-    warm_solvers: dict = dataclasses.field(default_factory=dict)  # mu_init -> warm-start solver, built on first use
+    warm_solvers: dict = dataclasses.field(default_factory=dict)  # (mu_init, max_iter) -> warm-start solver, built on first use
     row_times: Any = None  # x -> each constraint row's sample time (planner/replan.py), built on first use
 
     def row_time_function(self) -> Any:
@@ -125,7 +125,11 @@ def structure_key(sc: Scenario) -> str:
 
 WARM_MU = 1e-3  # stage 2 (free durations) from stage 1's optimum
 MEMORY_MU = 1e-5  # a remembered neighbour's solution: already near the optimum (planner/memory.py)
-MEMORY_MAX_DISTANCE = 0.6  # planner/memory.py's distance beyond which a cold solve is as fast
+# planner/memory.py's distance up to which a neighbour is used: moved to the new poses
+# (planner/retarget.py), case1-x's solution solved goals at 0.50 / 0.80 / 0.86 in 10 / 13 / 16
+# iterations held + polish against 51 / 26 / 33 cold, to the cold cost; at 1.03 the held stage took 112
+MEMORY_MAX_DISTANCE = 0.9
+MEMORY_HELD_MAX_ITER = 30  # a held warm stage that needs more has started too far away: solve cold
 # beyond it the held-timing warm solve is followed by a free-timing polish: at 0.16 (case1-x's goal
 # moved 12 cm, 6 cm and 0.06 rad) the held solve alone ended 0.06 % above the cold optimum in 9
 # iterations (the polish: 11 more for -0.08 %); at 0.25 it ended 1.5 % above
@@ -193,7 +197,7 @@ def _from_symbols(sc: Scenario) -> Compiled:
     opts = {**ipopt_options(sc, False), "iteration_callback": progress}
     if sc.solver.hessian == "exact":  # differentiated here, per piece (planner/derivatives.py)
         derivs = nlp_derivatives(form.prob)
-        solver = mx.solver("spacecrawl", {**opts, **derivs})
+        solver = None  # built on first use (solver_for): a warm start from the memory needs only its own
     else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian
         derivs = {}
         solver = _nlpsol("spacecrawl", {"x": x, "f": f, "g": g}, opts)
@@ -225,8 +229,7 @@ def _from_library(sc: Scenario, e: compiled.Entry, lib_key: str) -> Compiled | N
     progress = IterationProgress(prob.n_x, prob.n_g)
     mx = MXProblem(prob.n_x, fns["f"], fns["g"])
     derivs = {"grad_f": fns["nlp_grad_f"], "jac_g": fns["nlp_jac_g"], "hess_lag": fns["nlp_hess_l"]}
-    solver = mx.solver("spacecrawl", {**ipopt_options(sc, False), "iteration_callback": progress, **derivs})
-    return Compiled(form, solver, fns["pack"], e.pack_names, fns["g"], time.perf_counter() - t0, derivs, "compiled",
+    return Compiled(form, None, fns["pack"], e.pack_names, fns["g"], time.perf_counter() - t0, derivs, "compiled",
                     fns["lift"], progress, mx, row_times=fns["row_times"])
 
 
@@ -247,21 +250,28 @@ def arrays_for(comp: Compiled, sc: Scenario) -> dict[str, np.ndarray]:
     return arr
 
 
-def solver_for(comp: Compiled, warm: bool, mu_init: float = WARM_MU) -> Any:
-    """The cold solver, or a warm-start one (IPOPT's warm-start options at this mu_init) built on
-    the same derivative functions, so that every solve of a structure differentiates it once."""
+def solver_for(comp: Compiled, warm: bool, mu_init: float = WARM_MU, max_iter: int | None = None) -> Any:
+    """The cold solver, or a warm-start one (IPOPT's warm-start options at this mu_init, and at
+    most max_iter iterations if given) built on the same derivative functions, so that every solve
+    of a structure differentiates it once."""
     if not warm:
+        if comp.solver is None:  # exact Hessian: on the shared derivative functions
+            opts = {**ipopt_options(comp.form.scenario, False), "iteration_callback": comp.progress}
+            comp.solver = comp.mx.solver("spacecrawl", {**opts, **comp.derivatives})
         return comp.solver
-    if mu_init not in comp.warm_solvers:
+    key = (mu_init, max_iter)
+    if key not in comp.warm_solvers:
         form = comp.form
         opts = {**ipopt_options(form.scenario, True, mu_init), "iteration_callback": comp.progress}
+        if max_iter is not None:
+            opts["ipopt.max_iter"] = max_iter
         name = f"spacecrawl_warm_{len(comp.warm_solvers)}"
         if comp.derivatives:
-            comp.warm_solvers[mu_init] = comp.mx.solver(name, {**opts, **comp.derivatives})
+            comp.warm_solvers[key] = comp.mx.solver(name, {**opts, **comp.derivatives})
         else:  # limited-memory Hessian: no derivative functions to share
-            comp.warm_solvers[mu_init] = _nlpsol(name, {"x": form.prob.xvec(), "f": form.prob.objective(),
-                                                        "g": form.prob.gvec()}, opts)
-    return comp.warm_solvers[mu_init]
+            comp.warm_solvers[key] = _nlpsol(name, {"x": form.prob.xvec(), "f": form.prob.objective(),
+                                                    "g": form.prob.gvec()}, opts)
+    return comp.warm_solvers[key]
 
 
 def switch_blocks(form: Formulation) -> list[str]:
@@ -313,7 +323,7 @@ def _solve_from_memory(sc: Scenario, progress: bool) -> Result | None:
     entry, dist = hit
     start = SimpleNamespace(x=retarget(entry.x, entry.poses, comp, sc), lam_x=entry.lam_x, lam_g=entry.lam_g)
     r1 = _solve_once(sc, start, fixed_timing=True, progress=progress, label=f"{sc.name} (from memory, timing held)",
-                     mu_init=MEMORY_MU)
+                     mu_init=MEMORY_MU, max_iter=MEMORY_HELD_MAX_ITER)
     if not r1.success:
         print(f"note: the warm start from {entry.scenario} ({entry.path.name}) failed ({r1.status}); solving cold",
               file=sys.stderr)
@@ -368,7 +378,7 @@ def _solve_cold(sc: Scenario, warm: Result | None, staged: bool, progress: bool)
 
 
 def _solve_once(sc: Scenario, warm: Any = None, fixed_timing: bool = False, progress: bool = False,
-                label: str | None = None, mu_init: float = WARM_MU) -> Result:
+                label: str | None = None, mu_init: float = WARM_MU, max_iter: int | None = None) -> Result:
     """One IPOPT call. fixed_timing holds every switch time at its initial guess, or at the warm
     start's (by its bounds: the same compiled problem serves every stage). warm: a Result, or
     anything with x, lam_x and lam_g (a remembered solution)."""
@@ -389,11 +399,11 @@ def _solve_once(sc: Scenario, warm: Any = None, fixed_timing: bool = False, prog
         args = dict(x0=arr["x0"], lbx=arr["lbx"], ubx=arr["ubx"], lbg=arr["lbg"], ubg=arr["ubg"])
         if warm is not None:
             args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
-        if warm is not None and mu_init not in comp.warm_solvers:
-            t0 = time.perf_counter()
-            solver_for(comp, True, mu_init)
+        if (comp.solver is None if warm is None else (mu_init, max_iter) not in comp.warm_solvers):
+            t0 = time.perf_counter()  # this solve's solver is built now: set-up, not solve time
+            solver_for(comp, warm is not None, mu_init, max_iter)
             setup_s += time.perf_counter() - t0
-        solver = solver_for(comp, warm is not None, mu_init)
+        solver = solver_for(comp, warm is not None, mu_init, max_iter)
     except OptionsRejected as e:
         raise rejected_options(sc, str(e)) from None
     comp.progress.start(label or sc.name, arr["lbg"], arr["ubg"], progress)
