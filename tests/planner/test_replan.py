@@ -161,3 +161,55 @@ def test_track_replan_from_a_plan_file(tmp_path, capsys):
     reader = imageio_ffmpeg.read_frames(str(out / "tracking.mp4"))
     next(reader)
     assert abs(sum(1 for _ in reader) - 10.0 * 25) <= 2  # 10 s at 25 fps, drawn from the targets in force
+
+
+def test_a_new_goal_replans_to_it_and_a_keepout_moves_the_foothold_out(running):
+    """Replanner.set_goal: the replan ends at the new goal (to the end, not a rejoin); set_keepouts:
+    an upcoming foothold inside a disc lands outside it, and the replanned part passes the checker."""
+    sc = small_scenario()
+    rp = Replanner.from_result(sc, running)
+    goal = np.array(sc.goal_pos) + [0.0, 0.05, 0.0]
+    rp.set_goal(goal, sc.goal_euler)
+    st = displaced(running.plan, T_REPLAN, dp=(0, 0, 0), dv=(0, 0, 0), de=(0, 0, 0))
+    r = rp.replan(st, max_iter=100)
+    assert r.success, r.status
+    assert np.allclose(r.plan.base_pos[-1], goal, atol=1e-6)
+    rp.restart()
+    assert rp.sc.goal_pos == sc.goal_pos and not rp.to_end  # a new run of the same plan
+    # a disc on an arm's next touchdown after T_REPLAN
+    plan = running.plan
+    i = next(a for a in range(len(plan.arm_names))
+             if np.any(~plan.contact[int(T_REPLAN * 100):-1, a] & plan.contact[int(T_REPLAN * 100) + 1:, a]))
+    c = plan.contact[:, i]
+    down = int(np.flatnonzero(~c[:-1] & c[1:] & (np.arange(len(c) - 1) >= T_REPLAN * 100))[0]) + 1
+    centre = plan.ee_pos[down, i, :2]
+    rp.set_keepouts(np.array([[*centre, 0.03]]))
+    r = rp.replan(st, max_iter=100)
+    assert r.success, r.status
+    foot = r.plan.ee_pos[min(down + 20, len(plan.t) - 1), i, :2]  # the arm's EE during that stance
+    assert np.linalg.norm(foot - centre) >= 0.03
+    rep = check_plan(window(r.plan, T_REPLAN), formulation.robot_model(sc.robot), clearance=sc.clearance,
+                     goal=np.array(sc.goal_pos))
+    failed = [c.name for c in rep.checks if not c.passed and c.name != "swing_mid_clearance"]
+    assert not failed, rep.text()
+
+
+@pytest.mark.slow
+def test_replanning_answers_a_goal_change_and_a_keepout_that_a_plain_run_loses():
+    """case1-x under impedance, the goal +0.3 m in y at 8 s and a 12 cm keep-out on LF's next
+    touchdown from 0.5 s: lost without replanning, reached with it (evaluate/events.py)."""
+    from spacecrawl.evaluate.events import Events, GoalChange, Keepout
+    from spacecrawl.evaluate.runner import run_tracking
+    from spacecrawl.plan.file import load_plan
+    from spacecrawl.plan.track import load_track_plan
+    from spacecrawl.planner.replan import replanner_for
+
+    plan = load_track_plan("tests/data/case1-x")
+    events = Events(goal_changes=(GoalChange(8.0, (0.0, 0.3, 0.0)),), keepouts=(Keepout(0.5, 0.12, arm="LF"),))
+    plain = run_tracking(plan, "impedance", events=events).summary["events"]
+    assert plain["lost"] and plain["final_goal_error_m"] > 0.25 and plain["keepout_docks"]
+    res = run_tracking(plan, "impedance", replanner=replanner_for(load_plan("tests/data/case1-x")), replan_hz=2.0,
+                       events=events)
+    e, whys = res.summary["events"], [r["why"] for r in res.summary["replanning"]["replans"]]
+    assert not e["lost"] and e["final_goal_error_m"] < 0.05 and e["keepout_docks"] == []
+    assert whys[0] == "keep-out" and "goal changed" in whys

@@ -40,6 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also render the run to DIR/tracking.mp4 (25 fps, the plan's body path and EE targets drawn)")
     p.add_argument("--force", action="store_true",
                    help="track a plan that plan.json marks failed, or whose arrays stop before its duration")
+    p.add_argument("--events", default=None, metavar="FILE",
+                   help="goal changes and keep-out zones during the run, a TOML file (evaluate/events.py has an "
+                        "example); a dock inside an active keep-out or a final body position more than 5 cm from "
+                        "the goal in force loses the run")
     _replan_arguments(p)
     p.set_defaults(func=run)
 
@@ -195,7 +199,10 @@ def run(args: argparse.Namespace) -> int:
     from spacecrawl.evaluate.controllers import make_controller
     from spacecrawl.evaluate.runner import run_tracking
 
+    from spacecrawl.evaluate.events import load_events
+
     _check_replan(args)
+    events = load_events(args.events) if args.events is not None else None  # a bad file fails first
     options = {}
     if args.policy is not None:
         options["policy"] = args.policy  # make_controller refuses it for a controller without one
@@ -205,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
     if plan.not_trackable and not args.force:
         raise SpacecrawlError(f"not tracking {args.plan_dir}: {plan.not_trackable}; --force tracks it anyway")
     ctrl = make_controller(args.controller, **options)  # unknown names and missing policies fail next
+    if events is not None:
+        events.keepout_discs(plan)  # a keep-out on an unknown arm, or one with no touchdown left, fails here
     out = prepare_out_dir(args.out)
     replanner, trigger = _replanner(args)
     if plan.not_trackable:
@@ -212,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"tracking {plan.name} ({plan.robot.name}, {plan.t[-1]:.1f} s) with {args.controller}"
           f"{' (randomized)' if args.randomize else ''}, seed {args.seed}")
     res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize, replanner=replanner,
-                       replan_hz=args.replan or 0.0, replan_trigger=trigger)
+                       replan_hz=args.replan or 0.0, replan_trigger=trigger, events=events)
     save_result(res, out, plots=not args.no_plots)
     if args.video:
         from spacecrawl.robot.render import PATH_EVERY_S, render_video
@@ -244,6 +253,12 @@ def run(args: argparse.Namespace) -> int:
           f"{s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s")
     if "replanning" in s:
         print(_replan_line(s))
+    if "events" in s:
+        e = s["events"]
+        docks = "; ".join(f"{d['arm']} at {d['t']:.2f} s (keep-out {d['keepout']})" for d in e["keepout_docks"])
+        print(f"events: final body error to the goal in force {e['final_goal_error_m']:.3f} m, "
+              f"{len(e['keepout_docks'])} docks inside a keep-out{': ' + docks if docks else ''}; "
+              f"{'LOST' if e['lost'] else 'reached'}")
     if not res.completed:
         print("warning: the simulation became non-finite; the run stopped early (see sim_time_s)")
     print(f"wrote {out}/tracking.json, tracking.npz")

@@ -27,9 +27,10 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from spacecrawl.control.interface import RobotState
+from spacecrawl.evaluate.events import EventLog
 from spacecrawl.plan.track import SERIES, TrackPlan
 from spacecrawl.geometry import euler_to_matrix, matrix_to_euler, quat_to_matrix
-from spacecrawl.planner.replan import MeasuredState, Replanner, ReplanResult
+from spacecrawl.planner.replan import EVENT_MAX_ITER, MeasuredState, Replanner, ReplanResult
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,7 @@ class ReplanLoop:
     records: list[dict] = field(default_factory=list)
     pending: Pending | None = None
     checks: int = 0
+    events: EventLog | None = None  # goal changes and keep-outs (evaluate/events.py): each forces a replan
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.rate_hz) or self.rate_hz <= 0:
@@ -120,10 +122,12 @@ class ReplanLoop:
         if self.pending is None and t >= self.next_t - 1e-9 and t < self.end - self.knot_dt / 2:
             self.checks += 1
             dev, err = mean_deviation(self.recent)
-            why = self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names)
+            event = self._events_changed(t)
+            why = event or self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)
             if why is not None:
-                r = self.replanner.replan(anchored(self.current, k, t, dev, state))
+                r = self.replanner.replan(anchored(self.current, k, t, dev, state),
+                                          **({"max_iter": EVENT_MAX_ITER} if event else {}))
                 rec = {"t_s": r.t_knot, "why": why, "solve_time_s": r.solve_s, "status": r.status,
                        "iterations": r.iterations, "predicted_goal_error_m": r.predicted_goal_error_m,
                        "free_variables": r.free_variables, "switched_at_s": None}
@@ -132,6 +136,24 @@ class ReplanLoop:
                 self.pending = Pending(k + delay, r, rec)
                 self.next_t = self._on_knot(max(t + self.period, t + delay / self.control_hz))
         return new
+
+    def _events_changed(self, t: float) -> str | None:
+        """Hand the replanner the goal and the keep-outs in force at t; the reason to replan when
+        they changed since the last check."""
+        if self.events is None:
+            return None
+        rp, why = self.replanner, []
+        planned = rp.planned_sc
+        goal, yaw = self.events.events.goal_in_force(t, np.array(planned.goal_pos), planned.goal_euler[2])
+        if not np.allclose(goal, rp.sc.goal_pos) or not np.isclose(yaw, rp.sc.goal_euler[2]):
+            rp.set_goal(goal, (planned.goal_euler[0], planned.goal_euler[1], yaw))
+            why.append("goal changed")
+        active = self.events.starts <= t
+        discs = np.column_stack([self.events.centres[active], self.events.radii[active]])
+        if discs.shape != rp.keepouts.shape or not np.allclose(discs, rp.keepouts):
+            rp.set_keepouts(discs)
+            why.append("keep-out")
+        return " and ".join(why) or None
 
     def _lost(self, k: int, state: RobotState) -> np.ndarray:
         """Arms the plan has had docked for dock_grace_s that are not docked."""

@@ -22,6 +22,7 @@ from spacecrawl.geometry import matrix_to_euler, quat_to_matrix
 from spacecrawl.control.interface import Controller, RobotState
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate.controllers import make_controller
+from spacecrawl.evaluate.events import EventLog, Events
 from spacecrawl.control import randomize as rnd
 from spacecrawl.evaluate.faults import Fault
 from spacecrawl.evaluate.metrics import tracking_errors
@@ -73,25 +74,27 @@ def run_tracking(plan: TrackPlan, controller: str | Controller = "diffik", seed:
                  randomize: bool | rnd.Randomization = False, n_threads: int = 1,
                  sim_model: SimModel | None = None, fault: Fault | None = None,
                  replanner: "Replanner | None" = None, replan_hz: float = 2.0,
-                 replan_trigger: "ReplanTrigger | None" = None) -> TrackingResult:
+                 replan_trigger: "ReplanTrigger | None" = None, events: Events | None = None) -> TrackingResult:
     """Track `plan` with one simulated robot; returns the series and the tracking.json summary.
     sim_model: how to step the physics (default: the evaluation model, the robot config's).
     fault: one of evaluate/faults.py's faults, injected into the run (default: none).
+    events: goal changes and keep-out zones during the run (evaluate/events.py).
     replanner: re-solve the rest of the maneuver at replan_hz from the observed state
     (evaluate/replanning.py); the errors are then measured against the plan in force at each step."""
     return run_tracking_batch([plan], controller, seed, randomize, n_threads, sim_model, fault, replanner,
-                              replan_hz, replan_trigger)[0]
+                              replan_hz, replan_trigger, events)[0]
 
 
 def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "diffik", seed: int = 0,
                        randomize: bool | rnd.Randomization = False, n_threads: int = 1,
                        sim_model: SimModel | None = None, fault: Fault | None = None,
                        replanner: "Replanner | None" = None, replan_hz: float = 2.0,
-                       replan_trigger: "ReplanTrigger | None" = None) -> list[TrackingResult]:
+                       replan_trigger: "ReplanTrigger | None" = None,
+                       events: Events | None = None) -> list[TrackingResult]:
     """Track every plan at once, one simulated robot each, in one batched simulation and one
     controller call per step; the results are each plan's own run (a plan that ends before the
     longest holds its last sample, and its errors stop at its end). The plans share a robot and a
-    surface. A fault, a replanner or a randomization that changes the robot's mass take one plan."""
+    surface. A fault, a replanner, events or a randomization that changes the robot's mass take one plan."""
     for plan in plans:
         plan.validate()
     if not plans:
@@ -99,8 +102,8 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
     N = len(plans)
     desc0, surface = plans[0].robot, plans[0].surface
     if N > 1:
-        if fault is not None or replanner is not None:
-            raise SpacecrawlError("a fault or a replanner acts on one run: track one plan")
+        if fault is not None or replanner is not None or events:
+            raise SpacecrawlError("a fault, a replanner or events act on one run: track one plan")
         if any(p.robot != desc0 or p.surface != surface for p in plans):
             raise SpacecrawlError("plans tracked in one batch must share their robot and surface")
     ctrl = make_controller(controller) if isinstance(controller, str) else controller
@@ -159,6 +162,9 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
         from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
 
         loop = ReplanLoop(replanner, replan_hz, plans[0], desc.policy_hz, replan_trigger or ReplanTrigger())
+    log = EventLog.on(events, subs[0]) if events else None
+    if log is not None and loop is not None:  # the replans answer the events
+        loop.events = log
     in_force = subs  # the plans in force; a replan's plan keeps the earlier samples of the one it replaces
     plan_ids, t_grid = np.arange(N), subs[int(np.argmax(lengths))].t
     n_done = 0
@@ -181,6 +187,8 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
                        ("dock_broken", ev.dock_broken), ("body_collision", ev.body_collision)):
             steps[key][k] = v
         ok = record(k + 1)
+        if log is not None:
+            log.after_step(float(t_grid[k + 1]), np.asarray(ev.dock_engaged)[0], np.asarray(sim.ee_pos)[0])
         n_done = k + 1
         if not ok:
             break
@@ -189,13 +197,14 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
     peak = sim.docks.peak_force.max(-1).values.cpu().numpy()  # (N,) over each run's arms
     return [_result(b, plans[b], in_force[b], subs[b], min(n_done + 1, int(lengths[b])), int(lengths[b]), rec,
                     steps, applied_offset[b],
-                    perts[b], name, desc, float(peak[b]), sim.dt, wall, fault, loop, seed, spec)
+                    perts[b], name, desc, float(peak[b]), sim.dt, wall, fault, loop, seed, spec, log)
             for b in range(N)]
 
 
 def _result(b: int, plan: TrackPlan, in_force: TrackPlan, sub: TrackPlan, n: int, K: int, rec: dict, steps: dict,
             applied_offset, pert, name: str, desc,
-            peak_force: float, dt: float, wall: float, fault: Fault, loop, seed: int, spec) -> TrackingResult:
+            peak_force: float, dt: float, wall: float, fault: Fault, loop, seed: int, spec,
+            log: EventLog | None = None) -> TrackingResult:
     """Run b's series and summary: its first K samples (n of them hold data)."""
     r = {key: v[:K, b] for key, v in rec.items()}
     ach_R = quat_to_matrix(r["achieved_base_quat"][:n])
@@ -217,6 +226,9 @@ def _result(b: int, plan: TrackPlan, in_force: TrackPlan, sub: TrackPlan, n: int
         summary["fault"] = fault.name
     if loop is not None:
         summary["replanning"] = loop.summary()
+    if log is not None:  # the goal in force is the original plan's last pose moved by the changes
+        summary["events"] = log.summary(float(sub.t[n - 1]), r["achieved_base_pos"][n - 1], sub.base_pos[-1],
+                                        float(sub.base_euler[-1, 2]))
     return TrackingResult(controller=name, plan=plan.name, seed=seed, randomized=spec is not None,
                           completed=n == K and bool(np.isfinite(r["qpos"][n - 1]).all()), arm_names=desc.arm_names,
                           series=series, summary=summary)

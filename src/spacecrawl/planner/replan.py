@@ -20,6 +20,9 @@ period). Only bounds change:
     row reads, or that a row after the rejoin reads, is pinned at the running plan's value, so that
     IPOPT removes it (fixed_variable_treatment make_parameter) and the plan after the rejoin stays
     the running plan, consistent; rows left with no free variable are dropped too.
+After an event (evaluate/events.py) the replans run to the end instead of rejoining: set_goal moves
+the final node's bounds, the running plan and the reference to a new goal (planner/retarget.py);
+set_keepouts moves every upcoming foothold inside a keep-out disc out of it and pins it there.
 The initial point is the running plan with the measured deviation faded out over the horizon. The
 new plan keeps the original clock (t = 0 at the maneuver's start), so a controller switches to it
 by index.
@@ -27,6 +30,7 @@ by index.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -50,6 +54,7 @@ FOOTHOLD_TOL_M = 0.01
 # to the next replan, short enough that a dock that engages late is used again.
 UNDOCKED_HOLD_S = 1.0
 HORIZON_S = 3.0  # re-planned span before the rejoin (measured on case1-x: 2 s was no faster, 5 s slower)
+KEEPOUT_MARGIN_M = 0.02  # a foothold moved out of a keep-out disc lands this far outside its edge
 # weight of the pull back to the first plan (1/m^2 s, 1/rad^2 s): with 1e3 a replan after the 30 N s
 # impulse gave 6.3 mm mean body error on case1-x (no replanning: 6.2 mm; weight 0: 9.2 mm)
 REFERENCE_WEIGHT = 1e3
@@ -61,6 +66,10 @@ REFERENCE_WEIGHT = 1e3
 # at most 30 iterations, and the 4 that did not used all of 60 (0.9-1.2 s): beyond 40 a replan is
 # two periods late and stale, and the last good plan stays in force.
 REPLAN_MAX_ITER = 40
+# a replan that answers an event (a new goal, a keep-out: evaluate/events.py) re-plans to the end
+# once, not every period: case1-x's goal moved 0.3 m at 8 s took 24 iterations from the plan's own
+# state, 40 were not enough from a tracked one
+EVENT_MAX_ITER = 100
 REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
                 "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0}
 
@@ -113,6 +122,10 @@ class Replanner:
             raise SpacecrawlError(f"the plan's solver state does not match scenario {sc.name} ({len(x)} variables; "
                                   f"the scenario builds {prob.n_x})")
         self.initial = np.array(x, float).copy()
+        self.planned_sc = sc  # the scenario as planned (restart() returns to it)
+        self.first = self.initial.copy()
+        self.keepouts = np.zeros((0, 3))  # (n, 3): centre x, y and radius of the keep-outs in force
+        self.to_end = False  # replan to the goal (after a goal change), not to the rejoin knot
         self.restart()
         self.base = _solve.arrays_for(self.comp, sc)
         rows, cols = self.comp.derivatives["jac_g"].sparsity_out("jac_g_x").get_triplet()  # which row reads which variable
@@ -131,16 +144,47 @@ class Replanner:
 
     def restart(self) -> None:
         """Replan from the plan this replanner was made for again (a new run of the same plan)."""
+        if getattr(self, "planned_sc", None) is not None and self.sc is not self.planned_sc:
+            self.sc = self.planned_sc
+            self.base = _solve.arrays_for(self.comp, self.sc)
+        if hasattr(self, "first"):
+            self.initial = self.first.copy()
+            self.keepouts = np.zeros((0, 3))
+            self.to_end = False
         self.x = self.initial.copy()
+
+    def set_goal(self, goal_pos: np.ndarray, goal_euler: np.ndarray) -> None:
+        """A new goal for the replans from now on: the final node's bounds move there, the running
+        plan and the first plan (the reference the replans are pulled to) are moved to it
+        (planner/retarget.py), and every replan re-plans to the end instead of rejoining."""
+        from spacecrawl.planner import memory
+        from spacecrawl.planner.retarget import retarget
+
+        new = dataclasses.replace(self.sc, goal_pos=tuple(float(v) for v in goal_pos),
+                                  goal_euler=tuple(float(v) for v in goal_euler))
+        old = memory.poses_of(self.sc)
+        self.x = retarget(self.x, old, self.comp, new)
+        self.initial = retarget(self.initial, old, self.comp, new)
+        self.sc, self.base, self.to_end = new, _solve.arrays_for(self.comp, new), True
+
+    def set_keepouts(self, discs: np.ndarray) -> None:
+        """Keep-out discs (n, 3: centre x, y, radius) in force from now on: a replan moves every
+        upcoming foothold inside one out of it (radially, KEEPOUT_MARGIN_M beyond its edge; a
+        foothold at the centre moves back towards the arm's previous one) and pins it there (a
+        disc is not convex: a free foothold could not be kept out of it by bounds), and re-plans
+        to the end."""
+        self.keepouts = np.asarray(discs, float).reshape(-1, 3)
+        self.to_end = self.to_end or len(self.keepouts) > 0
 
     @classmethod
     def from_result(cls, sc: Scenario, r: _solve.Result) -> "Replanner":
         return cls(sc, r.x)
 
     # ---------------------------------------------------------------------------------------
-    def replan(self, state: MeasuredState) -> ReplanResult:
-        """Re-solve the next `horizon` s from `state` and rejoin the running plan there; on success
-        the result becomes the running plan of the next replan."""
+    def replan(self, state: MeasuredState, max_iter: int = REPLAN_MAX_ITER) -> ReplanResult:
+        """Re-solve the next `horizon` s from `state` and rejoin the running plan there (after a
+        goal change or a keep-out: to the end); on success the result becomes the running plan of
+        the next replan."""
         t0 = time.perf_counter()
         form, prob, parts = self.comp.form, self.comp.form.prob, self.comp.form.parts
         k = int(np.argmin(np.abs(self.knots - state.t)))
@@ -164,7 +208,8 @@ class Replanner:
         for name in _solve.switch_blocks(form):  # the gait timing of the running plan
             b = prob.blocks[name]
             pin[b.offset:b.offset + int(np.prod(b.shape))] = True
-        kh = min(k + int(round(self.horizon / self.knot_dt)), len(self.knots) - 1)  # the rejoin knot
+        kh = len(self.knots) - 1 if self.to_end else min(k + int(round(self.horizon / self.knot_dt)),
+                                                           len(self.knots) - 1)  # the rejoin knot
         th = float(self.knots[kh])
         for name, value, rate in (("base_pos", state.base_pos, state.base_vel),
                                   ("base_euler", state.base_euler, euler_rates(state.base_euler, state.base_omega))):
@@ -196,6 +241,8 @@ class Replanner:
                     set_block(f"ee.{arm.arm}.force[{ci}].value", rows, 0.0)
                     set_block(f"ee.{arm.arm}.force[{ci}].deriv", rows, 0.0)
 
+        if len(self.keepouts):
+            self._keep_out(x, set_block, tk)
         for name in ("base_pos", "base_euler"):  # rejoin the running plan there (its value and rate)
             set_block(f"{name}.value", kh, prob.block_values(x, f"{name}.value")[kh])
             set_block(f"{name}.deriv", kh, prob.block_values(x, f"{name}.deriv")[kh])
@@ -214,7 +261,7 @@ class Replanner:
         rows = np.flatnonzero(~drop)
         lbg, ubg = self.base["lbg"][rows], self.base["ubg"][rows]
 
-        solver = self._solver(rows)
+        solver = self._solver(rows, max_iter)
         try:
             with heap.kept():
                 sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -234,6 +281,30 @@ class Replanner:
         if success:
             self.x = xs
         return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err, int(free.sum()))
+
+    def _keep_out(self, x: np.ndarray, set_block, tk: float) -> None:
+        """Move every foothold of a stance phase that starts after tk out of the keep-out discs."""
+        prob, parts = self.comp.form.prob, self.comp.form.parts
+        c, r = self.keepouts[:, :2], self.keepouts[:, 2]
+        for arm in parts.arms:
+            name = f"ee.{arm.arm}.contact_pos"
+            feet = prob.block_values(x, name)
+            sw = np.ravel(prob.block_values(x, f"ee.{arm.arm}.switch")) if f"ee.{arm.arm}.switch" in prob.blocks else []
+            starts = np.concatenate([[0.0], sw])[[j for j, on in enumerate(arm.timeline.contact) if on]]
+            for ci, (foot, start) in enumerate(zip(feet, starts)):
+                if start <= tk or arm.contact_pos_fixed[ci]:
+                    continue
+                moved = False
+                for centre, radius in zip(c, r):
+                    d = foot[:2] - centre
+                    if np.linalg.norm(d) >= radius:
+                        continue
+                    if np.linalg.norm(d) < 1e-6:  # at the centre: back towards the previous foothold
+                        d = (feet[ci - 1, :2] if ci > 0 else prob.block_values(x, "base_pos.value")[0, :2]) - centre
+                    out = centre + d / max(np.linalg.norm(d), 1e-12) * (radius + KEEPOUT_MARGIN_M)
+                    foot, moved = np.array([out[0], out[1], float(parts.surface.height(out[0], out[1]))]), True
+                if moved:
+                    set_block(name, ci, foot)
 
     # ---------------------------------------------------------------------------------------
     def _blend(self, x: np.ndarray, name: str, k: int, kh: int, value: np.ndarray, rate: np.ndarray) -> None:
@@ -265,7 +336,7 @@ class Replanner:
         done[pin] = x[pin]
         return done
 
-    def _solver(self, rows: np.ndarray) -> Any:
+    def _solver(self, rows: np.ndarray, max_iter: int = REPLAN_MAX_ITER) -> Any:
         """An IPOPT solver for the rows kept, on the compiled derivatives (no differentiation).
 
         The dropped rows are left out of the NLP, not given infinite bounds: IPOPT keeps a row
@@ -287,7 +358,7 @@ class Replanner:
         hess = ca.Function("replan_hess_lag", [x, p, lam_f, lam], [d["hess_lag"](x, p, lam_f, lam_all)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         opts = {**_solve.ipopt_options(self.comp.form.scenario, False), **REPLAN_IPOPT, "grad_f": d["grad_f"],
-                "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": REPLAN_MAX_ITER}
+                "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": max_iter}
         return mx.solver("spacecrawl_replan", opts, g=mx.g[idx])
 
 
