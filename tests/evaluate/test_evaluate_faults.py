@@ -167,3 +167,33 @@ def test_unknown_fault_is_one_line(tmp_path, capsys):
 def test_every_fault_is_named_and_described(name):
     f = F.make_fault(name)
     assert f.name == name and len(f.description) > 10
+
+
+def test_the_changes_catalog_sets_its_events_and_disturbances_from_the_plan():
+    """goal-change: +0.3 m in y at 8 s; keepout: on LF's first touchdown, 3.5 s ahead of it;
+    push-approach: halfway to the first touchdown; dock-lost: LF blocked from its touchdown on."""
+    from spacecrawl.plan.track import load_track_plan
+
+    plan = load_track_plan(DATA)
+    td_lf = F.first_touchdown(plan, "LF")
+    assert set(F.CATALOGS["changes"]) == {"goal-change", "keepout", "push-approach", "dock-lost"}
+    g = F.make_fault("goal-change").events(plan).goal_changes[0]
+    assert g.t == 8.0 and g.move == (0.0, 0.3, 0.0)
+    k = F.make_fault("keepout").events(plan).keepouts[0]
+    assert k.arm == "LF" and k.t == pytest.approx(td_lf - 3.5) and k.radius == 0.12
+    push = F.make_fault("push-approach")
+    push.setup(plan)
+    assert push.at_s == pytest.approx(0.5 * F.first_touchdown(plan))
+    lost = F.make_fault("dock-lost")
+    lost.setup(plan)
+    assert lost.touchdown_s == pytest.approx(td_lf) and lost.window_s[1] == float("inf")
+
+
+def test_a_catalog_row_under_an_event_is_lost_when_the_goal_in_force_is_missed(two_crawls):
+    from spacecrawl.evaluate.fault_catalog import run_catalog
+
+    rows = run_catalog(two_crawls[0], "impedance", ["goal-change"])
+    none, moved = rows
+    assert none["survived"] and "final_goal_error_m" not in none
+    assert not moved["survived"] and moved["final_goal_error_m"] == pytest.approx(0.3, abs=0.03)
+    assert moved["final_base_error_m"] <= 0.05  # the plan itself was tracked: the event is what is missed

@@ -54,6 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("plan_dir", metavar="PLAN_DIR")
     f.add_argument("--controller", default="impedance", help=f"controller name ({names_help()})")
     f.add_argument("--policy", default=None, help=f"exported policy for --controller {', '.join(policy_controllers())}")
+    f.add_argument("--catalog", default="faults", choices=("faults", "changes"),
+                   help="faults (the default): disturbances of the robot; changes: of its environment (a new "
+                        "goal, a keep-out zone) and disturbances where replanning must do no harm")
     f.add_argument("--faults", nargs="+", default=None, help="a subset of the catalog (default: all)")
     f.add_argument("--out", required=True, help="output directory")
     _replan_arguments(f)
@@ -83,11 +86,12 @@ class _FaultCatalogHelp(argparse.HelpFormatter):
 
     def add_text(self, text: str | None) -> None:
         if text == self.CATALOG:
-            from spacecrawl.evaluate.faults import FAULTS
+            from spacecrawl.evaluate.faults import CATALOGS
 
-            super().add_text("the catalog:")
-            for name, cls in FAULTS.items():
-                super().add_text(f"  {name}: {cls.description}")
+            for catalog, entries in CATALOGS.items():
+                super().add_text(f"--catalog {catalog}:")
+                for name, cls in entries.items():
+                    super().add_text(f"  {name}: {cls.description}")
             return
         super().add_text(text)
 
@@ -135,12 +139,12 @@ def _replan_line(summary: dict) -> str:
 def _faults(args: argparse.Namespace) -> int:
     from spacecrawl.plan.track import load_track_plan
     from spacecrawl.evaluate import fault_catalog
-    from spacecrawl.evaluate.faults import FAULTS, make_fault
+    from spacecrawl.evaluate.faults import CATALOGS, make_fault
     from spacecrawl.evaluate.controllers import make_controller
     from spacecrawl.paths import prepare_out_dir
 
     _check_replan(args)
-    names = args.faults or list(FAULTS)
+    names = args.faults or list(CATALOGS[args.catalog])
     for name in names:
         make_fault(name)  # an unknown name fails before any run
     plan = load_track_plan(args.plan_dir)
@@ -152,8 +156,10 @@ def _faults(args: argparse.Namespace) -> int:
     replanner, trigger = _replanner(args)
 
     def show(row: dict) -> None:
+        goal = (f", to the goal in force {row['final_goal_error_m']:.3f} m, {row['keepout_docks']} keep-out docks"
+                if "final_goal_error_m" in row else "")
         print(f"  {row['name']:15s} {'survived' if row['survived'] else 'FAILED  '}  final body error "
-              f"{row['final_base_error_m']:.3f} m, break-aways {row['dock_breakaways']} "
+              f"{row['final_base_error_m']:.3f} m{goal}, break-aways {row['dock_breakaways']} "
               f"({row['unrecovered_breakaways']} unrecovered), peak dock force {row['peak_dock_force_N']:.0f} N"
               + (f", {row['replans']} replans ({row['replan_failures']} failed)" if "replans" in row else ""),
               flush=True)

@@ -1,6 +1,7 @@
-"""`spacecrawl faults`: track one plan once per fault of the catalog (evaluate/faults.py) and say
-which the controller survives: no body collision, no unrecovered dock break-away, final body error
-within 5 cm. Writes faults.json and faults.md."""
+"""`spacecrawl faults`: track one plan once per fault of a catalog (evaluate/faults.py: `faults`,
+or `changes`) and say which the controller survives: no body collision, no unrecovered dock
+break-away, final body error within 5 cm of the plan's end, and under events final error within
+5 cm of the goal in force and no dock inside a keep-out. Writes faults.json and faults.md."""
 
 from __future__ import annotations
 
@@ -36,8 +37,11 @@ def fault_row(fault: Fault, res) -> dict:
                  "replan_solve_median_s": r["solve_time_median_s"], "replan_solve_max_s": r["solve_time_max_s"],
                  "replan_solve_times_s": [x["solve_time_s"] for x in r["replans"]]}
     lost = unrecovered_breaks(res.series)
+    ev = s.get("events")
+    if ev is not None:  # the goal in force and the keep-outs decide (evaluate/events.py)
+        extra.update({"final_goal_error_m": ev["final_goal_error_m"], "keepout_docks": len(ev["keepout_docks"])})
     ok = (res.completed and not s["body_collision"] and lost == 0
-          and s["final_base_error_m"] <= FINAL_ERROR_LIMIT_M)
+          and s["final_base_error_m"] <= FINAL_ERROR_LIMIT_M and not (ev is not None and ev["lost"]))
     return {"name": fault.name, "description": fault.description, "survived": bool(ok),
             "completed": res.completed, "body_collision": s["body_collision"],
             "dock_breakaways": s["dock_breakaways"], "unrecovered_breakaways": lost,
@@ -53,7 +57,7 @@ def run_catalog(plan, controller: str, names: list[str], options: dict | None = 
         fault = Fault() if name == "none" else make_fault(name)
         ctrl = make_controller(controller, **(options or {}))
         row = fault_row(fault, run_tracking(plan, ctrl, fault=fault, replanner=replanner, replan_hz=replan_hz,
-                                            replan_trigger=trigger))
+                                            replan_trigger=trigger, events=fault.events(plan)))
         rows.append(row)
         if on_row is not None:
             on_row(row)
@@ -65,12 +69,13 @@ def markdown(rows: list[dict], controller: str, plan: str, replan_hz: float | No
     replans = replan_hz is not None and replan_hz > 0
     lines = [f"Faults on {plan}, controller {controller}{how} (survived: no body collision, no unrecovered "
              f"break-away, final body error <= {FINAL_ERROR_LIMIT_M * 100:.0f} cm)", "",
-             "| fault | survived | final body error (m) | mean body error (m) | break-aways (unrecovered) | "
-             "peak dock force (N) |" + (" replans (failed) | median solve (s) |" if replans else ""),
-             "|---|---|---|---|---|---|" + ("---|---|" if replans else "")]
+             "| fault | survived | final body error (m) | to the goal in force (m) | keep-out docks | mean body error (m) "
+             "| break-aways (unrecovered) | peak dock force (N) |" + (" replans (failed) | median solve (s) |" if replans else ""),
+             "|---|---|---|---|---|---|---|---|" + ("---|---|" if replans else "")]
     for r in rows:
-        line = (f"| {r['name']} | {'yes' if r['survived'] else 'NO'} | {r['final_base_error_m']:.3g} | "
-                f"{r['mean_error_m']['base']:.3g} | {r['dock_breakaways']} ({r['unrecovered_breakaways']}) | "
+        goal = f"{r['final_goal_error_m']:.3g}" if "final_goal_error_m" in r else "-"
+        line = (f"| {r['name']} | {'yes' if r['survived'] else 'NO'} | {r['final_base_error_m']:.3g} | {goal} | "
+                f"{r.get('keepout_docks', '-')} | {r['mean_error_m']['base']:.3g} | {r['dock_breakaways']} ({r['unrecovered_breakaways']}) | "
                 f"{r['peak_dock_force_N']:.1f} |")
         if replans:
             med = r.get("replan_solve_median_s")

@@ -4,7 +4,8 @@ name says, for `spacecrawl faults` (and run_tracking(fault=...)).
 A fault may change the simulated robot (`robot`, `edit_model`), hide that change from the controller
 (`controller_robot`), add observation noise (`noise`), act on the simulator before every step
 (`before_step`: thrusters, external force, docks) and delay commands (`latency_steps`). Adding a
-fault is one class here and one entry in FAULTS.
+fault is one class here and one entry in FAULTS (or CHANGES, the catalog of environment changes,
+whose entries give events: evaluate/events.py).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 import torch
 
 from spacecrawl.control.randomize import NoiseConfig, Randomization
+from spacecrawl.evaluate.events import Events, GoalChange, Keepout
 from spacecrawl.robot.description import RobotDescription
 
 IMPULSE_STEP_S = 0.1  # s over which the impulse's force acts (the 30 N s arrive as 300 N for 0.1 s)
@@ -48,6 +50,10 @@ class Fault:
 
     def before_step(self, sim, t: float) -> None:
         """Act on the simulator before the step that starts at time t."""
+
+    def events(self, plan) -> Events | None:
+        """Events in the environment during the run (evaluate/events.py), read from the plan."""
+        return None
 
 
 @dataclass
@@ -181,10 +187,66 @@ FAULTS: dict[str, type[Fault]] = {f.name: f for f in (ThrusterDead, ThrusterStuc
                                                         MassError, Noise2x, WeakArm, Latency)}
 
 
+def first_touchdown(plan, arm: str | None = None) -> float:
+    """Time of the first planned touchdown (swing -> contact) of `arm`, or of any arm; -1 if none."""
+    idx = range(len(plan.arm_names)) if arm is None else [plan.arm_names.index(arm)]
+    times = [plan.t[td[0] + 1] for a in idx if len(td := np.flatnonzero(~plan.contact[:-1, a] & plan.contact[1:, a]))]
+    return float(min(times)) if times else -1.0
+
+
+# The changes catalog (`spacecrawl faults --catalog changes`): the environment changes during the run,
+# which a plan that does not change cannot answer (goal-change, keepout), or a disturbance where
+# replanning must do no harm (push-approach, dock-lost).
+@dataclass
+class GoalChangeFault(Fault):
+    name: str = "goal-change"
+    description: str = "the goal moves 0.3 m across track (+y) at 8 s (at 40 % of a shorter plan)"
+    move: tuple[float, float, float] = (0.0, 0.3, 0.0)
+    at_s: float = 8.0
+
+    def events(self, plan) -> Events:
+        return Events(goal_changes=(GoalChange(min(self.at_s, 0.4 * float(plan.t[-1])), self.move),))
+
+
+@dataclass
+class KeepoutFault(Fault):
+    name: str = "keepout"
+    description: str = "a 12 cm keep-out on LF's first touchdown, announced 3.5 s before it"
+    arm: str = "LF"
+    radius_m: float = 0.12
+    notice_s: float = 3.5  # a replan to the end takes 1.5-3 s on case1-x (docs/faults.md)
+
+    def events(self, plan) -> Events:
+        td = first_touchdown(plan, self.arm)
+        t = max(0.0, td - self.notice_s) if td >= 0 else 0.0
+        return Events(keepouts=(Keepout(t, self.radius_m, arm=self.arm),))
+
+
+@dataclass
+class PushApproach(Impulse):
+    name: str = "push-approach"
+    description: str = "a 30 N s impulse (+y) halfway through the free flight, before the first touchdown"
+
+    def setup(self, plan) -> None:
+        td = first_touchdown(plan)
+        self.at_s = 0.5 * td if td > 0 else -1.0
+
+
+@dataclass
+class DockLost(DockNoEngage):
+    name: str = "dock-lost"
+    description: str = "the LF dock fails from its first touchdown to the end of the run"
+    window_s: tuple[float, float] = (-0.5, float("inf"))
+
+
+CHANGES: dict[str, type[Fault]] = {f.name: f for f in (GoalChangeFault, KeepoutFault, PushApproach, DockLost)}
+CATALOGS: dict[str, dict[str, type[Fault]]] = {"faults": FAULTS, "changes": CHANGES}
+
+
 def make_fault(name: str) -> Fault:
     from spacecrawl.errors import SpacecrawlError
 
-    if name not in FAULTS:
-        raise SpacecrawlError(f"unknown fault '{name}' (choose from {', '.join(FAULTS)})")
-    return FAULTS[name]()
-
+    known = {**FAULTS, **CHANGES}
+    if name not in known:
+        raise SpacecrawlError(f"unknown fault '{name}' (choose from {', '.join(known)})")
+    return known[name]()
