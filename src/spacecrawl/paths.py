@@ -8,6 +8,19 @@ from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
 
+CACHE_ENV = "SPACECRAWL_CACHE_DIR"
+
+
+def user_cache() -> Path | None:
+    """spacecrawl's folder in the user's cache: $SPACECRAWL_CACHE_DIR, else ($XDG_CACHE_HOME or
+    ~/.cache)/spacecrawl; None when SPACECRAWL_CACHE_DIR is off (off, 0, none or empty)."""
+    root = os.environ.get(CACHE_ENV)
+    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
+        return None
+    if root is None:
+        return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "spacecrawl"
+    return Path(root)
+
 
 def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
     """Create the output directory (parents too) or fail with one line: the path is an existing

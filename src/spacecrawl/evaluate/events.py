@@ -81,13 +81,18 @@ class Events:
         return np.array(t0, float), np.array(centres, float).reshape(-1, 2), np.array(radii, float)
 
 
+def touchdowns(plan: Any, i: int) -> np.ndarray:
+    """The samples at which arm i's planned swings end (swing -> contact)."""
+    c = np.asarray(plan.contact[:, i], bool)
+    return np.flatnonzero(~c[:-1] & c[1:]) + 1
+
+
 def next_touchdown(plan: Any, arm: str, t: float) -> np.ndarray:
     """(x, y) of `arm`'s first planned touchdown (swing -> contact) after time t."""
     if arm not in plan.arm_names:
         raise ConfigError(f"keep-out arm {arm!r} is not one of the plan's arms ({', '.join(plan.arm_names)})")
     i = plan.arm_names.index(arm)
-    c = np.asarray(plan.contact[:, i], bool)
-    down = np.flatnonzero(~c[:-1] & c[1:]) + 1  # samples where a swing ends
+    down = touchdowns(plan, i)
     down = down[plan.t[down] > t]
     if not len(down):
         raise ConfigError(f"keep-out on arm {arm}: the plan has no touchdown of {arm} after t = {t:g} s")

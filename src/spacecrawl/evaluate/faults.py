@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from spacecrawl.control.randomize import NoiseConfig, Randomization
-from spacecrawl.evaluate.events import Events, GoalChange, Keepout
+from spacecrawl.evaluate.events import Events, GoalChange, Keepout, touchdowns
 from spacecrawl.robot.description import RobotDescription
 
 IMPULSE_STEP_S = 0.1  # s over which the impulse's force acts (the 30 N s arrive as 300 N for 0.1 s)
@@ -111,10 +111,7 @@ class DockNoEngage(Fault):
     touchdown_s: float = -1.0
 
     def setup(self, plan) -> None:
-        a = plan.arm_names.index(self.arm)
-        c = plan.contact[:, a]
-        td = np.flatnonzero(~c[:-1] & c[1:])
-        self.touchdown_s = float(plan.t[td[0] + 1]) if len(td) else -1.0
+        self.touchdown_s = first_touchdown(plan, self.arm)
 
     def before_step(self, sim, t: float) -> None:
         a = sim.desc.arm_names.index(self.arm)
@@ -190,7 +187,7 @@ FAULTS: dict[str, type[Fault]] = {f.name: f for f in (ThrusterDead, ThrusterStuc
 def first_touchdown(plan, arm: str | None = None) -> float:
     """Time of the first planned touchdown (swing -> contact) of `arm`, or of any arm; -1 if none."""
     idx = range(len(plan.arm_names)) if arm is None else [plan.arm_names.index(arm)]
-    times = [plan.t[td[0] + 1] for a in idx if len(td := np.flatnonzero(~plan.contact[:-1, a] & plan.contact[1:, a]))]
+    times = [plan.t[td[0]] for a in idx if len(td := touchdowns(plan, a))]
     return float(min(times)) if times else -1.0
 
 

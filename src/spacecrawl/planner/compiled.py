@@ -36,9 +36,9 @@ import casadi as ca
 import numpy as np
 
 import spacecrawl
+from spacecrawl.paths import CACHE_ENV, user_cache  # noqa: F401  CACHE_ENV: the variable's name, for callers
 from spacecrawl.planner.nlp import Block
 
-CACHE_ENV = "SPACECRAWL_CACHE_DIR"
 FORMAT = 1  # bump when an entry's content changes meaning
 LIBRARY = "functions.so"
 META = "meta.npz"
@@ -54,12 +54,8 @@ STALE_BUILD_S = 3600.0  # a build lock older than this belongs to a child that d
 
 def cache_dir() -> Path | None:
     """Where entries live, or None when the cache is off."""
-    root = os.environ.get(CACHE_ENV)
-    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
-        return None
-    if root is None:
-        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "spacecrawl")
-    return Path(root) / "compiled"
+    root = user_cache()
+    return None if root is None else root / "compiled"
 
 
 def compiler() -> str | None:
@@ -70,11 +66,10 @@ def entry_key(structure: str, model: Any) -> str:
     """Hash of everything that could change what the functions compute: the structure, the
     robot's centroidal model (its numbers are constants inside the functions), the source of the
     modules that write the problem, and the versions."""
-    h = hashlib.sha256(f"{FORMAT}|{spacecrawl.__version__}|{ca.__version__}|{structure}".encode())
-    for name, value in sorted(vars(model).items()):
-        h.update(name.encode() + (value.tobytes() if hasattr(value, "tobytes") else repr(value).encode()))
-    h.update(_source_digest().encode())
-    return h.hexdigest()[:32]
+    from spacecrawl.planner.memory import structure_digest
+
+    text = f"{FORMAT}|{spacecrawl.__version__}|{ca.__version__}|{structure_digest(structure, model)}|{_source_digest()}"
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 @lru_cache(maxsize=1)

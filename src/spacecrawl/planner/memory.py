@@ -31,7 +31,8 @@ from typing import Any
 
 import numpy as np
 
-CACHE_ENV = "SPACECRAWL_CACHE_DIR"
+from spacecrawl.paths import CACHE_ENV, user_cache  # noqa: F401  CACHE_ENV: the variable's name, for callers
+
 FORMAT = 1  # bump when an entry's content changes meaning
 ROT_M_PER_RAD = 0.4  # m of distance per rad of pose difference (see the module docstring)
 MAX_ENTRIES = 64  # per structure; the oldest beyond it are removed
@@ -40,12 +41,8 @@ SHIPPED = Path(__file__).resolve().parent / "memory_shipped"
 
 def memory_dirs() -> list[Path]:
     """Where entries are read from: the user's memory (written), then the shipped one; [] when off."""
-    root = os.environ.get(CACHE_ENV)
-    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
-        return []
-    if root is None:
-        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "spacecrawl")
-    return [Path(root) / "plan_memory", SHIPPED]
+    root = user_cache()
+    return [] if root is None else [root / "plan_memory", SHIPPED]
 
 
 def structure_digest(structure: str, model: Any) -> str:

@@ -121,11 +121,8 @@ class Replanner:
         if len(x) != prob.n_x:
             raise SpacecrawlError(f"the plan's solver state does not match scenario {sc.name} ({len(x)} variables; "
                                   f"the scenario builds {prob.n_x})")
-        self.initial = np.array(x, float).copy()
         self.planned_sc = sc  # the scenario as planned (restart() returns to it)
-        self.first = self.initial.copy()
-        self.keepouts = np.zeros((0, 3))  # (n, 3): centre x, y and radius of the keep-outs in force
-        self.to_end = False  # replan to the goal (after a goal change), not to the rejoin knot
+        self.first = np.array(x, float).copy()  # its solution
         self.restart()
         self.base = _solve.arrays_for(self.comp, sc)
         rows, cols = self.comp.derivatives["jac_g"].sparsity_out("jac_g_x").get_triplet()  # which row reads which variable
@@ -144,14 +141,17 @@ class Replanner:
 
     def restart(self) -> None:
         """Replan from the plan this replanner was made for again (a new run of the same plan)."""
-        if getattr(self, "planned_sc", None) is not None and self.sc is not self.planned_sc:
+        if self.sc is not self.planned_sc:  # a goal change of the last run
             self.sc = self.planned_sc
             self.base = _solve.arrays_for(self.comp, self.sc)
-        if hasattr(self, "first"):
-            self.initial = self.first.copy()
-            self.keepouts = np.zeros((0, 3))
-            self.to_end = False
+        self.initial = self.first.copy()  # the reference the replans are pulled to
+        self.keepouts = np.zeros((0, 3))  # (n, 3): centre x, y and radius of the keep-outs in force
         self.x = self.initial.copy()
+
+    @property
+    def to_end(self) -> bool:
+        """Whether a replan runs to the goal instead of rejoining: after a goal change or a keep-out."""
+        return self.sc is not self.planned_sc or len(self.keepouts) > 0
 
     def set_goal(self, goal_pos: np.ndarray, goal_euler: np.ndarray) -> None:
         """A new goal for the replans from now on: the final node's bounds move there, the running
@@ -165,7 +165,7 @@ class Replanner:
         old = memory.poses_of(self.sc)
         self.x = retarget(self.x, old, self.comp, new)
         self.initial = retarget(self.initial, old, self.comp, new)
-        self.sc, self.base, self.to_end = new, _solve.arrays_for(self.comp, new), True
+        self.sc, self.base = new, _solve.arrays_for(self.comp, new)
 
     def set_keepouts(self, discs: np.ndarray) -> None:
         """Keep-out discs (n, 3: centre x, y, radius) in force from now on: a replan moves every
@@ -174,7 +174,6 @@ class Replanner:
         disc is not convex: a free foothold could not be kept out of it by bounds), and re-plans
         to the end."""
         self.keepouts = np.asarray(discs, float).reshape(-1, 3)
-        self.to_end = self.to_end or len(self.keepouts) > 0
 
     @classmethod
     def from_result(cls, sc: Scenario, r: _solve.Result) -> "Replanner":
