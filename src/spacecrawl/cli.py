@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "spacecrawl.evaluate.commands",
     "spacecrawl.learn.commands",
     "spacecrawl.reproduce",
+    "spacecrawl.view.commands",
 )
 
 
@@ -49,7 +50,12 @@ def main(argv: list[str] | None = None) -> int:
 
             os.environ["MUJOCO_GL"] = "disable"
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        if code == 0 and getattr(args, "view", False):  # `track --view`: the folder it wrote, in the browser
+            from spacecrawl.view.commands import serve
+
+            serve(args.out, port=args.port)
+        return code
     except SpacecrawlError as e:
         print(f"spacecrawl: error: {e}", file=sys.stderr)
         return 1

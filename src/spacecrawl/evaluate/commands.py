@@ -45,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "example); a dock inside an active keep-out or a final body position more than 5 cm from "
                         "the goal in force loses the run")
     _replan_arguments(p)
+    _view_arguments(p)
     p.set_defaults(func=run)
 
     f = sub.add_parser("faults", help="track a plan once per fault of the catalog and say which are survived",
@@ -60,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--faults", nargs="+", default=None, help="a subset of the catalog (default: all)")
     f.add_argument("--out", required=True, help="output directory")
     _replan_arguments(f)
+    _view_arguments(f)
     f.set_defaults(func=_faults)
 
     v = sub.add_parser("validate", help="score policies against impedance and their base on library plans",
@@ -94,6 +96,12 @@ class _FaultCatalogHelp(argparse.HelpFormatter):
                     super().add_text(f"  {name}: {cls.description}")
             return
         super().add_text(text)
+
+
+def _view_arguments(p: argparse.ArgumentParser) -> None:
+    """--view: cli.py opens `spacecrawl view` on --out once the command has written it."""
+    p.add_argument("--view", action="store_true", help="open the run in the browser viewer when it ends (`spacecrawl view`)")
+    p.add_argument("--port", type=int, default=8080, help="the viewer's port with --view (default 8080)")
 
 
 def _replan_arguments(p: argparse.ArgumentParser) -> None:
@@ -166,11 +174,17 @@ def _faults(args: argparse.Namespace) -> int:
 
     how = f", replanning at {args.replan:g} Hz" if replanner is not None else ""
     print(f"faults on {plan.name} with {args.controller}{how} ({len(names)} faults and a fault-free run)")
+    plan_dir = str(Path(args.plan_dir).resolve())
+
+    def keep(name: str, res) -> None:  # each run's series, for `spacecrawl view`
+        res.summary["plan_dir"] = plan_dir
+        save_result(res, out / name, plots=False)
+
     rows = fault_catalog.run_catalog(plan, args.controller, names, options, on_row=show, replanner=replanner,
-                                     replan_hz=args.replan or 0.0, trigger=trigger)
-    fault_catalog.write(out, rows, args.controller, plan.name, replan_hz=args.replan)
+                                     replan_hz=args.replan or 0.0, trigger=trigger, on_run=keep)
+    fault_catalog.write(out, rows, args.controller, plan.name, replan_hz=args.replan, plan_dir=plan_dir)
     n_ok = sum(r["survived"] for r in rows if r["name"] != "none")
-    print(f"survived {n_ok} of {len(rows) - 1}; wrote {out}/faults.json, faults.md")
+    print(f"survived {n_ok} of {len(rows) - 1}; wrote {out}/faults.json, faults.md and each run's tracking.npz")
     return 0
 
 
@@ -228,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
           f"{' (randomized)' if args.randomize else ''}, seed {args.seed}")
     res = run_tracking(plan, ctrl, seed=args.seed, randomize=args.randomize, replanner=replanner,
                        replan_hz=args.replan or 0.0, replan_trigger=trigger, events=events)
+    res.summary["plan_dir"] = str(Path(args.plan_dir).resolve())  # what `spacecrawl view` shows beside the run
     save_result(res, out, plots=not args.no_plots)
     if args.video:
         from spacecrawl.robot.render import PATH_EVERY_S, render_video
@@ -273,6 +288,7 @@ def run(args: argparse.Namespace) -> int:
 
 def save_result(res: TrackingResult, out: Path, plots: bool = True) -> None:
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     (out / "tracking.json").write_text(json.dumps(res.summary, indent=2) + "\n")
     np.savez_compressed(out / "tracking.npz", **res.series, arm_names=np.array(res.arm_names),
                         controller=np.array(res.controller), plan=np.array(res.plan), seed=np.array(res.seed),

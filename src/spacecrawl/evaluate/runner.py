@@ -37,6 +37,9 @@ if TYPE_CHECKING:
 
 # the plan series the harness records as "planned_*" (those of the plan in force, under replanning)
 PLANNED = ("base_pos", "base_euler", "ee_pos", "contact", "thrust_body")
+# the pad sensor reads the robot on the surface (a body pressed down reads -z); the plan's ee_force
+# convention is the surface on the robot
+DOCK_FORCE_SIGN = -1.0
 
 @dataclass
 class TrackingResult:
@@ -48,6 +51,12 @@ class TrackingResult:
     arm_names: tuple[str, ...]
     series: dict[str, np.ndarray] = field(default_factory=dict)  # planned_*, achieved_*, commands, events
     summary: dict = field(default_factory=dict)  # the tracking.json content
+
+
+def pad_forces(sim: BatchSim) -> np.ndarray:
+    """(N, zeta, 3) N: the force on each robot through each pad, target frame (the plan's ee_force
+    convention: the surface on the robot)."""
+    return DOCK_FORCE_SIGN * np.einsum("naij,naj->nai", quat_to_matrix(sim.ee_quat), sim.dock_force)
 
 
 # ---------------------------------------------------------------------- initial pose
@@ -136,7 +145,7 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
 
     rec = {k: np.full((K, N) + shape, np.nan) for k, shape in (
         ("achieved_base_pos", (3,)), ("achieved_base_quat", (4,)), ("achieved_ee_pos", (zeta, 3)),
-        ("joint_pos", (nq_arm,)), ("dock_force_norm", (zeta,)), ("qpos", (sim.model.nq,)))}
+        ("joint_pos", (nq_arm,)), ("dock_force_norm", (zeta,)), ("dock_force", (zeta, 3)), ("qpos", (sim.model.nq,)))}
     rec["docked"] = np.zeros((K, N, zeta), bool)
     # per step (K - 1 of them): the commands sent and the events they caused
     steps = {"cmd_joint_targets": np.full((K - 1, N, nq_arm), np.nan), "cmd_thrust": np.full((K - 1, N, 3), np.nan),
@@ -150,6 +159,7 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
         rec["achieved_ee_pos"][k] = sim.ee_pos
         rec["joint_pos"][k] = sim.joint_pos
         rec["dock_force_norm"][k] = sim.dock_force_norm()
+        rec["dock_force"][k] = pad_forces(sim)
         rec["qpos"][k] = sim.qpos
         rec["docked"][k] = sim.docked
         return bool(np.all(np.isfinite(sim.qpos)))
