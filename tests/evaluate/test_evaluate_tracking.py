@@ -147,3 +147,23 @@ def test_bad_plans_are_one_line_errors(plan):
         run_tracking(replace(plan, ee_pos=plan.ee_pos[:, :2]), "diffik")
     with pytest.raises(SpacecrawlError, match="does not divide"):
         replace(plan, t=plan.t * 0.7).subsampled(50.0)
+
+
+def test_pad_forces_are_the_surface_pushing_back_on_a_robot_thrust_into_it(plan):
+    """Thrust pressing a docked robot down: the recorded pad forces on the robot point up and
+    hold the thrust (the plan's ee_force convention)."""
+    from spacecrawl.control import randomize as rnd
+    from spacecrawl.evaluate.runner import initial_pose, pad_forces
+    from spacecrawl.sim.engine import BatchSim
+
+    sub = plan.subsampled(plan.robot.policy_hz)
+    sim = BatchSim(plan.robot, plan.surface, n_envs=1)
+    nominal = np.tile(np.asarray(plan.robot.nominal_joints, float), plan.robot.n_arms)
+    qpos, docked = initial_pose(sim, [sub], [rnd.draw(np.random.default_rng(0), nominal.size, None, nominal)])
+    sim.reset(qpos=qpos, docked=np.ones_like(docked))
+    push = np.array([[0.0, 0.0, -3.0]])  # N, body frame; the body starts level
+    for _ in range(50):
+        sim.step(sim.joint_pos, push, np.ones_like(docked), None)
+    f = pad_forces(sim)[0]
+    assert np.all(f[:, 2] > 0)
+    assert f.sum(0)[2] == pytest.approx(3.0, rel=0.35)

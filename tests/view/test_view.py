@@ -17,9 +17,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from spacecrawl.cli import main
+pytest.importorskip("viser", reason="the viewer extra is not installed (pip install -e '.[view]')")
+
+from spacecrawl.cli import main  # noqa: E402
 from spacecrawl.view.meshes import body_poses, robot_meshes, surface_mesh
-from spacecrawl.view.recording import footholds, load_plan_recording, load_run, open_folder
+from spacecrawl.view.recording import footholds, load_plan_recording, open_folder
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 PLAN = DATA / "crawl-8s"
@@ -102,7 +104,7 @@ def test_a_tracking_run_is_shown_beside_its_plan(run_dir):
     engaged = int(z["dock_engaged"].sum())
     assert engaged > 0 and sum(e.what == "docked" for e in rec.events) == engaged
     assert all(a <= b for a, b in zip([e.t for e in rec.events], [e.t for e in rec.events][1:]))
-    (t, series), = rec.curves.values()
+    (_, series), = rec.curves.values()
     assert set(series) == {"body", *rec.plan.arm_names}
     assert np.isclose(series["body"].mean() / 1e3, json.loads((run_dir / "tracking.json").read_text())
                       ["mean_error_m"]["base"], rtol=1e-6)

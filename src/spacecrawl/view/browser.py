@@ -91,7 +91,7 @@ class Browser:
     def close(self) -> None:
         self.driver.quit()
 
-    def __enter__(self) -> "Browser":
+    def __enter__(self) -> Browser:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -11,9 +11,9 @@ and surface come from the plan the run tracked (`plan_dir` in tracking.json).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 

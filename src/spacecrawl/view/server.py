@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -27,7 +27,8 @@ TARGET_RGB = (40, 120, 255)
 PAD_DOCKED_RGB, PAD_FREE_RGB = (40, 200, 80), (120, 120, 120)
 FORCE_RGB, THRUST_RGB = (230, 60, 60), (255, 140, 0)
 FORCE_M_PER_N = 0.05  # arrow length per newton of pad force (a few N while docked, tens at a landing)
-THRUST_M_PER_N = 0.1  # per newton of thrust (thrust is a few N)
+THRUST_M_PER_N = 0.25  # per newton of thrust: a typical 2 N reaches past the body box
+FORCE_BESIDE_M = 0.1  # pad-force arrows start this far out from the pad, away from the body: the leg would hide them
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
 CURVE_COLORS = ("#222222", "#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
 
@@ -84,7 +85,7 @@ class Viewer:
         with gui.add_folder("layers"):
             self.show_ghost = gui.add_checkbox("plan's robot (ghost)", True)
             self.show_plan = gui.add_checkbox("body path, footholds, targets", True)
-            self.show_forces = gui.add_checkbox("pad forces and thrust", True)
+            self.show_forces = gui.add_checkbox("pad forces (beside each pad) and thrust", True)
             self.show_events = gui.add_checkbox("dock events", True)
         for box in (self.show_ghost, self.show_plan, self.show_forces, self.show_events):
             box.on_update(lambda _: self._apply_layers())
@@ -162,7 +163,7 @@ class Viewer:
         self._targets = [scene.add_icosphere(f"/plan/targets/{a}", radius=0.02, color=TARGET_RGB, opacity=0.6)
                          for a in range(zeta)]
         c = np.asarray(rec.body_path[0], float)
-        self.server.initial_camera.position = tuple(c + np.array([-1.8, -2.2, 1.6]))
+        self.server.initial_camera.position = tuple(c + np.array([-1.3, -1.6, 1.1]))
         self.server.initial_camera.look_at = tuple(c)
 
     def _build_recording(self, rec: Recording) -> None:
@@ -266,12 +267,14 @@ class Viewer:
             scene.remove_by_name("/forces")
             scene.remove_by_name("/thrust")
             return
-        start = rec.ee_pos[f]
+        out = rec.ee_pos[f] - rec.body_pos[f]
+        out[:, 2] = 0.0
+        start = rec.ee_pos[f] + FORCE_BESIDE_M * out / np.maximum(np.linalg.norm(out, axis=-1, keepdims=True), 1e-9)
         tip = start + FORCE_M_PER_N * rec.force[f]
         keep = np.linalg.norm(rec.force[f], axis=-1) > 0.05
         if keep.any():
-            scene.add_arrows("/forces", np.stack([start[keep], tip[keep]], 1), FORCE_RGB, shaft_radius=0.006,
-                             head_radius=0.015, head_length=0.03)
+            scene.add_arrows("/forces", np.stack([start[keep], tip[keep]], 1), FORCE_RGB, shaft_radius=0.008,
+                             head_radius=0.02, head_length=0.04)
         else:
             scene.remove_by_name("/forces")
         if np.linalg.norm(rec.thrust[f]) > 0.05:
