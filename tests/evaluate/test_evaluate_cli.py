@@ -11,7 +11,7 @@ from spacecrawl.robot import load_robot
 from synthetic_plans import crawl_plan
 
 ISSUE_KEYS = {"controller", "plan", "mean_error_m", "max_error_m", "mean_orientation_error_rad", "body_collision",
-              "dock_breakaways", "peak_dock_force_N", "final_base_error_m", "sim_time_s", "wall_time_s"}
+              "dock_breakaways", "peak_dock_force_N", "final_base_error_m", "sim_time_s", "wall_time_s", "plan_dir"}
 
 
 def _save(robot: str, path):
