@@ -190,26 +190,29 @@ def changed(a: np.ndarray, b: np.ndarray) -> int:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("folder", ["plan", "run"])
-def test_the_browser_draws_the_robot_and_the_slider_moves_it(folder, run_dir):
+def test_the_browser_draws_the_robot_and_the_slider_moves_it(run_dir):
+    """One browser, the plan folder and then the tracking run: each page draws the robot (the scene
+    changes where it is hidden), and moving the time slider moves it."""
     from spacecrawl.view.commands import open_viewer
 
-    viewer = open_viewer(PLAN if folder == "plan" else run_dir, port=free_port())
-    try:
-        with browser_or_skip() as b:
-            b.open(viewer.url)
-            assert viewer.wait_for_client(), "the page did not connect to the viewer"
-            b.dismiss_notices()
-            shown = b.settled()
-            viewer.set_robot_visible(False)
-            hidden = b.settled()
-            viewer.set_robot_visible(True)
-            assert np.array_equal(b.settled(), shown)  # the same scene again
-            viewer.seek(4.0)
-            moved = b.settled()
-    finally:
-        viewer.close()
-    robot = changed(shown, hidden)
-    assert robot > 2000, f"the robot covers only {robot} pixels"  # ~1-2 % of the scene at this camera
-    assert hidden[SCENE].std() > 0  # the surface is drawn under it
-    assert changed(shown, moved) > 0.2 * robot  # the slider moved the robot (and the pads, targets, arrows)
+    with browser_or_skip() as b:
+        for folder in (PLAN, run_dir):
+            viewer = open_viewer(folder, port=free_port())
+            try:
+                b.open(viewer.url)
+                assert viewer.wait_for_client(), f"the page of {folder} did not connect to the viewer"
+                b.dismiss_notices()
+                shown = b.settled()
+                viewer.set_robot_visible(False)
+                hidden = b.settled()
+                viewer.set_robot_visible(True)
+                again = b.settled()
+                viewer.seek(4.0)
+                moved = b.settled()
+            finally:
+                viewer.close()
+            robot = changed(shown, hidden)
+            assert robot > 2000, f"{folder}: the robot covers only {robot} pixels"  # ~2 % of the scene here
+            assert hidden[SCENE].std() > 0  # the surface is drawn under it
+            assert changed(shown, again) == 0  # the same scene again
+            assert changed(shown, moved) > 0.2 * robot  # the slider moved the robot (pads, targets, arrows)
