@@ -3,7 +3,10 @@ a solve or a simulation, and never replaces a file that is already there."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
@@ -35,3 +38,28 @@ def prepare_out_dir(path: str | Path, flag: str = "--out") -> Path:
     if not os.access(d, os.W_OK | os.X_OK):
         raise SpacecrawlError(f"{flag} directory {d} is not writable")
     return d
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary name beside `path` (same folder: the same filesystem) for the block to write;
+    renamed onto `path` when the block succeeds, removed when it fails. A process killed while it
+    writes leaves only a `*.part` file, never a truncated `path`: the plan library, `reproduce
+    --reuse` and a retried cluster task take an existing result file as finished. The name is
+    unique, so two writers of the same result (a task retried while its first run still writes)
+    do not mix their bytes."""
+    path = Path(path)
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex[:12]}.part")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_atomic(path: str | Path, text: str) -> Path:
+    """path.write_text(text), atomically (atomic_path)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)

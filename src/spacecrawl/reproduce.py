@@ -16,7 +16,12 @@ from pathlib import Path
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate.controllers import default_controllers
-from spacecrawl.executor import run_cli_logged, run_tasks
+from spacecrawl.executor import (
+    add_cluster_option,
+    cli_cluster,
+    run_cli_logged,
+    run_tasks,
+)
 
 CASES = ("case1-x", "case1-xy", "case2-approach")
 BODIES = ("base", "LF", "LH", "RF", "RH")
@@ -46,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--seeds", type=int, default=0,
                      help="also track each case with --randomize (Appendix A.3) for seeds 1..N and tabulate "
                           "mean and worst errors (default 0: skip)")
+    add_cluster_option(rep)
     rep.set_defaults(func=_reproduce)
     demo = sub.add_parser("demo", help="the main job on built-in defaults: plan case1-x, track it with the "
                                        "shipped learned controller beside a baseline, film it")
@@ -69,12 +75,12 @@ def _run(argv: list[str]) -> None:
 MAX_JOBS = 4  # a plan takes up to about 1 GB; four at once fit the smallest machine we run on
 
 
-def _run_all(todo: list[list[str]], jobs: int, logs: Path) -> None:
+def _run_all(todo: list[list[str]], jobs: int, logs: Path, cluster: str = "local") -> None:
     """Run independent spacecrawl commands: in this process one after another (jobs = 1), or up to
-    `jobs` at once on worker processes (spacecrawl/executor.py), each writing its output to a log in
-    `logs`. A failed command does not stop the others (what they write is kept); the failures are
-    reported together."""
-    if jobs == 1 or len(todo) <= 1:
+    `jobs` at once on worker processes, or on a Ray cluster (spacecrawl/executor.py), each writing
+    its output to a log in `logs`. A failed command does not stop the others (what they write is
+    kept); the failures are reported together."""
+    if cluster == "local" and (jobs == 1 or len(todo) <= 1):
         for argv in todo:
             _run(argv)
         return
@@ -92,7 +98,7 @@ def _run_all(todo: list[list[str]], jobs: int, logs: Path) -> None:
         else:
             print(f"{line}: done (elapsed {elapsed:.0f} s, ETA {elapsed / (i + 1) * (n - i - 1):.0f} s)", flush=True)
 
-    for _ in run_tasks(run_cli_logged, tasks, jobs, on_done=report):
+    for _ in run_tasks(run_cli_logged, tasks, jobs, on_done=report, cluster=cluster):
         pass
     if failed:
         raise SpacecrawlError(f"{len(failed)} of {n} commands failed: " + "; ".join(failed))
@@ -156,6 +162,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     jobs = args.jobs if args.jobs is not None else _default_jobs()
     if jobs < 1:
         raise SpacecrawlError(f"--jobs must be at least 1 (got {jobs})")
+    cluster = cli_cluster(args.cluster)
 
     def needed(cmds: list[tuple[list[str], Path]]) -> list[list[str]]:
         """The commands whose result is missing (all of them unless --reuse)."""
@@ -177,7 +184,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         for kind in ("polys", "contacts"):
             d = out / "studies" / kind
             first.append((["study", kind, "--out", str(d)], d / f"study_{kind}.json"))
-    _run_all(needed(first), jobs, out / "logs")
+    _run_all(needed(first), jobs, out / "logs", cluster)
     for case in args.cases:
         _run(["check", str(plans / case)])
     # stage 2: every tracking run, each on a plan of stage 1
@@ -191,7 +198,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                 d = out / "randomized" / case / ctrl / f"seed{seed}"
                 second.append((["track", str(plans / case), "--controller", ctrl, "--randomize", "--seed", str(seed),
                                 "--no-plots", "--out", str(d)], d / "tracking.json"))
-    _run_all(needed(second), jobs, out / "logs")
+    _run_all(needed(second), jobs, out / "logs", cluster)
     summary = summarize(out, args.cases, controllers)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "summary.md").write_text(summary_markdown(summary))

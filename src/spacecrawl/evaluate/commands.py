@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from typing import TYPE_CHECKING
-
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate.controllers import names_help, policy_controllers
+from spacecrawl.executor import add_cluster_option
 
 if TYPE_CHECKING:
     from spacecrawl.evaluate.runner import TrackingResult
@@ -72,6 +72,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--cache", type=Path, help="keep the baselines' errors in this JSON file between calls")
     v.add_argument("--jobs", type=int, default=1,
                    help="tracking runs at once, one process (core) each (default 1: beside a training)")
+    add_cluster_option(v)
     v.add_argument("--plot", type=Path, metavar="PNG",
                    help="draw the held-out learning curves (rl / rl-base against samples, per run) of every "
                         "line in --out, or of this call's policies without --out")
@@ -137,11 +138,11 @@ def _replan_line(summary: dict) -> str:
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from spacecrawl.plan.track import load_track_plan
     from spacecrawl.evaluate import fault_catalog
-    from spacecrawl.evaluate.faults import CATALOGS, make_fault
     from spacecrawl.evaluate.controllers import make_controller
+    from spacecrawl.evaluate.faults import CATALOGS, make_fault
     from spacecrawl.paths import prepare_out_dir
+    from spacecrawl.plan.track import load_track_plan
 
     _check_replan(args)
     names = args.faults or list(CATALOGS[args.catalog])
@@ -176,6 +177,7 @@ def _faults(args: argparse.Namespace) -> int:
 
 def _validate(args: argparse.Namespace) -> int:
     from spacecrawl.evaluate.validate import validate_many
+    from spacecrawl.executor import cli_cluster
 
     if args.plans < 1:
         raise SpacecrawlError(f"--plans must be >= 1 (got {args.plans})")
@@ -191,7 +193,8 @@ def _validate(args: argparse.Namespace) -> int:
             with open(args.out, "a") as f:
                 f.write(line + "\n")
 
-    validate_many(args.policies, args.library, args.plans, on_result=emit, cache=args.cache, jobs=args.jobs)
+    validate_many(args.policies, args.library, args.plans, on_result=emit, cache=args.cache, jobs=args.jobs,
+                  cluster=cli_cluster(args.cluster))
     if args.plot is not None:
         from spacecrawl.evaluate.plots import plot_validation
 
@@ -201,11 +204,10 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from spacecrawl.plan.track import load_track_plan
     from spacecrawl.evaluate.controllers import make_controller
-    from spacecrawl.evaluate.runner import run_tracking
-
     from spacecrawl.evaluate.events import load_events
+    from spacecrawl.evaluate.runner import run_tracking
+    from spacecrawl.plan.track import load_track_plan
 
     _check_replan(args)
     events = load_events(args.events) if args.events is not None else None  # a bad file fails first
@@ -230,10 +232,10 @@ def run(args: argparse.Namespace) -> int:
                        replan_hz=args.replan or 0.0, replan_trigger=trigger, events=events)
     save_result(res, out, plots=not args.no_plots)
     if args.video:
-        from spacecrawl.robot.render import PATH_EVERY_S, render_video
-        from spacecrawl.robot.model_builder import build_model
-
         import time
+
+        from spacecrawl.robot.model_builder import build_model
+        from spacecrawl.robot.render import PATH_EVERY_S, render_video
 
         stride = max(1, int(round(plan.robot.policy_hz / VIDEO_FPS)))
         qpos = res.series["qpos"][::stride]
@@ -245,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
         ee = np.stack([np.stack([np.interp(t, ts, ee_plan[:, a, i]) for i in range(3)], -1)
                        for a in range(ee_plan.shape[1])], 1)
         every = max(1, int(round(PATH_EVERY_S * plan.robot.policy_hz)))
-        on_ground = lambda p: np.column_stack([p[:, :2], plan.surface.height(p[:, 0], p[:, 1]) + 0.005])  # noqa: E731
+        on_ground = lambda p: np.column_stack([p[:, :2], plan.surface.height(p[:, 0], p[:, 1]) + 0.005])
         t0 = time.perf_counter()
         path = render_video(build_model(plan.robot, plan.surface), qpos[ok], out / "tracking.mp4",
                             fps=plan.robot.policy_hz / stride, docked=res.series["docked"][::stride][ok],
@@ -272,14 +274,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def save_result(res: TrackingResult, out: Path, plots: bool = True) -> None:
+    """tracking.npz, the figures, then tracking.json, the two files written aside and renamed:
+    tracking.json is whole and last, so that it means a complete run (`reproduce --reuse` skips one)."""
+    from spacecrawl.paths import atomic_path, write_atomic
+
     out = Path(out)
-    (out / "tracking.json").write_text(json.dumps(res.summary, indent=2) + "\n")
-    np.savez_compressed(out / "tracking.npz", **res.series, arm_names=np.array(res.arm_names),
-                        controller=np.array(res.controller), plan=np.array(res.plan), seed=np.array(res.seed),
-                        randomized=np.array(res.randomized), completed=np.array(res.completed))
+    with atomic_path(out / "tracking.npz") as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **res.series, arm_names=np.array(res.arm_names),
+                            controller=np.array(res.controller), plan=np.array(res.plan), seed=np.array(res.seed),
+                            randomized=np.array(res.randomized), completed=np.array(res.completed))
     if plots:
         from spacecrawl.evaluate.plots import plot_base, plot_ee
 
         title = f"{res.plan}: {res.controller}"
         plot_base(res.series, title + " — body pose, planned (dashed) vs achieved", out / "tracking_base.png")
         plot_ee(res.series, res.arm_names, title + " — end-effector positions", out / "tracking_ee.png")
+    write_atomic(out / "tracking.json", json.dumps(res.summary, indent=2) + "\n")

@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from spacecrawl.plan.track import load_track_plan
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.executor import run_tasks
+from spacecrawl.paths import write_atomic
+from spacecrawl.plan.track import load_track_plan
 
 
 def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
@@ -30,12 +31,14 @@ def validate(policy: str | Path, library: str | Path, n_plans: int = 8) -> dict:
 
 
 def validate_many(policies: list[str | Path], library: str | Path, n_plans: int = 8,
-                  on_result=None, cache: str | Path | None = None, jobs: int = 1) -> list[dict]:
+                  on_result=None, cache: str | Path | None = None, jobs: int = 1,
+                  cluster: str | None = None) -> list[dict]:
     """Several policies (e.g. one run's checkpoints) on the same plans: impedance is tracked once
     per plan, and each distinct base (policy.json "base") once per plan. on_result(dict) sees
     each policy's scores as they come. cache: a JSON file that keeps the baselines' errors between
     calls (keyed by plan and base; delete it when the simulator or the controllers change).
-    jobs > 1 runs that many tracking runs at once, each in its own process."""
+    jobs > 1 runs that many tracking runs at once, each in its own process; `cluster` runs them on
+    a Ray cluster (spacecrawl/executor.py). Workers only return errors: the cache is written here."""
     from spacecrawl.learn.controller import resolve_policy
 
     dirs = sorted(Path(library).glob("plan_*"))[:n_plans]
@@ -89,14 +92,14 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
         groups.setdefault((kind, policy), []).append((key, plan_dir))
     batches = [(kind, policy, chunk) for (kind, policy), runs in groups.items() for chunk in _chunks(runs, jobs)]
     tasks = [([d for _, d in chunk], kind, policy) for kind, policy, chunk in batches]
-    for (kind, policy, chunk), errors in zip(batches, run_tasks(_track, tasks, jobs)):
+    for (kind, policy, chunk), errors in zip(batches, run_tasks(_track, tasks, jobs, cluster=cluster)):
         for (key, plan_dir), err in zip(chunk, errors):  # in order: the baselines, then each policy's plans
             if key is not None:
                 store[key] = err
             else:
                 results[(plan_dir, policy)] = err
         if cache and chunk[0][0] is not None:
-            Path(cache).write_text(json.dumps(store))
+            write_atomic(cache, json.dumps(store))
         if policy is not None and kind == "rl" and all((d, policy) in results for d in dirs):
             score(policy)  # the policy's plans are all tracked: its scores are complete
     return out

@@ -24,8 +24,9 @@ import numpy as np
 
 from spacecrawl.config import load_toml, resolve_config
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.plan.track import TrackPlan, load_track_plan
 from spacecrawl.learn.config import LibraryConfig
+from spacecrawl.paths import write_atomic
+from spacecrawl.plan.track import TrackPlan, load_track_plan
 
 
 def draw_scenarios(spec: LibraryConfig) -> list[tuple[str, dict]]:
@@ -54,15 +55,16 @@ def draw_scenarios(spec: LibraryConfig) -> list[tuple[str, dict]]:
     return out
 
 
-def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int = 1) -> list[Path]:
+def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int = 1,
+                  cluster: str | None = None) -> list[Path]:
     """Solve every library scenario that is not cached in `out_dir` yet; returns the plan dirs.
-    jobs > 1 solves plans in that many processes at once (spacecrawl/executor.py), one plan a
-    task, so long and short plans balance across them."""
+    jobs > 1 solves plans in that many processes at once, or `cluster` on a Ray cluster
+    (spacecrawl/executor.py), one plan a task, so long and short plans balance across them."""
     from spacecrawl.executor import run_tasks
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "spec.json").write_text(json.dumps(dataclasses.asdict(spec), indent=1))
+    write_atomic(out / "spec.json", json.dumps(dataclasses.asdict(spec), indent=1))
     drawn = draw_scenarios(spec)
     todo = [(name, data) for name, data in drawn if not (out / name / "plan.npz").is_file()]
     done = 0
@@ -77,7 +79,7 @@ def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int
         log(f"plan library: {name} solved in {solve_s:.1f} s, {done}/{len(todo)} new of {len(drawn)} "
             f"(elapsed {elapsed:.0f} s, ETA {elapsed / (i + 1) * (len(todo) - i - 1):.0f} s)")
 
-    for _ in run_tasks(solve_one, [(out, name, data) for name, data in todo], jobs, on_done=report):
+    for _ in run_tasks(solve_one, [(out, name, data) for name, data in todo], jobs, on_done=report, cluster=cluster):
         pass
     dirs = [out / name for name, _ in drawn if (out / name / "plan.npz").is_file()]
     if not dirs:
@@ -86,7 +88,9 @@ def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int
 
 
 def solve_one(out: Path, name: str, data: dict) -> tuple[str, bool, str, float]:
-    """Solve one library scenario and save its plan in out/name: (name, success, status, solve s)."""
+    """Solve one library scenario and save its plan in out/name: (name, success, status, solve s).
+    save_plan writes plan.npz last and atomically: a worker killed mid-task leaves no plan there,
+    and its retry (or the next build) solves it again."""
     from spacecrawl.plan.file import save_plan
     from spacecrawl.planner.scenario import parse_scenario
     from spacecrawl.planner.solve import solve
@@ -104,10 +108,12 @@ def load_library(dirs: list[Path]) -> list[TrackPlan]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """python -m spacecrawl.learn.plan_library DIR [--config cpu] [--plans N] [--seed S]: solve a
-    library, e.g. a held-out one (another seed) to pick checkpoints on plans the policy never saw."""
+    """python -m spacecrawl.learn.plan_library DIR [--config cpu] [--plans N] [--seed S] [--jobs J]
+    [--cluster ray]: solve a library, e.g. a held-out one (another seed) to pick checkpoints on
+    plans the policy never saw."""
     import argparse
 
+    from spacecrawl.executor import add_cluster_option, cli_cluster
     from spacecrawl.learn.config import load_train_config
 
     ap = argparse.ArgumentParser(description="solve a plan library (the training config's [env.library])")
@@ -116,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plans", type=int, default=None)
     ap.add_argument("--seed", type=int, default=None, help="other than the config's: a held-out library")
     ap.add_argument("--jobs", type=int, default=1, help="plans solved at once, one process (core) each")
+    add_cluster_option(ap)
     a = ap.parse_args(argv)
     try:
         spec = load_train_config(a.config).env.library
@@ -124,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.jobs < 1:
             raise SpacecrawlError(f"--jobs must be at least 1, got {a.jobs}")
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per worker (as `spacecrawl plan` sets)
-        build_library(a.dir, spec, jobs=a.jobs)
+        build_library(a.dir, spec, jobs=a.jobs, cluster=cli_cluster(a.cluster))
     except SpacecrawlError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

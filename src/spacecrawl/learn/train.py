@@ -15,11 +15,10 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
-import os
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -29,6 +28,7 @@ from spacecrawl.learn.config import TrainConfig
 from spacecrawl.learn.ppo import explained_variance
 from spacecrawl.learn.residual import ACTION_CLIP
 from spacecrawl.learn.rsl_adapter import build_ppo
+from spacecrawl.paths import atomic_path
 
 LOSS_KEYS = ("value", "surrogate", "entropy", "anchor")  # logged as loss/<name>; the rest of an update's report as ppo/<name>
 KEEP_CHECKPOINTS = 1000  # every checkpoint: the shipped one is picked among them on held-out plans
@@ -288,11 +288,9 @@ def _save(ckpt_dir: Path, it: int, alg, env, samples: int, wall_s: float, imitat
           "curriculum": None if env.curriculum is None else env.curriculum.state_dict(), "env_rng": env.rng.bit_generator.state,
           "torch_rng": torch.get_rng_state(),
           "env_gen": env.gen.get_state() if hasattr(env, "gen") else None}  # the device noise generator
-    path = ckpt_dir / f"model_{it + 1}.pt"
-    tmp = ckpt_dir / "latest.pt.tmp"
-    torch.save(ck, tmp)
-    os.replace(tmp, ckpt_dir / "latest.pt")  # atomic: a kill mid-write leaves the previous latest intact
-    torch.save(ck, path)
+    for path in (ckpt_dir / "latest.pt", ckpt_dir / f"model_{it + 1}.pt"):
+        with atomic_path(path) as tmp:  # a kill mid-write leaves the previous latest intact (a retry resumes it)
+            torch.save(ck, tmp)
     old = sorted(ckpt_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))[:-KEEP_CHECKPOINTS]
     for p in old:
         p.unlink()

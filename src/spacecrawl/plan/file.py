@@ -18,7 +18,6 @@ max_constraint_violation, thrusters, final_base_pos_error_m, peak_contact_force_
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
+from spacecrawl.paths import atomic_path, write_atomic
 
 SAMPLE_HZ = 100.0
 ARRAYS = ("t", "base_pos", "base_euler", "base_vel", "base_acc", "base_omega", "thrust_body", "thrusters",
@@ -58,7 +58,7 @@ class Plan:
     summary: dict[str, Any] = field(default_factory=dict)
     solution: dict[str, np.ndarray] = field(default_factory=dict)  # the NLP's x (where a replan starts)
 
-    def copy(self) -> "Plan":
+    def copy(self) -> Plan:
         kw = {k: np.array(getattr(self, k), copy=True) for k in ARRAYS}
         return Plan(**kw, arm_names=tuple(self.arm_names), robot=self.robot, surface=dict(self.surface),
                     splines={k: v.copy() for k, v in self.splines.items()},
@@ -80,13 +80,11 @@ def save_plan(plan: Plan, out_dir: str | Path) -> Path:
     arrays.update({f"solution/{k}": v for k, v in plan.solution.items()})
     summary = {k: plan.summary.get(k) for k in SUMMARY_KEYS}
     summary.update({k: v for k, v in plan.summary.items() if k not in summary})
-    (d / "plan.json").write_text(json.dumps(summary, indent=2, default=_jsonable) + "\n")
+    write_atomic(d / "plan.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
     # plan.npz last and whole (written aside, then renamed): a plan library counts a plan as solved
     # when its plan.npz exists, so an interrupted save must not leave a truncated one
-    tmp = d / "plan.npz.part"
-    with open(tmp, "wb") as fh:
+    with atomic_path(d / "plan.npz") as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
-    os.replace(tmp, d / "plan.npz")
     return d
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spacecrawl.paths import write_atomic
 from spacecrawl.plan.file import Plan, save_plan
 from spacecrawl.planner.plots import study_figure
 from spacecrawl.planner.scenario import Scenario
@@ -53,7 +54,7 @@ def run_study(kind: str, sc: Scenario, out_dir: str | Path, values: tuple[int, .
         rows.append(row)
         log("  " + ", ".join(f"{k}={_fmt(x)}" for k, x in row.items()))
     study_figure(plans, d / f"study_{kind}.png", arm=0, title=f"{sc.name}: {kind} study (arm {p.arm_names[0]})")
-    (d / f"study_{kind}.json").write_text(json.dumps(rows, indent=2) + "\n")
+    write_atomic(d / f"study_{kind}.json", json.dumps(rows, indent=2) + "\n")  # last: `reproduce --reuse` takes it as done
     return rows
 
 
