@@ -11,7 +11,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from spacecrawl import background  # noqa: E402
 from spacecrawl.plan.file import Plan  # noqa: E402
 
 AX = ("x", "y", "z")
@@ -33,23 +32,10 @@ def _save(fig, path: Path) -> Path:
 
 
 def plan_figures(plans: dict[str, Plan], out_dir: str | Path) -> list[Path]:
-    """All figures; with several plans (label -> plan) each panel overlays them. A forked child
-    (background.py) draws half of them beside the parent: matplotlib holds the GIL, and drawing
-    the 34 panels' axes is most of a plan command's last seconds."""
+    """All figures, drawn here; with several plans (label -> plan) each panel overlays them."""
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-    figures = [(d / name, make) for name, make in _figures(plans)]
-    theirs = figures[1::2]  # every second figure; without fork, start() draws them here
-    pid = background.start(lambda: _draw(theirs)) if len(figures) > 1 else None
-    _draw(figures[::2])
-    if pid is not None and background.wait([pid]) != [0]:  # the child failed: draw its share here
-        _draw(theirs)
-    return [path for path, _ in figures]
-
-
-def _draw(figures: list) -> None:
-    for path, make in figures:
-        _save(make(), path)
+    return [_save(make(), d / name) for name, make in _figures(plans)]
 
 
 def _figures(plans: dict[str, Plan]) -> list:
