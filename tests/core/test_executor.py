@@ -4,6 +4,7 @@ process; a task's error reaches the caller; bad job counts are one-line errors."
 from __future__ import annotations
 
 import os
+import sys
 
 import pytest
 
@@ -44,3 +45,24 @@ def test_cli_task_writes_its_log_and_returns_its_status(tmp_path):
     assert "LF" in (tmp_path / "ok.log").read_text()
     assert run_cli_logged(["check", str(tmp_path / "missing")], tmp_path / "bad.log") == 1
     assert "error" in (tmp_path / "bad.log").read_text()
+
+
+def test_ray_where_it_is_not_installed_is_one_line(monkeypatch, tmp_path, capsys):
+    from spacecrawl.executor import NO_RAY, cli_cluster
+    from spacecrawl.learn.plan_library import main
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if the cluster extra were not installed
+    with pytest.raises(SpacecrawlError) as e:
+        list(run_tasks(_square_and_pid, [(1,), (2,)], cluster="ray"))
+    assert str(e.value) == NO_RAY == "--cluster ray needs the cluster extra: pip install 'spacecrawl[cluster]'"
+    assert main([str(tmp_path / "lib"), "--plans", "1", "--cluster", "ray"]) == 1  # before any solve
+    assert capsys.readouterr().err.strip() == f"error: {NO_RAY}"
+    assert not (tmp_path / "lib").exists()
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    assert cli_cluster(None) == "local" and cli_cluster("local") == "local"
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:6379")  # selects Ray when no --cluster is given
+    with pytest.raises(SpacecrawlError, match="cluster extra"):
+        cli_cluster(None)
+    assert cli_cluster("local") == "local"
+    with pytest.raises(SpacecrawlError, match="expected local, ray or ray://HOST:PORT"):
+        cli_cluster("slurm")

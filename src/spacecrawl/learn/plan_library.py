@@ -125,13 +125,14 @@ def main(argv: list[str] | None = None) -> int:
     add_cluster_option(ap)
     a = ap.parse_args(argv)
     try:
+        cluster = cli_cluster(a.cluster)
         spec = load_train_config(a.config).env.library
         spec = dataclasses.replace(spec, n_plans=a.plans if a.plans is not None else spec.n_plans,
                                    seed=a.seed if a.seed is not None else spec.seed)
         if a.jobs < 1:
             raise SpacecrawlError(f"--jobs must be at least 1, got {a.jobs}")
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per worker (as `spacecrawl plan` sets)
-        build_library(a.dir, spec, jobs=a.jobs, cluster=cli_cluster(a.cluster))
+        build_library(a.dir, spec, jobs=a.jobs, cluster=cluster)
     except SpacecrawlError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -1,0 +1,132 @@
+"""The executor on a Ray cluster (a real one, started here on this machine): results in order with
+their progress calls and errors as on local workers; a plan library built through it equals the
+local build; a worker killed mid-solve has its task retried, and no plan is lost."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+import spacecrawl
+from spacecrawl.executor import run_tasks
+from spacecrawl.learn.config import LibraryConfig
+from spacecrawl.learn.plan_library import build_library
+
+ray = pytest.importorskip("ray", reason="the cluster extra is not installed (pip install 'spacecrawl[cluster]')")
+
+pytestmark = pytest.mark.slow
+
+# four short docked crawls of one structure: each worker builds it once (about 20 s on 2 cores)
+# and then solves a plan in about 8 s
+SPEC = LibraryConfig(n_plans=4, seed=5, approach_share=0.0, distance=(0.4, 0.5), durations=(12.0,))
+NAMES = ["plan_000", "plan_001", "plan_002", "plan_003"]
+
+
+def _square_and_pid(x: int) -> tuple[int, int]:
+    return x * x, os.getpid()
+
+
+def _fail_on(x: int) -> int:
+    if x == 2:
+        raise ValueError("task 2 failed")
+    return x
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """A private two-CPU Ray cluster on this machine, whatever else runs here; its workers import
+    spacecrawl and this module from where the tests do."""
+    old = os.environ.get("PYTHONPATH")
+    paths = [str(Path(spacecrawl.__file__).parents[1]), str(Path(__file__).parent)]
+    os.environ["PYTHONPATH"] = os.pathsep.join(paths + ([old] if old else []))
+    try:
+        ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
+        yield
+    finally:
+        ray.shutdown()
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = old
+
+
+@pytest.fixture(scope="module")
+def local_costs(tmp_path_factory) -> dict[str, float]:
+    dirs = build_library(tmp_path_factory.mktemp("local"), SPEC, log=lambda s: None, jobs=2)
+    return _costs(dirs)
+
+
+def _costs(dirs: list[Path]) -> dict[str, float]:
+    return {d.name: json.loads((d / "plan.json").read_text())["cost"] for d in dirs}
+
+
+def _assert_same_plans(dirs: list[Path], local: dict[str, float]) -> None:
+    assert [d.name for d in dirs] == NAMES == list(local)
+    assert all((d / "plan.npz").is_file() for d in dirs)
+    ray_costs = _costs(dirs)
+    for name in NAMES:
+        assert ray_costs[name] == pytest.approx(local[name], rel=1e-6), name
+
+
+def test_results_in_order_with_progress_and_errors(ray_cluster):
+    seen = []
+    out = list(run_tasks(_square_and_pid, [(i,) for i in range(5)], cluster="ray",
+                         on_done=lambda i, r, t: seen.append(i)))
+    assert [r for r, _ in out] == [0, 1, 4, 9, 16] and seen == [0, 1, 2, 3, 4]
+    assert os.getpid() not in {pid for _, pid in out}
+    with pytest.raises(ValueError, match="task 2 failed"):  # the task's own error, not Ray's wrapper
+        list(run_tasks(_fail_on, [(i,) for i in range(4)], cluster="ray"))
+
+
+def test_a_library_built_on_ray_equals_the_local_build(ray_cluster, local_costs, tmp_path, capfd):
+    dirs = build_library(tmp_path, SPEC, log=print, cluster="ray")
+    _assert_same_plans(dirs, local_costs)
+    solved = re.findall(r"plan library: (plan_\d+) solved", capfd.readouterr().out)
+    assert solved == NAMES  # one progress line per plan, in order
+    assert not list(tmp_path.rglob("*.part"))
+
+
+def _solving_workers() -> list[int]:
+    """The pids of Ray workers running a plan library task now (Ray titles them ray::solve_one)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if (d / "cmdline").read_bytes().startswith(b"ray::solve_one"):
+                    pids.append(int(d.name))
+            except OSError:  # gone meanwhile
+                pass
+    return pids
+
+
+def test_a_worker_killed_mid_solve_is_retried_and_no_plan_is_lost(ray_cluster, local_costs, tmp_path):
+    result: dict = {}
+
+    def build() -> None:
+        try:
+            result["dirs"] = build_library(tmp_path, SPEC, log=lambda s: None, cluster="ray")
+        except BaseException as e:  # noqa: BLE001  reported by the assertion below
+            result["error"] = e
+
+    builder = threading.Thread(target=build)
+    builder.start()
+    killed = None
+    deadline = time.monotonic() + 60
+    while killed is None and builder.is_alive() and time.monotonic() < deadline:
+        pids = _solving_workers()
+        if pids:
+            time.sleep(1.0)  # well into its solve
+            killed = pids[0]
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.1)
+    builder.join(timeout=240)
+    assert killed is not None, "no ray::solve_one worker was seen"
+    assert "error" not in result, result.get("error")
+    _assert_same_plans(result["dirs"], local_costs)  # all four, the killed one's solved again
