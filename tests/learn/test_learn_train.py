@@ -1,10 +1,11 @@
 """A two-iteration training run that checkpoints, resumes and exports; the exported policy runs
-behind the Controller protocol; configs load strictly."""
+behind the Controller protocol; configs load strictly; `train --seeds` writes one run per seed."""
 
 from __future__ import annotations
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -212,3 +213,50 @@ def test_export_and_resume_find_the_library_the_run_trained_on(tmp_path):
     assert recorded_library(out) == lib
     (out / "config.json").write_text("{not json")
     assert recorded_library(out) is None
+
+
+TINY_TOML = """extends = "cpu"
+envs = 4
+steps_per_env = 8
+iterations = 1
+save_interval = 1
+n_threads = 1
+
+[ppo]
+epochs = 1
+mini_batches = 2
+critic_warmup = 0
+
+[env.library]
+n_plans = 1
+"""
+
+
+@pytest.mark.slow
+def test_seeds_train_one_run_folder_each(tmp_path, capsys):
+    """`train --seeds 1 2`: one run per seed through the executor (two local workers), each in its
+    own OUT/seed_<N> as `train --seed N --out OUT/seed_<N>` writes it, with its log and a line."""
+    import shutil
+
+    from spacecrawl.cli import main
+
+    lib = tmp_path / "lib"
+    shutil.copytree(Path(__file__).parents[1] / "data" / "crawl-8s", lib / "plan_000")  # a solved library of one plan
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
+    out = tmp_path / "runs"
+    argv = ["train", "--config", str(tmp_path / "tiny.toml"), "--library", str(lib), "--out", str(out)]
+    assert main([*argv, "--seeds", "1", "2", "--jobs", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["logs", "seed_1", "seed_2"]
+    for seed in (1, 2):
+        run = out / f"seed_{seed}"
+        cfg = json.loads((run / "config.json").read_text())
+        assert cfg["seed"] == seed and cfg["env"]["library"]["directory"] == str(lib)
+        assert (run / "export" / "policy.json").is_file() and (run / "checkpoints" / "latest.pt").is_file()
+        assert "done:" in (out / "logs" / f"seed_{seed}.log").read_text()  # the command's own last line
+        assert f"seed {seed}: done in {run}" in printed
+    a, b = (torch.load(out / f"seed_{s}" / "checkpoints" / "latest.pt", weights_only=True) for s in (1, 2))
+    assert any(not torch.equal(a["alg"]["actor_state_dict"][k], b["alg"]["actor_state_dict"][k])
+               for k in a["alg"]["actor_state_dict"])  # two seeds, two trainings
+    assert main([*argv, "--seeds", "2", "3"]) == 1  # seed 2's run is there: refused before any training
+    assert "already holds a training run" in capsys.readouterr().err and not (out / "seed_3").exists()
