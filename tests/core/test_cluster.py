@@ -1,6 +1,7 @@
 """The executor on a Ray cluster (a real one, started here on this machine): results in order with
-their progress calls and errors as on local workers; a plan library built through it equals the
-local build; a worker killed mid-solve has its task retried, and no plan is lost."""
+their progress calls and errors as on local workers, reproduce's commands with their logs; a plan
+library built through it equals the local build; a worker killed mid-solve has its task retried,
+and no plan is lost."""
 
 from __future__ import annotations
 
@@ -83,6 +84,17 @@ def test_results_in_order_with_progress_and_errors(ray_cluster):
     assert os.getpid() not in {pid for _, pid in out}
     with pytest.raises(ValueError, match="task 2 failed"):  # the task's own error, not Ray's wrapper
         list(run_tasks(_fail_on, [(i,) for i in range(4)], cluster="ray"))
+
+
+def test_reproduce_commands_on_ray_keep_their_logs_and_failures(ray_cluster, tmp_path):
+    from spacecrawl.errors import SpacecrawlError
+    from spacecrawl.reproduce import _run_all
+
+    todo = [["robot", "show"], ["check", str(tmp_path / "no-such-plan")]]
+    with pytest.raises(SpacecrawlError, match=r"1 of 2 commands failed: 'spacecrawl check .*no-such-plan'"):
+        _run_all(todo, 1, tmp_path / "logs", cluster="ray")
+    logs = {p.name: p.read_text() for p in (tmp_path / "logs").glob("*.log")}
+    assert "LF" in logs["robot_show.log"] and "error" in logs["check_no-such-plan.log"]
 
 
 def test_a_library_built_on_ray_equals_the_local_build(ray_cluster, local_costs, tmp_path, capfd):
