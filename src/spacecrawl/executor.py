@@ -7,8 +7,8 @@ Where the tasks run (`cluster`):
   runs every task in this process, one after another, with no pool.
 - "ray": a Ray cluster: the one at $RAY_ADDRESS if set, else one already running on this machine
   (`ray start --head`), else a private one that lives as long as this process. `jobs` does not
-  apply: every task is submitted at once, each reserves `cpus` CPUs (one by default), and the cluster runs as many at
-  once as it has CPUs.
+  apply: every task is submitted at once, each reserves `cpus` CPUs (one by default), and the
+  cluster runs as many at once as it has CPUs for.
 - "ray://HOST:PORT": the Ray cluster behind that Ray client address (port 10001 by default).
 The commands' `--cluster` option defaults to "ray" when $RAY_ADDRESS is set, else "local"
 (`cli_cluster`); library calls run locally unless told otherwise, so a task that itself runs

@@ -149,7 +149,8 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    out: Path = args.out
+    cluster = cli_cluster(args.cluster)
+    out: Path = args.out if cluster == "local" else args.out.resolve()  # a cluster worker's cwd is not ours
     t0 = time.perf_counter()
     for case in args.cases:
         if case not in CASES:
@@ -162,7 +163,6 @@ def _reproduce(args: argparse.Namespace) -> int:
     jobs = args.jobs if args.jobs is not None else _default_jobs()
     if jobs < 1:
         raise SpacecrawlError(f"--jobs must be at least 1 (got {jobs})")
-    cluster = cli_cluster(args.cluster)
 
     def needed(cmds: list[tuple[list[str], Path]]) -> list[list[str]]:
         """The commands whose result is missing (all of them unless --reuse)."""

@@ -91,7 +91,9 @@ def validate_many(policies: list[str | Path], library: str | Path, n_plans: int 
     for key, plan_dir, kind, policy in todo:
         groups.setdefault((kind, policy), []).append((key, plan_dir))
     batches = [(kind, policy, chunk) for (kind, policy), runs in groups.items() for chunk in _chunks(runs, jobs)]
-    tasks = [([d for _, d in chunk], kind, policy) for kind, policy, chunk in batches]
+    # absolute paths: a cluster worker's working directory is not this one
+    tasks = [([d.resolve() for _, d in chunk], kind, policy and str(Path(policy).resolve()))
+             for kind, policy, chunk in batches]
     for (kind, policy, chunk), errors in zip(batches, run_tasks(_track, tasks, jobs, cluster=cluster)):
         for (key, plan_dir), err in zip(chunk, errors):  # in order: the baselines, then each policy's plans
             if key is not None:

@@ -119,6 +119,9 @@ def _train_seeds(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise SpacecrawlError(f"--jobs must be at least 1 (got {args.jobs})")
     cluster = cli_cluster(args.cluster)
+    args.out = args.out.resolve()  # absolute in every seed's command line: a cluster worker's cwd is not ours
+    if args.library is not None:
+        args.library = args.library.resolve()
     runs = {s: args.out / f"seed_{s}" for s in args.seeds}
     for out in runs.values():  # before any work: a finished run is not trained over
         if not args.resume and (out / "checkpoints" / "latest.pt").is_file():
@@ -126,7 +129,7 @@ def _train_seeds(args: argparse.Namespace) -> int:
     cfg = _config(args)
     library = None
     if cfg.env.targets == "plans" and not args.resume:
-        library = Path(cfg.env.library.directory or args.out / "library")
+        library = Path(cfg.env.library.directory or args.out / "library").resolve()
         build_library(library, replace(cfg.env.library, directory=str(library)), jobs=args.jobs, cluster=cluster)
     logs = args.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)

@@ -79,7 +79,8 @@ def build_library(out_dir: str | Path, spec: LibraryConfig, log=print, jobs: int
         log(f"plan library: {name} solved in {solve_s:.1f} s, {done}/{len(todo)} new of {len(drawn)} "
             f"(elapsed {elapsed:.0f} s, ETA {elapsed / (i + 1) * (len(todo) - i - 1):.0f} s)")
 
-    for _ in run_tasks(solve_one, [(out, name, data) for name, data in todo], jobs, on_done=report, cluster=cluster):
+    tasks = [(out.resolve(), name, data) for name, data in todo]  # absolute: a cluster worker's cwd is not ours
+    for _ in run_tasks(solve_one, tasks, jobs, on_done=report, cluster=cluster):
         pass
     dirs = [out / name for name, _ in drawn if (out / name / "plan.npz").is_file()]
     if not dirs:
