@@ -113,7 +113,11 @@ def _on_ray(fn: Callable[..., Any], tasks: list[tuple], address: str | None,
     from ray.exceptions import RayTaskError
 
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
+        try:
+            ray.init(address=address, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
+        except ConnectionError as e:  # no cluster there, or a dead one that was not `ray stop`ped
+            where = address or os.environ.get("RAY_ADDRESS") or "this machine's"
+            raise SpacecrawlError(f"cannot reach the Ray cluster ({where}): {str(e).splitlines()[0]}") from None
     t0 = time.perf_counter()
     remote = ray.remote(num_cpus=cpus, max_retries=RAY_RETRIES, retry_exceptions=False)(fn)
     refs = [remote.remote(*task) for task in tasks]
