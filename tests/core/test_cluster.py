@@ -142,3 +142,17 @@ def test_a_worker_killed_mid_solve_is_retried_and_no_plan_is_lost(ray_cluster, l
     assert killed is not None, "no ray::solve_one worker was seen"
     assert "error" not in result, result.get("error")
     _assert_same_plans(result["dirs"], local_costs)  # all four, the killed one's solved again
+
+
+def test_validate_batches_on_ray_equal_the_local_ones(ray_cluster):
+    """validate's task (one batch of tracking runs of a controller) gives the same errors on a Ray
+    worker as in this process: the shipped policy and its impedance reference, on a short plan."""
+    from spacecrawl.evaluate.validate import _track
+
+    plan = Path(__file__).resolve().parents[1] / "data" / "crawl-8s"
+    policy = str(Path(spacecrawl.__file__).parent / "learn" / "policy")
+    tasks = [([plan], "impedance", None), ([plan], "rl", policy)]
+    local = list(run_tasks(_track, tasks))
+    on_ray = list(run_tasks(_track, tasks, cluster="ray"))
+    assert on_ray == local
+    assert local[0][0]["base"] > 0 and local[0] != local[1]
