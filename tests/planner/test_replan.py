@@ -108,7 +108,8 @@ def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(
     hit = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0, fault=make_fault("impulse"))
     rec = hit.summary["replanning"]
     switched = [r for r in rec["replans"] if r["switched_at_s"] is not None]
-    assert switched, rec
+    assert rec["replans"] and all(r["switched_at_s"] is not None or "dropped_at_s" in r or r["status"] != "solved"
+                                  for r in rec["replans"]), rec  # each solved replan switched, or was dropped
     planned, dt = hit.series["planned_base_pos"], plan.robot.policy_hz ** -1
     for r in switched:  # the latency is the solve: the switch comes after it
         assert r["status"] == "solved" and r["switched_at_s"] >= r["t_s"] + r["solve_time_s"] - 1e-9
@@ -213,3 +214,60 @@ def test_replanning_answers_a_goal_change_and_a_keepout_that_a_plain_run_loses()
     e, whys = res.summary["events"], [r["why"] for r in res.summary["replanning"]["replans"]]
     assert not e["lost"] and e["final_goal_error_m"] < 0.05 and e["keepout_docks"] == []
     assert whys[0] == "keep-out" and "goal changed" in whys
+
+
+class _InstantPlanner:
+    """A stand-in replanner: every replan succeeds after `solve_s` and returns the running plan."""
+
+    def __init__(self, plan, solve_s: float = 0.3):
+        from types import SimpleNamespace
+
+        self.plan, self.solve_s = plan, solve_s
+        self.sc = SimpleNamespace(disc=SimpleNamespace(dynamics_dt=0.1))
+        self.knots = np.arange(0.0, plan.t[-1] + 1e-9, 0.1)
+
+    def restart(self):
+        pass
+
+    def replan(self, state, **kw):
+        from spacecrawl.planner.replan import ReplanResult
+
+        return ReplanResult(plan=self.plan, success=True, status="solved", solve_s=self.solve_s, iterations=3,
+                            t_knot=state.t, predicted_goal_error_m=0.0, free_variables=1)
+
+
+def _state_on(plan, k: int, offset: float):
+    """The robot at plan sample k, its body `offset` metres off in x, every planned contact docked."""
+    from spacecrawl.control.interface import RobotState
+    from spacecrawl.geometry import euler_to_matrix, matrix_to_quat
+
+    q = matrix_to_quat(euler_to_matrix(plan.base_euler[k][None]))
+    z = lambda *s: np.zeros((1, *s))  # noqa: E731
+    return RobotState(plan.t[k], (plan.base_pos[k] + [offset, 0, 0])[None], q, plan.base_vel[k][None],
+                      plan.base_omega[k][None], z(24), z(24), plan.ee_pos[k][None], z(4, 4),
+                      plan.contact[k][None].copy())
+
+
+@pytest.mark.parametrize("back_on_plan", [True, False])
+def test_a_replan_is_dropped_when_the_robot_is_back_on_the_plan_by_its_switch(back_on_plan):
+    """The replan was anchored at the deviation of its check; if the controller has removed that
+    deviation while the planner solved, switching would hand it back to the targets: no switch."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0)
+    sub = loop.current
+    switched = None
+    for k in range(int(1.6 * 50)):
+        off = 0.03 if (k < 30 or not back_on_plan) else 0.0  # 3 cm off until 0.6 s, then back (or not)
+        switched = loop.step(k, float(sub.t[k]), _state_on(sub, k, off)) or switched
+    (rec, *_) = loop.records
+    assert rec["t_s"] == pytest.approx(0.5) and rec["why"].startswith("position off")
+    if back_on_plan:  # the check at 0.5 s replans; its switch at 0.8 s finds the robot back
+        assert switched is None and rec["dropped_at_s"] == pytest.approx(0.8) and rec["switched_at_s"] is None
+        assert loop.summary()["dropped"] >= 1
+    else:
+        assert switched is not None and rec["switched_at_s"] == pytest.approx(0.8) and "dropped_at_s" not in rec

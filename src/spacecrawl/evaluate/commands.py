@@ -60,6 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "goal, a keep-out zone) and disturbances where replanning must do no harm")
     f.add_argument("--faults", nargs="+", default=None, help="a subset of the catalog (default: all)")
     f.add_argument("--out", required=True, help="output directory")
+    f.add_argument("--seed", type=int, default=0, help="seed of the runs' random draws (noise faults; default 0)")
     _replan_arguments(f)
     _view_arguments(f)
     f.set_defaults(func=_faults)
@@ -182,8 +183,9 @@ def _faults(args: argparse.Namespace) -> int:
         save_result(res, out / name, plots=False)
 
     rows = fault_catalog.run_catalog(plan, args.controller, names, options, on_row=show, replanner=replanner,
-                                     replan_hz=args.replan or 0.0, trigger=trigger, on_run=keep)
-    fault_catalog.write(out, rows, args.controller, plan.name, replan_hz=args.replan, plan_dir=plan_dir)
+                                     replan_hz=args.replan or 0.0, trigger=trigger, on_run=keep, seed=args.seed)
+    fault_catalog.write(out, rows, args.controller, plan.name, replan_hz=args.replan, plan_dir=plan_dir,
+                        seed=args.seed)
     n_ok = sum(r["survived"] for r in rows if r["name"] != "none")
     print(f"survived {n_ok} of {len(rows) - 1}; wrote {out}/faults.json, faults.md and each run's tracking.npz")
     return 0

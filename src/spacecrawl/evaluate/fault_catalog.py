@@ -50,14 +50,15 @@ def fault_row(fault: Fault, res) -> dict:
 
 
 def run_catalog(plan, controller: str, names: list[str], options: dict | None = None,
-                on_row=None, replanner=None, replan_hz: float = 0.0, trigger=None, on_run=None) -> list[dict]:
+                on_row=None, replanner=None, replan_hz: float = 0.0, trigger=None, on_run=None,
+                seed: int = 0) -> list[dict]:
     """One run per fault (and a fault-free one first); replanner: replan at replan_hz in each;
     on_run(name, result) receives each run's TrackingResult (to save its series)."""
     rows = []
     for name in ["none"] + [n for n in names if n != "none"]:
         fault = Fault() if name == "none" else make_fault(name)
         ctrl = make_controller(controller, **(options or {}))
-        res = run_tracking(plan, ctrl, fault=fault, replanner=replanner, replan_hz=replan_hz,
+        res = run_tracking(plan, ctrl, seed=seed, fault=fault, replanner=replanner, replan_hz=replan_hz,
                            replan_trigger=trigger, events=fault.events(plan))
         if on_run is not None:
             on_run(name, res)
@@ -89,8 +90,8 @@ def markdown(rows: list[dict], controller: str, plan: str, replan_hz: float | No
 
 
 def write(out: Path, rows: list[dict], controller: str, plan: str, replan_hz: float | None = None,
-          plan_dir: str | None = None) -> None:
+          plan_dir: str | None = None, seed: int = 0) -> None:
     (out / "faults.json").write_text(json.dumps({"plan": plan, "plan_dir": plan_dir, "controller": controller,
-                                                 "replan_hz": replan_hz, "faults": rows}, indent=2) + "\n")
+                                                 "replan_hz": replan_hz, "seed": seed, "faults": rows}, indent=2) + "\n")
     (out / "faults.md").write_text(markdown(rows, controller, plan, replan_hz))
 

@@ -8,7 +8,10 @@ arm that should be docked is not, the planner (planner/replan.py) re-solves from
 plus the averaged deviation. The solve's wall time is simulated as latency: the robot runs on the
 old plan for as many control steps as the solve took, then the controller switches to the new plan
 (same clock, so no jump in time). A solve longer than the period delays the next check. A failed
-replan leaves the last good plan in force, and the record says so.
+replan leaves the last good plan in force, and the record says so. A replan made for a deviation
+or a lost dock is dropped at its switch when the robot is back inside the dead band by then (the
+controller recovered while the planner solved): switching would re-anchor the targets at the
+deviation the check saw. A replan for an event (a new goal, a keep-out) always switches.
 
 Why a dead band: re-anchoring the plan at the measured state every period, whatever the
 deviation, hands each small tracking error to the plan, and with the solve's latency the loop
@@ -77,6 +80,7 @@ class Pending:
     step: int  # control step at which the result takes effect
     result: ReplanResult
     record: dict
+    droppable: bool = False  # replanned for a deviation or a lost dock, not for an event
 
 
 @dataclass
@@ -109,16 +113,21 @@ class ReplanLoop:
     def step(self, k: int, t: float, state: RobotState) -> TrackPlan | None:
         """At control step k (time t, before its command): the plan to switch to now, or None."""
         new = None
+        self.recent.append(deviation(state, self.current, k))
         if self.pending is not None and k >= self.pending.step:
             p, self.pending = self.pending, None
-            if p.result.success:
+            if not p.result.success:
+                p.record["kept_last_good_plan"] = True
+            elif p.droppable and self._back_on_plan(k, state):
+                # the controller took the robot back (or docked the arm) while the planner solved: the
+                # new plan, anchored at the state of the check, would hand that deviation back to the targets
+                p.record["dropped_at_s"] = t
+            else:
                 p.record["switched_at_s"] = t
                 new = self.current = blended(self.current, self._track_plan(p.result), k,
                                              int(round(BLEND_S * self.control_hz)))
                 self.recent.clear()  # deviations from the old plan
-            else:
-                p.record["kept_last_good_plan"] = True
-        self.recent.append(deviation(state, self.current, k))
+                self.recent.append(deviation(state, self.current, k))
         if self.pending is None and t >= self.next_t - 1e-9 and t < self.end - self.knot_dt / 2:
             self.checks += 1
             dev, err = mean_deviation(self.recent)
@@ -133,7 +142,7 @@ class ReplanLoop:
                        "free_variables": r.free_variables, "switched_at_s": None}
                 self.records.append(rec)
                 delay = max(1, math.ceil(r.solve_s * self.control_hz - 1e-9))
-                self.pending = Pending(k + delay, r, rec)
+                self.pending = Pending(k + delay, r, rec, droppable=event is None)
                 self.next_t = self._on_knot(max(t + self.period, t + delay / self.control_hz))
         return new
 
@@ -155,6 +164,14 @@ class ReplanLoop:
             why.append("keep-out")
         return " and ".join(why) or None
 
+    def _back_on_plan(self, k: int, state: RobotState) -> bool:
+        """At a replan's switch: the deviation from the plan in force, averaged as at a check, is
+        inside the trigger's dead band again (and no docked arm is lost)."""
+        if self.trigger.always:
+            return False
+        dev, err = mean_deviation(self.recent)
+        return self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names) is None
+
     def _lost(self, k: int, state: RobotState) -> np.ndarray:
         """Arms the plan has had docked for dock_grace_s that are not docked."""
         c = self.current.contact
@@ -171,6 +188,7 @@ class ReplanLoop:
         failed = [r for r in self.records if r["status"] != "solved"]
         return {"rate_hz": self.rate_hz, "trigger": asdict(self.trigger), "checks": self.checks,
                 "count": len(self.records), "failures": len(failed),
+                "dropped": sum("dropped_at_s" in r for r in self.records),
                 "solve_time_median_s": float(np.median(times)) if len(times) else None,
                 "solve_time_max_s": float(times.max()) if len(times) else None,
                 "late": int(np.sum(times > self.period)), "replans": self.records}
