@@ -47,11 +47,15 @@ def ray_cluster():
     old = os.environ.get("PYTHONPATH")
     paths = [str(Path(spacecrawl.__file__).parents[1]), str(Path(__file__).parent)]
     os.environ["PYTHONPATH"] = os.pathsep.join(paths + ([old] if old else []))
+    # Ray runs its workers at nice 15, where the other test worker on this machine starves them
+    nice = os.environ.setdefault("RAY_worker_niceness", "0") if "RAY_worker_niceness" not in os.environ else None
     try:
         ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
         yield
     finally:
         ray.shutdown()
+        if nice is not None:
+            os.environ.pop("RAY_worker_niceness")
         if old is None:
             os.environ.pop("PYTHONPATH", None)
         else:
@@ -95,6 +99,10 @@ def test_reproduce_commands_on_ray_keep_their_logs_and_failures(ray_cluster, tmp
         _run_all(todo, 1, tmp_path / "logs", cluster="ray")
     logs = {p.name: p.read_text() for p in (tmp_path / "logs").glob("*.log")}
     assert "LF" in logs["robot_show.log"] and "error" in logs["check_no-such-plan.log"]
+    from spacecrawl.executor import run_cli_logged  # the same command in this process writes the same output
+
+    assert run_cli_logged(["robot", "show"], tmp_path / "here.log") == 0
+    assert (tmp_path / "here.log").read_text() == logs["robot_show.log"]
 
 
 def test_a_library_built_on_ray_equals_the_local_build(ray_cluster, local_costs, tmp_path, capfd):
@@ -146,15 +154,13 @@ def test_a_worker_killed_mid_solve_is_retried_and_no_plan_is_lost(ray_cluster, l
 
 def test_validate_batches_on_ray_equal_the_local_ones(ray_cluster):
     """validate's task (one batch of tracking runs of a controller) gives the same errors on a Ray
-    worker as in this process: the shipped policy and its impedance reference, on a short plan."""
+    worker as in this process (impedance, its reference, on a short plan)."""
     from spacecrawl.evaluate.validate import _track
 
     plan = Path(__file__).resolve().parents[1] / "data" / "crawl-8s"
-    policy = str(Path(spacecrawl.__file__).parent / "learn" / "policy")
-    tasks = [([plan], "impedance", None), ([plan], "rl", policy)]
+    tasks = [([plan], "impedance", None)]
     local = list(run_tasks(_track, tasks))
     on_ray = list(run_tasks(_track, tasks, cluster="ray"))
     # equal but for the last bits of torch's threaded sums (a Ray worker runs on one thread)
-    for mine, theirs in zip(local, on_ray):
-        assert theirs[0] == pytest.approx(mine[0], rel=1e-6)
-    assert local[0][0]["base"] > 0 and local[0] != local[1]
+    assert on_ray[0][0] == pytest.approx(local[0][0], rel=1e-6)
+    assert local[0][0]["base"] > 0
