@@ -254,11 +254,11 @@ def test_a_replan_is_dropped_when_the_robot_is_back_on_the_plan_by_its_switch(ba
     deviation while the planner solved, switching would hand it back to the targets: no switch."""
     from synthetic_plans import crawl_plan
 
-    from spacecrawl.evaluate.replanning import ReplanLoop
+    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
     from spacecrawl.robot import load_robot
 
     plan = crawl_plan(load_robot("reference"))
-    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0)
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, ReplanTrigger(persist_checks=1))
     sub = loop.current
     switched = None
     for k in range(int(1.6 * 50)):
@@ -271,3 +271,21 @@ def test_a_replan_is_dropped_when_the_robot_is_back_on_the_plan_by_its_switch(ba
         assert loop.summary()["dropped"] >= 1
     else:
         assert switched is not None and rec["switched_at_s"] == pytest.approx(0.8) and "dropped_at_s" not in rec
+
+
+@pytest.mark.parametrize("off_until_s, replan_at", [(0.7, None), (1.2, 1.0)])
+def test_a_deviation_replans_only_when_two_checks_in_a_row_see_it(off_until_s, replan_at):
+    """3 cm off from the start: gone by the second check (1.0 s), no replan; still there, the
+    second check replans."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0)
+    sub = loop.current
+    for k in range(int(1.3 * 50)):
+        loop.step(k, float(sub.t[k]), _state_on(sub, k, 0.03 if sub.t[k] < off_until_s else 0.0))
+    assert loop.checks >= 2
+    assert [r["t_s"] for r in loop.records] == ([] if replan_at is None else [pytest.approx(replan_at)])

@@ -11,7 +11,10 @@ old plan for as many control steps as the solve took, then the controller switch
 replan leaves the last good plan in force, and the record says so. A replan made for a deviation
 or a lost dock is dropped at its switch when the robot is back inside the dead band by then (the
 controller recovered while the planner solved): switching would re-anchor the targets at the
-deviation the check saw. A replan for an event (a new goal, a keep-out) always switches.
+deviation the check saw. A replan for an event (a new goal, a keep-out) always switches. A
+deviation or a lost dock must be seen at `persist_checks` consecutive checks before it replans
+(the controller alone recovers from a short push), and the position band is above the body
+errors the controller holds on its own.
 
 Why a dead band: re-anchoring the plan at the measured state every period, whatever the
 deviation, hands each small tracking error to the plan, and with the solve's latency the loop
@@ -39,13 +42,18 @@ from spacecrawl.planner.replan import EVENT_MAX_ITER, MeasuredState, Replanner, 
 @dataclass(frozen=True)
 class ReplanTrigger:
     """When a scheduled check replans: any averaged deviation from the plan in force beyond these."""
-    position_m: float = 0.01  # the docking gate's reach; the impedance baseline's mean error is ~5 mm
+    # above the largest body error of a clean impedance run (9.9 mm on case1-x) and of one under 40 ms
+    # of latency (1-1.7 cm), which the controller holds on its own
+    position_m: float = 0.02
     angle_rad: float = 0.03  # body orientation; nominal tracking stays within ~0.01 rad
     velocity_mps: float = 0.03  # body velocity (a 30 N s impulse on the ~60 kg robot is ~0.5 m/s)
     rate_radps: float = 0.05  # body angular velocity
     dock_grace_s: float = 0.3  # an arm counts as undocked this long after its planned touchdown (docking takes steps)
     average_s: float = 0.2  # the deviation is averaged over this long before a check (observation noise)
     always: bool = False  # replan at every check regardless (the ablation)
+    # consecutive checks that must find the same kind of reason (a deviation, or a lost dock) before
+    # a replan: a disturbance the controller recovers from within one period is left to it
+    persist_checks: int = 2
 
     def why(self, dev: "Deviation", err: "Deviation", lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
         """The reason to replan, or None when the robot is on the plan. dev: the averaged deviation;
@@ -94,6 +102,7 @@ class ReplanLoop:
     records: list[dict] = field(default_factory=list)
     pending: Pending | None = None
     checks: int = 0
+    seen: int = 0  # consecutive checks so far that found a reason to replan
     events: EventLog | None = None  # goal changes and keep-outs (evaluate/events.py): each forces a replan
 
     def __post_init__(self) -> None:
@@ -134,7 +143,11 @@ class ReplanLoop:
             event = self._events_changed(t)
             why = event or self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)
+            self.seen = self.seen + 1 if why is not None else 0
+            if event is None and self.seen < self.trigger.persist_checks and not self.trigger.always:
+                why = None  # not yet persistent: the controller may still take it back
             if why is not None:
+                self.seen = 0
                 r = self.replanner.replan(anchored(self.current, k, t, dev, state),
                                           **({"max_iter": EVENT_MAX_ITER} if event else {}))
                 rec = {"t_s": r.t_knot, "why": why, "solve_time_s": r.solve_s, "status": r.status,
