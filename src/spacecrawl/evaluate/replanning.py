@@ -102,7 +102,8 @@ class ReplanLoop:
     records: list[dict] = field(default_factory=list)
     pending: Pending | None = None
     checks: int = 0
-    seen: int = 0  # consecutive checks so far that found a reason to replan
+    seen_off: int = 0  # consecutive checks so far that found the robot off the plan
+    seen_undocked: int = 0  # ... that found an arm undocked that should be docked
     events: EventLog | None = None  # goal changes and keep-outs (evaluate/events.py): each forces a replan
 
     def __post_init__(self) -> None:
@@ -141,13 +142,18 @@ class ReplanLoop:
             self.checks += 1
             dev, err = mean_deviation(self.recent)
             event = self._events_changed(t)
-            why = event or self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names)
+            lost = self._lost(k, state)
+            off = self.trigger.why(dev, err, np.zeros_like(lost), self.current.arm_names)
+            undocked = self.trigger.why(dev, err, lost, self.current.arm_names) if lost.any() else None
             self.next_t = self._on_knot(t + self.period)
-            self.seen = self.seen + 1 if why is not None else 0
-            if event is None and self.seen < self.trigger.persist_checks and not self.trigger.always:
-                why = None  # not yet persistent: the controller may still take it back
+            # each kind of reason counts its own consecutive checks: a push followed by a late dock is
+            # two short troubles, not one that lasts
+            self.seen_off = self.seen_off + 1 if off is not None else 0
+            self.seen_undocked = self.seen_undocked + 1 if undocked is not None else 0
+            need = 1 if self.trigger.always else self.trigger.persist_checks
+            why = event or (undocked if self.seen_undocked >= need else None) or (off if self.seen_off >= need else None)
             if why is not None:
-                self.seen = 0
+                self.seen_off = self.seen_undocked = 0
                 r = self.replanner.replan(anchored(self.current, k, t, dev, state),
                                           **({"max_iter": EVENT_MAX_ITER} if event else {}))
                 rec = {"t_s": r.t_knot, "why": why, "solve_time_s": r.solve_s, "status": r.status,
