@@ -248,10 +248,11 @@ def _state_on(plan, k: int, offset: float):
                       plan.contact[k][None].copy())
 
 
-@pytest.mark.parametrize("back_on_plan", [True, False])
-def test_a_replan_is_dropped_when_the_robot_is_back_on_the_plan_by_its_switch(back_on_plan):
-    """The replan was anchored at the deviation of its check; if the controller has removed that
-    deviation while the planner solved, switching would hand it back to the targets: no switch."""
+@pytest.mark.parametrize("off_then, dropped", [(0.0, True), (0.022, True), (0.03, False)])
+def test_a_replan_is_dropped_when_the_robot_has_recovered_by_its_switch(off_then, dropped):
+    """The replan was anchored at the deviation of its check (here 3 cm, or 5 cm); if by its switch
+    the controller has taken the robot back inside the dead band, or closed half of that deviation,
+    switching would hand the deviation back to the targets: the replan is dropped."""
     from synthetic_plans import crawl_plan
 
     from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
@@ -260,13 +261,14 @@ def test_a_replan_is_dropped_when_the_robot_is_back_on_the_plan_by_its_switch(ba
     plan = crawl_plan(load_robot("reference"))
     loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, ReplanTrigger(persist_checks=1))
     sub = loop.current
+    first = 0.05 if off_then == 0.022 else 0.03
     switched = None
-    for k in range(int(1.6 * 50)):
-        off = 0.03 if (k < 30 or not back_on_plan) else 0.0  # 3 cm off until 0.6 s, then back (or not)
+    for k in range(int(0.9 * 50)):  # to just after the first replan's switch
+        off = first if k < 30 else off_then  # off until 0.6 s, then the rest of the way
         switched = loop.step(k, float(sub.t[k]), _state_on(sub, k, off)) or switched
     (rec, *_) = loop.records
     assert rec["t_s"] == pytest.approx(0.5) and rec["why"].startswith("position off")
-    if back_on_plan:  # the check at 0.5 s replans; its switch at 0.8 s finds the robot back
+    if dropped:  # the check at 0.5 s replans; its switch at 0.8 s finds the robot recovered
         assert switched is None and rec["dropped_at_s"] == pytest.approx(0.8) and rec["switched_at_s"] is None
         assert loop.summary()["dropped"] >= 1
     else:

@@ -10,8 +10,8 @@ old plan for as many control steps as the solve took, then the controller switch
 (same clock, so no jump in time). A solve longer than the period delays the next check. A failed
 replan leaves the last good plan in force, and the record says so. A replan made for a deviation
 or a lost dock is dropped at its switch when the robot is back inside the dead band by then (the
-controller recovered while the planner solved): switching would re-anchor the targets at the
-deviation the check saw. A replan for an event (a new goal, a keep-out) always switches. A
+controller recovered while the planner solved), or has closed half of the position deviation
+the replan was anchored at: switching would re-anchor the targets at the deviation the check saw. A replan for an event (a new goal, a keep-out) always switches. A
 deviation or a lost dock must be seen at `persist_checks` consecutive checks before it replans
 (the controller alone recovers from a short push), and the position band is above the body
 errors the controller holds on its own.
@@ -72,6 +72,7 @@ class ReplanTrigger:
 
 SIGNIFICANCE = 2.0  # standard errors of the averaged deviation added to the dead band
 BLEND_S = 0.5  # s over which the targets pass from the old plan to the new one after a switch
+RECOVERED_SHARE = 0.5  # a replan is dropped at its switch once the position deviation is below this share of its anchor's
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,7 @@ class Pending:
     result: ReplanResult
     record: dict
     droppable: bool = False  # replanned for a deviation or a lost dock, not for an event
+    offset_m: float = 0.0  # the averaged position deviation the replan was anchored at
 
 
 @dataclass
@@ -128,7 +130,7 @@ class ReplanLoop:
             p, self.pending = self.pending, None
             if not p.result.success:
                 p.record["kept_last_good_plan"] = True
-            elif p.droppable and self._back_on_plan(k, state):
+            elif p.droppable and (self._back_on_plan(k, state) or self._recovering(p.offset_m)):
                 # the controller took the robot back (or docked the arm) while the planner solved: the
                 # new plan, anchored at the state of the check, would hand that deviation back to the targets
                 p.record["dropped_at_s"] = t
@@ -161,7 +163,8 @@ class ReplanLoop:
                        "free_variables": r.free_variables, "switched_at_s": None}
                 self.records.append(rec)
                 delay = max(1, math.ceil(r.solve_s * self.control_hz - 1e-9))
-                self.pending = Pending(k + delay, r, rec, droppable=event is None)
+                self.pending = Pending(k + delay, r, rec, droppable=event is None,
+                                       offset_m=float(np.linalg.norm(dev.pos)) if why == off else 0.0)
                 self.next_t = self._on_knot(max(t + self.period, t + delay / self.control_hz))
         return new
 
@@ -190,6 +193,14 @@ class ReplanLoop:
             return False
         dev, err = mean_deviation(self.recent)
         return self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names) is None
+
+    def _recovering(self, offset_m: float) -> bool:
+        """At a replan's switch: the robot has closed at least half of the position deviation the
+        replan was anchored at (the controller is taking it back; the new plan would undo that)."""
+        if self.trigger.always or offset_m <= 0:
+            return False
+        dev, _ = mean_deviation(self.recent)
+        return float(np.linalg.norm(dev.pos)) < RECOVERED_SHARE * offset_m
 
     def _lost(self, k: int, state: RobotState) -> np.ndarray:
         """Arms the plan has had docked for dock_grace_s that are not docked."""
