@@ -251,7 +251,7 @@ def _state_on(plan, k: int, offset: float):
 @pytest.mark.parametrize("off_then, dropped", [(0.0, True), (0.022, True), (0.03, False)])
 def test_a_replan_is_dropped_when_the_robot_has_recovered_by_its_switch(off_then, dropped):
     """The replan was anchored at the deviation of its check (here 3 cm, or 5 cm); if by its switch
-    the controller has taken the robot back inside the dead band, or closed half of that deviation,
+    the controller has taken the robot back inside the dead band, or closed a fifth of it,
     switching would hand the deviation back to the targets: the replan is dropped."""
     from synthetic_plans import crawl_plan
 

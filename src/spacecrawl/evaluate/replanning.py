@@ -10,8 +10,9 @@ old plan for as many control steps as the solve took, then the controller switch
 (same clock, so no jump in time). A solve longer than the period delays the next check. A failed
 replan leaves the last good plan in force, and the record says so. A replan made for a deviation
 or a lost dock is dropped at its switch when the robot is back inside the dead band by then (the
-controller recovered while the planner solved), or has closed half of the position deviation
-the replan was anchored at: switching would re-anchor the targets at the deviation the check saw. A replan for an event (a new goal, a keep-out) always switches. A
+controller recovered while the planner solved), or has closed a fifth of the position deviation
+the replan was anchored at (the controller is taking it back): switching would re-anchor the
+targets at the deviation the check saw. A replan for an event (a new goal, a keep-out) always switches. A
 deviation or a lost dock must be seen at `persist_checks` consecutive checks before it replans
 (the controller alone recovers from a short push), and the position band is above the body
 errors the controller holds on its own.
@@ -72,7 +73,7 @@ class ReplanTrigger:
 
 SIGNIFICANCE = 2.0  # standard errors of the averaged deviation added to the dead band
 BLEND_S = 0.5  # s over which the targets pass from the old plan to the new one after a switch
-RECOVERED_SHARE = 0.5  # a replan is dropped at its switch once the position deviation is below this share of its anchor's
+RECOVERED_SHARE = 0.8  # a replan for a deviation is dropped at its switch once the deviation is below this share of its anchor's: the controller is recovering
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,7 @@ class ReplanLoop:
         return self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names) is None
 
     def _recovering(self, offset_m: float) -> bool:
-        """At a replan's switch: the robot has closed at least half of the position deviation the
+        """At a replan's switch: the robot has closed at least a fifth of the position deviation the
         replan was anchored at (the controller is taking it back; the new plan would undo that)."""
         if self.trigger.always or offset_m <= 0:
             return False
