@@ -22,22 +22,14 @@ from spacecrawl.learn.plan_library import build_library
 
 ray = pytest.importorskip("ray", reason="the cluster extra is not installed (pip install 'spacecrawl[cluster]')")
 
+from test_executor import _fail_on, _square_and_pid  # noqa: E402  the same tasks as the local executor's tests
+
 pytestmark = pytest.mark.slow
 
 # four short docked crawls of one structure: each worker builds it once (about 20 s on 2 cores)
 # and then solves a plan in about 8 s
 SPEC = LibraryConfig(n_plans=4, seed=5, approach_share=0.0, distance=(0.4, 0.5), durations=(12.0,))
 NAMES = ["plan_000", "plan_001", "plan_002", "plan_003"]
-
-
-def _square_and_pid(x: int) -> tuple[int, int]:
-    return x * x, os.getpid()
-
-
-def _fail_on(x: int) -> int:
-    if x == 2:
-        raise ValueError("task 2 failed")
-    return x
 
 
 @pytest.fixture(scope="module")

@@ -209,8 +209,11 @@ def test_replanning_answers_a_goal_change_and_a_keepout_that_a_plain_run_loses()
     events = Events(goal_changes=(GoalChange(8.0, (0.0, 0.3, 0.0)),), keepouts=(Keepout(0.5, 0.12, arm="LF"),))
     plain = run_tracking(plan, "impedance", events=events).summary["events"]
     assert plain["lost"] and plain["final_goal_error_m"] > 0.25 and plain["keepout_docks"]
+    from spacecrawl.evaluate.replanning import ReplanTrigger
+
+    # each replan costs 1.5 s of the run, whatever the machine's load (its solve takes 1.5-4 s here)
     res = run_tracking(plan, "impedance", replanner=replanner_for(load_plan("tests/data/case1-x")), replan_hz=2.0,
-                       events=events)
+                       events=events, replan_trigger=ReplanTrigger(latency_s=1.5))
     e, whys = res.summary["events"], [r["why"] for r in res.summary["replanning"]["replans"]]
     assert not e["lost"] and e["final_goal_error_m"] < 0.05 and e["keepout_docks"] == []
     assert whys[0] == "keep-out" and "goal changed" in whys

@@ -5,7 +5,8 @@ compares the robot with the plan in force: the deviation of the observed body st
 averaged over the last check period (a simple estimate: the observation noise of `noise-2x` is up
 to 5 cm, five times the dead band). When that deviation is beyond the trigger's dead band, or an
 arm that should be docked is not, the planner (planner/replan.py) re-solves from the plan's state
-plus the averaged deviation. The solve's wall time is simulated as latency: the robot runs on the
+plus the averaged deviation. The solve's wall time (or `ReplanTrigger.latency_s`, for runs that must
+not depend on the machine's load) is simulated as latency: the robot runs on the
 old plan for as many control steps as the solve took, then the controller switches to the new plan
 (same clock, so no jump in time). A solve longer than the period delays the next check. A failed
 replan leaves the last good plan in force, and the record says so. A replan made for a deviation
@@ -55,6 +56,9 @@ class ReplanTrigger:
     # consecutive checks that must find the same kind of reason (a deviation, or a lost dock) before
     # a replan: a disturbance the controller recovers from within one period is left to it
     persist_checks: int = 2
+    # the latency a replan costs in the run: None, its solve's wall time (what the machine can do);
+    # a number of seconds makes a run independent of the machine's load (the tests)
+    latency_s: float | None = None
 
     def why(self, dev: "Deviation", err: "Deviation", lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
         """The reason to replan, or None when the robot is on the plan. dev: the averaged deviation;
@@ -163,7 +167,8 @@ class ReplanLoop:
                        "iterations": r.iterations, "predicted_goal_error_m": r.predicted_goal_error_m,
                        "free_variables": r.free_variables, "switched_at_s": None}
                 self.records.append(rec)
-                delay = max(1, math.ceil(r.solve_s * self.control_hz - 1e-9))
+                latency = r.solve_s if self.trigger.latency_s is None else self.trigger.latency_s
+                delay = max(1, math.ceil(latency * self.control_hz - 1e-9))
                 self.pending = Pending(k + delay, r, rec, droppable=event is None,
                                        offset_m=float(np.linalg.norm(dev.pos)) if why == off else 0.0)
                 self.next_t = self._on_knot(max(t + self.period, t + delay / self.control_hz))
