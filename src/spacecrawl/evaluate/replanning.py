@@ -65,8 +65,15 @@ class ReplanTrigger:
         err: its standard error, so that observation noise alone does not count as a deviation."""
         if self.always:
             return "scheduled"
-        if lost.any():
-            return "undocked " + ",".join(a for a, m in zip(arm_names, lost) if m)
+        return self.undocked(lost, arm_names) or self.off(dev, err)
+
+    @staticmethod
+    def undocked(lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
+        """The arms that should be docked and are not, as a reason to replan."""
+        return "undocked " + ",".join(a for a, m in zip(arm_names, lost) if m) if lost.any() else None
+
+    def off(self, dev: "Deviation", err: "Deviation") -> str | None:
+        """The first deviation beyond its band (plus the noise margin), as a reason to replan."""
         for what, f, limit in (("position", "pos", self.position_m), ("orientation", "rot", self.angle_rad),
                                ("velocity", "vel", self.velocity_mps), ("angular rate", "omega", self.rate_radps)):
             value, noise = np.linalg.norm(getattr(dev, f)), SIGNIFICANCE * np.linalg.norm(getattr(err, f))
@@ -135,7 +142,7 @@ class ReplanLoop:
             p, self.pending = self.pending, None
             if not p.result.success:
                 p.record["kept_last_good_plan"] = True
-            elif p.droppable and (self._back_on_plan(k, state) or self._recovering(p.offset_m)):
+            elif p.droppable and self._recovered(k, state, p.offset_m):
                 # the controller took the robot back (or docked the arm) while the planner solved: the
                 # new plan, anchored at the state of the check, would hand that deviation back to the targets
                 p.record["dropped_at_s"] = t
@@ -149,9 +156,8 @@ class ReplanLoop:
             self.checks += 1
             dev, err = mean_deviation(self.recent)
             event = self._events_changed(t)
-            lost = self._lost(k, state)
-            off = self.trigger.why(dev, err, np.zeros_like(lost), self.current.arm_names)
-            undocked = self.trigger.why(dev, err, lost, self.current.arm_names) if lost.any() else None
+            off = self.trigger.off(dev, err)
+            undocked = self.trigger.undocked(self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)
             # each kind of reason counts its own consecutive checks: a push followed by a late dock is
             # two short troubles, not one that lasts
@@ -192,21 +198,17 @@ class ReplanLoop:
             why.append("keep-out")
         return " and ".join(why) or None
 
-    def _back_on_plan(self, k: int, state: RobotState) -> bool:
+    def _recovered(self, k: int, state: RobotState, offset_m: float) -> bool:
         """At a replan's switch: the deviation from the plan in force, averaged as at a check, is
-        inside the trigger's dead band again (and no docked arm is lost)."""
+        inside the trigger's dead band again with no docked arm lost, or at most RECOVERED_SHARE of
+        the position deviation the replan was anchored at (offset_m; the controller is taking it
+        back, and the new plan would undo that)."""
         if self.trigger.always:
             return False
         dev, err = mean_deviation(self.recent)
-        return self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names) is None
-
-    def _recovering(self, offset_m: float) -> bool:
-        """At a replan's switch: the robot has closed at least a fifth of the position deviation the
-        replan was anchored at (the controller is taking it back; the new plan would undo that)."""
-        if self.trigger.always or offset_m <= 0:
-            return False
-        dev, _ = mean_deviation(self.recent)
-        return float(np.linalg.norm(dev.pos)) < RECOVERED_SHARE * offset_m
+        if self.trigger.why(dev, err, self._lost(k, state), self.current.arm_names) is None:
+            return True
+        return offset_m > 0 and float(np.linalg.norm(dev.pos)) < RECOVERED_SHARE * offset_m
 
     def _lost(self, k: int, state: RobotState) -> np.ndarray:
         """Arms the plan has had docked for dock_grace_s that are not docked."""

@@ -21,6 +21,7 @@ from spacecrawl.errors import SpacecrawlError
 from spacecrawl.evaluate.metrics import distance_series
 from spacecrawl.geometry import euler_to_matrix, quat_to_matrix
 from spacecrawl.plan.track import TrackPlan, load_track_plan
+from spacecrawl.view.meshes import body_poses
 
 VIEW_HZ = 25.0  # frames per simulated second: smooth playback, a few hundred frames for a 20 s run
 
@@ -50,6 +51,9 @@ class Recording:
     body_path: np.ndarray  # (K, 3) the planned body path
     footholds: np.ndarray  # (M, 3) the planned stance positions
     foothold_arm: np.ndarray  # (M,) arm index of each
+    model: object = None  # the MuJoCo model of the plan's robot and surface
+    poses: tuple[np.ndarray, np.ndarray] | None = None  # body positions (F, nbody, 3), orientations (F, nbody, 4)
+    ghost_poses: tuple[np.ndarray, np.ndarray] | None = None  # the same for ghost_qpos
     events: list[DockEvent] = field(default_factory=list)
     curves: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = field(default_factory=dict)  # title -> (t, series)
     summary: dict = field(default_factory=dict)
@@ -88,6 +92,7 @@ def load_plan_recording(plan_dir: str | Path) -> Recording:
         **{a: np.linalg.norm(plan.ee_force[:, i], axis=-1) for i, a in enumerate(plan.arm_names)}})}
     feet, arm = footholds(plan.ee_pos, plan.contact)
     return Recording(name=plan.name, kind="plan", plan=plan, t=plan.t[k], qpos=qpos, ghost_qpos=None,
+                     model=model, poses=body_poses(model, qpos),
                      ee_pos=plan.ee_pos[k], ee_target=plan.ee_pos[k], docked=plan.contact[k],
                      force=plan.ee_force[k], thrust=np.einsum("fij,fj->fi", R, plan.thrust_body[k]),
                      body_pos=plan.base_pos[k], body_path=plan.base_pos, footholds=feet, foothold_arm=arm,
@@ -137,6 +142,7 @@ def load_run(run_dir: str | Path) -> Recording:
     if "fault" in summary:
         name = f"{summary['fault']} ({name})"
     return Recording(name=name, kind="run", plan=plan, t=t[k], qpos=s["qpos"][k], ghost_qpos=ghost,
+                     model=model, poses=body_poses(model, s["qpos"][k]), ghost_poses=body_poses(model, ghost),
                      ee_pos=s["achieved_ee_pos"][k], ee_target=s["planned_ee_pos"][k], docked=s["docked"][k].astype(bool),
                      force=np.nan_to_num(force[k]), thrust=thrust[k], body_pos=s["achieved_base_pos"][k],
                      body_path=s["planned_base_pos"][:n], footholds=feet, foothold_arm=arm,

@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
-from spacecrawl.view.meshes import body_poses, robot_meshes, surface_mesh
+from spacecrawl.view.meshes import robot_meshes, surface_mesh
 from spacecrawl.view.recording import Recording
 
 SURFACE_RGB = (150, 155, 165)
@@ -48,7 +48,6 @@ class Viewer:
         self._loaders = recordings
         first = next(iter(recordings))
         self._cache: dict[str, Recording] = {first: recordings[first]()}  # a bad folder fails before serving
-        self._models: dict[int, tuple] = {}
         self._lock = threading.RLock()
         try:
             self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
@@ -118,30 +117,17 @@ class Viewer:
             self.rec = rec
             if first:
                 self._build_static(rec)
-            self._poses = self._poses_of(rec)
-            self._build_recording(rec)
             self.slider.max = float(np.round(rec.t[-1], 2))
             self.slider.value = min(self.slider.value, self.slider.max)
-            self._seek(self.slider.value)
-
-    def _poses_of(self, rec: Recording):
-        from spacecrawl.robot.model_builder import build_model
-
-        key = id(rec)
-        if key not in self._models:
-            model = build_model(rec.plan.robot, rec.plan.surface)
-            solid = body_poses(model, rec.qpos)
-            ghost = body_poses(model, rec.ghost_qpos) if rec.ghost_qpos is not None else None
-            self._models[key] = (solid, ghost)
-        return self._models[key]
+            self._build_recording(rec)  # ends by drawing the slider's time
 
     def _build_static(self, rec: Recording) -> None:
-        from spacecrawl.robot.model_builder import ROBOT_GEOM_GROUP, build_model
+        from spacecrawl.robot.model_builder import ROBOT_GEOM_GROUP
 
         scene = self.server.scene
         scene.reset()
         scene.set_up_direction("+z")
-        model = build_model(rec.plan.robot, rec.plan.surface)
+        model = rec.model
         V, F = surface_mesh(rec.plan.surface)
         scene.add_mesh_simple("/surface", V, F, color=SURFACE_RGB, side="double", cast_shadow=False,
                               receive_shadow=False)
@@ -247,7 +233,7 @@ class Viewer:
         with self._lock:
             f = int(np.clip(np.searchsorted(rec.t, t - 1e-9), 0, len(rec.t) - 1))
             self._frame = f
-            (pos, quat), ghost = self._poses
+            (pos, quat), ghost = rec.poses, rec.ghost_poses
             with self.server.atomic():
                 for i, b in enumerate(self._bodies):
                     self._body_nodes[i].position, self._body_nodes[i].wxyz = pos[f, b], quat[f, b]
