@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from spacecrawl.control.diffik import DiffIKController
+from spacecrawl.control.docking import DockGateOptions
 from spacecrawl.control.impedance import ImpedanceController
 from spacecrawl.control.initial_pose import initial_poses
 from spacecrawl.control.interface import RobotState
@@ -20,7 +21,7 @@ from spacecrawl.sim.engine import BatchSim
 from synthetic_plans import crawl_plan
 
 PLAN = Path(__file__).parents[1] / "data" / "case1-x"
-LEAD = LeadOptions(lead_base_s=0.06, lead_ee_s=0.02, dock_tolerance=0.005, dock_settle=2e-4, hover_taper=0.3)
+LEAD = LeadOptions(lead_base_s=0.06, lead_ee_s=0.02, hover_taper=0.3, gate=DockGateOptions(tolerance=0.005, settle=2e-4))
 CONTROLLERS = {"diffik": DiffIKController, "impedance": ImpedanceController,
                "lead": lambda: LeadImpedanceController(LEAD)}
 

@@ -140,3 +140,16 @@ def test_free_flight_body_lead_applies_only_while_no_arm_is_docked(plan):
     default.bank = ctrl.bank
     default.base_steps, default.ee_steps, default.free_base_steps = 3, 0, 3
     np.testing.assert_array_equal(default.previewed(tg, np.array([True, False])).base_pos, default.previewed(tg).base_pos)
+
+
+def test_lead_options_read_from_policy_json_with_the_gate_nested_or_flat():
+    """policy.json's "base" is `asdict(LeadOptions)`, the gate nested; an export whose gate fields
+    are flat (dock_tolerance, dock_settle) reads to the same options."""
+    import dataclasses
+    from spacecrawl.control.docking import DockGateOptions
+
+    options = LeadOptions(lead_base_s=0.06, hover_taper=0.3, gate=DockGateOptions(tolerance=0.003, settle=2e-4))
+    assert LeadOptions.from_json(dataclasses.asdict(options)) == options
+    flat = {"lead_base_s": 0.06, "hover_taper": 0.3, "dock_tolerance": 0.003, "dock_settle": 2e-4}
+    assert LeadOptions.from_json(flat) == options
+    assert LeadImpedanceController(options).gains.dock_gate == options.gate

@@ -40,7 +40,7 @@ def test_shipped_configs_hold_only_their_differences():
         assert raw["extends"] == "paper" and "body_pos" not in raw["env"].get("rewards", {})
     paper, direct = load_train_config("paper"), load_train_config("direct")
     assert dict(paper.env.reward_weights) == dict(DEFAULT_WEIGHTS) == dict(direct.env.reward_weights)
-    assert direct.env.noise == paper.env.noise and direct.env.residual is False and direct.envs == 1024
+    assert direct.env.randomization.noise == paper.env.randomization.noise and direct.env.residual is False and direct.envs == 1024
 
 
 def test_scenario_extends_by_relative_path(tmp_path):

@@ -94,9 +94,23 @@ def test_weak_dock_breaks_at_50N_and_only_that_arm():
 
 
 def test_mass_error_is_hidden_from_the_controller(robot):
+    """The +20 % reaches the simulated body as a config of that total mass builds it (mass and
+    inertia), while the model the controllers copy keeps the nominal mass."""
+    from spacecrawl.robot.model_builder import build_model
+    from spacecrawl.sim.engine import BatchSim
+
     fault = F.MassError()
-    assert np.isclose(fault.robot(robot).total_mass, 1.2 * robot.total_mass)
-    assert fault.controller_robot(robot) is robot
+    assert fault.system_mass_scale() == 1.2 and F.Fault().system_mass_scale() == 1.0
+    sim = BatchSim(robot, n_envs=2, n_threads=1)
+    sim.scale_mass(np.array([fault.system_mass_scale(), 1.0]))
+    heavy = build_model(robot.with_changes(total_mass=1.2 * robot.total_mass), sim.surface)
+    mass, inertia = sim.model_field("body_mass").numpy(), sim.model_field("body_inertia").numpy()
+    np.testing.assert_allclose(mass[0], heavy.body_mass, rtol=1e-12)
+    np.testing.assert_allclose(inertia[0], heavy.body_inertia, rtol=1e-12)
+    np.testing.assert_allclose(mass[1], sim.model.body_mass, rtol=0)  # the other world is nominal
+    assert np.isclose(sim.model.body_mass.sum(), build_model(robot, sim.surface).body_mass.sum())
+    assert np.isclose(mass[0].sum() - mass[1].sum(), 0.2 * robot.total_mass)
+    assert sim.body_mass_scale[1] == 1.0 and sim.body_mass_scale[0] > 1.2  # the body carries the change
 
 
 def test_noise_2x_doubles_the_A3_noise_only():
@@ -104,7 +118,7 @@ def test_noise_2x_doubles_the_A3_noise_only():
     spec = F.Noise2x().noise(None)
     assert np.isclose(spec.noise.base_pos, 2 * NoiseConfig().base_pos)
     assert np.isclose(spec.noise.joint_vel, 2 * NoiseConfig().joint_vel)
-    assert spec.mass_frac == 0.0 and spec.joint_pos == 0.0 and tuple(spec.base_pos) == (0.0, 0.0, 0.0)
+    assert spec.mass == 0.0 and spec.init_joint == 0.0 and tuple(spec.init_body_pos) == (0.0, 0.0, 0.0)
 
 
 def test_weak_arm_halves_its_torque_limits(robot):

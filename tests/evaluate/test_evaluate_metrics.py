@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from spacecrawl.geometry import (euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix,
-                                       rotation_angle, rotation_vector)
+from spacecrawl.geometry import euler_to_matrix, matrix_to_euler, matrix_to_quat, quat_to_matrix, rotation_vector
+from spacecrawl.plan.errors import rotation_error
 from spacecrawl.evaluate.metrics import distance_series, orientation_error_series, tracking_errors
 
 
@@ -66,7 +66,39 @@ def test_quaternion_and_rotation_vector_round_trips():
     R = euler_to_matrix(e)
     np.testing.assert_allclose(quat_to_matrix(matrix_to_quat(R)), R, atol=1e-12)
     v = rotation_vector(R)
-    np.testing.assert_allclose(np.linalg.norm(v, axis=-1), rotation_angle(np.eye(3), R), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(v, axis=-1), rotation_error(np.broadcast_to(np.eye(3), R.shape), R), atol=1e-9)
     # near pi the axis still comes out right
     Rpi = euler_to_matrix(np.array([np.pi - 1e-8, 0.0, 0.0]))
     np.testing.assert_allclose(np.abs(rotation_vector(Rpi)), [np.pi - 1e-8, 0, 0], atol=1e-6)
+
+
+def test_the_reward_and_the_metrics_read_one_error_definition():
+    """The training reward's per-step errors (torch, learn/step_accounting.py) and the harness's
+    metric series (NumPy, evaluate/metrics.py) give the same numbers on the same states, near pi too."""
+    import torch
+    from types import SimpleNamespace
+    from spacecrawl.learn.step_accounting import tracking
+    from spacecrawl.plan.targets import Targets
+    from spacecrawl.surface import FlatSurface
+
+    rng = np.random.default_rng(3)
+    N, zeta = 6, 4
+    e_plan, e_ach = rng.uniform(-1.0, 1.0, (N, 3)), rng.uniform(-1.0, 1.0, (N, 3))
+    e_ach[0] = e_plan[0] + [np.pi - 1e-7, 0.0, 0.0]  # a half turn away
+    p_plan, p_ach = rng.normal(size=(N, 3)), rng.normal(size=(N, 3))
+    ee_plan, ee_ach = rng.normal(size=(N, zeta, 3)), rng.normal(size=(N, zeta, 3))
+    ee_quat = matrix_to_quat(euler_to_matrix(rng.uniform(-0.5, 0.5, (N, zeta, 3)) + [np.pi, 0.0, 0.0]))
+    T = torch.as_tensor
+    st = SimpleNamespace(base_pos=T(p_ach), base_quat=T(matrix_to_quat(euler_to_matrix(e_ach))), ee_pos=T(ee_ach),
+                         ee_quat=T(ee_quat))
+    target = Targets(base_pos=p_plan, base_vel=np.zeros((N, 3)), ee_pos=ee_plan, contact=np.ones((N, zeta), bool),
+                     base_rot=euler_to_matrix(e_plan))
+    tr = tracking(st, target, FlatSurface())
+    np.testing.assert_allclose(tr.body_err.numpy(), distance_series(p_plan, p_ach), rtol=1e-12)
+    np.testing.assert_allclose(tr.ee_err.numpy(), distance_series(ee_plan, ee_ach), rtol=1e-12)
+    ang = orientation_error_series(e_plan, matrix_to_quat(euler_to_matrix(e_ach)))
+    np.testing.assert_allclose(tr.rot_err.numpy(), ang, atol=1e-7)
+    assert ang[0] == pytest.approx(np.pi - 1e-7, abs=1e-6)
+    # a pad's error: the angle between its z axis and the flat surface's inward normal (-z)
+    z = quat_to_matrix(ee_quat)[..., :, 2]
+    np.testing.assert_allclose(tr.ee_rot_err.numpy(), np.arccos(np.clip(-z[..., 2], -1, 1)), atol=1e-9)

@@ -159,7 +159,7 @@ def test_deployed_zero_policy_tracks_exactly_like_its_base(tmp_path, plans, base
     assert isinstance(ctl, ResidualPolicyController)
     plan = crawl_plan(desc, T=3.0, dx=0.05)
     a = run_tracking(plan, ctl).summary["mean_error_m"]
-    expected = ImpedanceController() if base is None else LeadImpedanceController(LeadOptions(**base))
+    expected = ImpedanceController() if base is None else LeadImpedanceController(LeadOptions.from_json(base))
     assert a == run_tracking(plan, expected).summary["mean_error_m"]
     assert a == run_tracking(plan, make_controller("rl-base", policy=tmp_path)).summary["mean_error_m"]
     if base is not None:  # the base is not the impedance baseline in disguise
@@ -195,7 +195,7 @@ def test_mass_per_world_is_drawn_once_and_kept_across_episodes(plans):
         fresh.step(torch.zeros(N, fresh.num_actions))
     assert torch.equal(kept.mass_scale, m_kept) and not torch.equal(fresh.mass_scale, m_fresh)
     np.testing.assert_allclose(kept.sim.model_field("body_mass")[:, body].numpy(),
-                               kept._mass0[body].item() * m_kept.numpy())
+                               float(kept.sim.model.body_mass[body]) * m_kept.numpy())
 
 
 @pytest.mark.parametrize("value", ["-1.0", "16.0"])
@@ -204,3 +204,31 @@ def test_window_lead_is_checked(tmp_path, value):
     bad.write_text(f'extends = "cpu"\n\n[env]\nwindow_lead_s = {value}\n')
     with pytest.raises(ConfigError, match="window_lead_s"):
         load_train_config(bad)
+
+
+def test_a_clean_training_episode_is_the_harness_run_of_its_base(plans):
+    """The training MDP and the tracking harness are two loops over one simulator, controller,
+    plan bank and error definition: an unrandomized episode from a plan's start with a zero
+    residual action steps as `run_tracking` runs the residual's base, and the reward's
+    per-step errors are the harness's metric series."""
+    cfg = replace(load_train_config("cpu").env, randomize_share=0.0, episode_s=60.0)
+    env = TrackingEnv(cfg, 1, plans[:1], n_threads=1, seed=0)
+    env._draw_clean = lambda n, eligible=None: (np.zeros(n, int), np.zeros(n, int), np.zeros(n, int))
+    env._reset_envs(np.arange(1))
+    env._obs = env._observe()
+    K = int(env.k_end[0])
+    body, ee = [], []
+    for _ in range(K):
+        _, _, done, extras = env.step(torch.zeros(1, env.num_actions))
+        body.append(float(extras["log"]["/track/body_err"]))
+        ee.append(float(extras["log"]["/track/ee_err"]))
+    assert bool(done[0])  # the window ends with the plan
+    s = run_tracking(plans[0], LeadImpedanceController(cfg.base)).series
+    d_body = np.linalg.norm(s["achieved_base_pos"] - s["planned_base_pos"], axis=-1)[1:K + 1]
+    d_ee = np.linalg.norm(s["achieved_ee_pos"] - s["planned_ee_pos"], axis=-1).mean(-1)[1:K + 1]
+    # the same run up to rounding, which the contacts amplify to tens of micrometres over the window
+    # (a step's offset in the clock or the targets is millimetres)
+    np.testing.assert_allclose(body, d_body, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(ee, d_ee, rtol=0, atol=1e-4)
+    assert np.mean(body) == pytest.approx(np.mean(d_body), rel=1e-2) and np.mean(d_body) > 1e-3
+    assert np.mean(ee) == pytest.approx(np.mean(d_ee), rel=1e-2)

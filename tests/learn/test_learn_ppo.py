@@ -184,6 +184,7 @@ def test_critic_warmup_lasts_until_the_explained_variance_threshold():
 def test_the_nominal_base_docks_through_the_gate_of_its_base_options(robot):
     """The direct policy's dock gate is [env.base]'s (3 mm here), as the expert's; a policy exported
     before (no "nominal_gate" in policy.json) keeps the baselines' 6 mm gate."""
+    from spacecrawl.control.docking import DockGateOptions
     from spacecrawl.control.lead import LeadOptions
     from spacecrawl.learn.controller import base_controller
 
@@ -194,7 +195,7 @@ def test_the_nominal_base_docks_through_the_gate_of_its_base_options(robot):
     ee[0, 0, 2] = 0.004  # arm 0 hovers 4 mm above its touchdown point
     state = SimpleNamespace(base_pos=np.zeros((1, 3)), ee_pos=ee, docked=np.zeros((1, zeta), bool))
     contact = np.zeros((1, zeta), bool)
-    options = LeadOptions(dock_tolerance=0.003, dock_settle=0.0)
+    options = LeadOptions(gate=DockGateOptions(tolerance=0.003, settle=0.0))
 
     def docks(meta) -> bool:
         base = base_controller(meta)

@@ -33,17 +33,22 @@ from spacecrawl.plan.targets import Targets
 class LeadOptions:
     lead_base_s: float = 0.0  # s, body pose / velocity targets this far ahead of t_k
     lead_ee_s: float = 0.0  # s, EE position targets this far ahead (their feed-forward rates stay at t_k)
-    dock_tolerance: float = DockGateOptions.tolerance  # m, see control/docking.py
-    dock_settle: float = DockGateOptions.settle  # m per step, see control/docking.py
-    dock_widen: float = DockGateOptions.widen  # m/s, see control/docking.py
     hover_taper: float = DiffIKGains.hover_taper  # see control/diffik.py
     # s, the body lead while no arm is docked (free flight, where thrust alone moves the body and
     # answers without the docked arms' lag); negative: lead_base_s throughout
     free_lead_base_s: float = -1.0
+    gate: DockGateOptions = DockGateOptions()  # the dock gate (control/docking.py)
 
-    def dock_gate(self) -> DockGateOptions:
-        """The dock gate of these options (control/docking.py)."""
-        return DockGateOptions(tolerance=self.dock_tolerance, settle=self.dock_settle, widen=self.dock_widen)
+    @classmethod
+    def from_json(cls, d: dict) -> "LeadOptions":
+        """From policy.json's "base" (`dataclasses.asdict` of these options); an export whose gate
+        fields are flat (dock_tolerance, dock_settle, dock_widen) reads the same."""
+        d = dict(d)
+        gate = dict(d.pop("gate", {}))
+        for key in ("tolerance", "settle", "widen", "timeout"):
+            if f"dock_{key}" in d:
+                gate[key] = d.pop(f"dock_{key}")
+        return cls(**d, gate=DockGateOptions(**gate))
 
 
 class LeadImpedanceController(ImpedanceController):
@@ -53,7 +58,7 @@ class LeadImpedanceController(ImpedanceController):
 
     def __init__(self, options: LeadOptions | None = None):
         self.lead = options or LeadOptions()
-        super().__init__(DiffIKGains(hover_taper=self.lead.hover_taper, dock_gate=self.lead.dock_gate()))
+        super().__init__(DiffIKGains(hover_taper=self.lead.hover_taper, dock_gate=self.lead.gate))
 
     def reset(self, sim, plan) -> None:
         super().reset(sim, plan)

@@ -21,7 +21,6 @@ import torch
 
 from spacecrawl.control.interface import RobotState
 from spacecrawl.geometry.tensors import quat_multiply
-from spacecrawl.robot.description import RobotDescription
 
 
 @dataclass(frozen=True)
@@ -35,11 +34,15 @@ class NoiseConfig:  # uniform U(-v, v) on what a controller observes (A.3)
 
 
 @dataclass(frozen=True)
-class Randomization:
-    base_pos: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, half-width of the initial body offset per axis
-    joint_pos: float = 0.1  # rad, initial joint offsets U(-v, v)
-    joint_scale: float = 0.0  # relative joint spread q_nominal * U(-v, v) (§5.1.2's +-25 %: 0.25), 0 = off
-    mass_frac: float = 0.1  # relative system-mass change
+class Randomization:  # a training config's [env.randomization], with [env.noise] as `noise`
+    init_body_pos: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, half-width of the initial body offset per axis
+    init_joint: float = 0.1  # rad, initial joint offsets U(-v, v)
+    init_joint_scale: float = 0.0  # relative joint spread q_nominal * U(-v, v) (§5.1.2's +-25 %: 0.25), 0 = off
+    mass: float = 0.1  # relative system-mass change U(-v, v)
+    # training: draw each world's mass once, at the start of the run, instead of at every episode
+    # (the mass-derived constants are then recomputed once; on MJWarp that runs for every world at
+    # once and costs about one policy step). A tracking run is one episode: it draws once either way.
+    mass_per_world: bool = False
     noise: NoiseConfig = NoiseConfig()  # observation noise
 
 
@@ -55,17 +58,11 @@ class RunPerturbation:
     mass_scale: float
     spec: Randomization | None  # None: no observation noise
 
-    def robot(self, desc: RobotDescription) -> RobotDescription:
-        if self.mass_scale == 1.0:
-            return desc
-        return desc.with_changes(total_mass=desc.total_mass * self.mass_scale)
-
     def observe(self, state: RobotState, rng: np.random.Generator, repeat: int = 1) -> RobotState:
         """The state a controller sees: the true state plus uniform sensor noise (NumPy draws)."""
         s = self.spec
         if s is None:
             return state
-        N = state.base_pos.shape[0]
 
         def u(width, shape):
             return torch.from_numpy(np.repeat(rng.uniform(-width, width, (shape[0] // repeat,) + shape[1:]), repeat, 0))
@@ -106,15 +103,15 @@ def add_noise(state: RobotState, noise: NoiseConfig, uniform: Callable[[float, t
 def draw(rng: np.random.Generator, n_joints_total: int, spec: Randomization | None,
          q_nominal: np.ndarray | None = None) -> RunPerturbation:
     """One run's perturbation; spec None gives the unperturbed run (reproducible numbers).
-    q_nominal (n_joints_total,): the nominal joints that spec.joint_scale spreads (needed if > 0)."""
+    q_nominal (n_joints_total,): the nominal joints that spec.init_joint_scale spreads (needed if > 0)."""
     if spec is None:
         return RunPerturbation(np.zeros(3), np.zeros(n_joints_total), 1.0, None)
-    base = rng.uniform(-1.0, 1.0, 3) * np.asarray(spec.base_pos, float)
-    joints = rng.uniform(-spec.joint_pos, spec.joint_pos, n_joints_total)
-    if spec.joint_scale > 0.0:
+    base = rng.uniform(-1.0, 1.0, 3) * np.asarray(spec.init_body_pos, float)
+    joints = rng.uniform(-spec.init_joint, spec.init_joint, n_joints_total)
+    if spec.init_joint_scale > 0.0:
         if q_nominal is None:
             raise ValueError("a joint_scale randomization needs the nominal joints")
-        joints = joints + np.asarray(q_nominal, float) * rng.uniform(-spec.joint_scale, spec.joint_scale,
+        joints = joints + np.asarray(q_nominal, float) * rng.uniform(-spec.init_joint_scale, spec.init_joint_scale,
                                                                     n_joints_total)
     return RunPerturbation(base_offset=base, joint_offset=joints,
-                           mass_scale=1.0 + rng.uniform(-spec.mass_frac, spec.mass_frac), spec=spec)
+                           mass_scale=1.0 + rng.uniform(-spec.mass, spec.mass), spec=spec)

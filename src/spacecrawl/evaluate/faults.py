@@ -1,8 +1,8 @@
 """The fault catalog: one small named object per fault, each changing the simulation the way its
 name says, for `spacecrawl faults` (and run_tracking(fault=...)).
 
-A fault may change the simulated robot (`robot`, `edit_model`), hide that change from the controller
-(`controller_robot`), add observation noise (`noise`), act on the simulator before every step
+A fault may change the simulated robot (`system_mass_scale`, which the controller is not told;
+`edit_model`), add observation noise (`noise`), act on the simulator before every step
 (`before_step`: thrusters, external force, docks) and delay commands (`latency_steps`). Adding a
 fault is one class here and one entry in FAULTS (or CHANGES, the catalog of environment changes,
 whose entries give events: evaluate/events.py).
@@ -27,13 +27,10 @@ class Fault:
     name: str = "none"
     description: str = "no fault"
 
-    def robot(self, desc: RobotDescription) -> RobotDescription:
-        """The simulated robot."""
-        return desc
-
-    def controller_robot(self, nominal: RobotDescription) -> RobotDescription | None:
-        """The robot the controller is told about, when it differs from the simulated one."""
-        return None
+    def system_mass_scale(self) -> float:
+        """The simulated robot's system mass over its config's (sim/engine.py `scale_mass`: the
+        controller is not told)."""
+        return 1.0
 
     def edit_model(self, model, desc: RobotDescription) -> None:
         """Changes to the built MjModel (before the simulator's batch is made)."""
@@ -136,11 +133,8 @@ class MassError(Fault):
     description: str = "+20 % system mass (on the body) that the controller does not know"
     scale: float = 1.2
 
-    def robot(self, desc: RobotDescription) -> RobotDescription:
-        return desc.with_changes(total_mass=desc.total_mass * self.scale)
-
-    def controller_robot(self, nominal: RobotDescription) -> RobotDescription | None:
-        return nominal
+    def system_mass_scale(self) -> float:
+        return self.scale
 
 
 @dataclass
@@ -153,7 +147,7 @@ class Noise2x(Fault):
         n = NoiseConfig()
         doubled = NoiseConfig(**{k: self.factor * getattr(n, k) for k in n.__dataclass_fields__})
         if spec is None:  # noise only, no other randomization
-            return Randomization(base_pos=(0.0, 0.0, 0.0), joint_pos=0.0, mass_frac=0.0, noise=doubled)
+            return Randomization(init_body_pos=(0.0, 0.0, 0.0), init_joint=0.0, mass=0.0, noise=doubled)
         return replace(spec, noise=doubled)
 
 

@@ -1,4 +1,5 @@
-"""Tracking metrics (docs/metrics.md), one definition shared by every controller.
+"""Tracking metrics (docs/metrics.md), one definition shared by every controller, time-averaged
+from the per-sample errors of plan/errors.py (the training reward's errors too).
 
 Mean tracking error of a body (the base or one EE): the time mean, over the whole maneuver, of the
 Euclidean distance between planned and simulated position, in metres. Samples are the control-rate
@@ -11,20 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from spacecrawl.geometry import euler_to_matrix, quat_to_matrix, rotation_angle
+from spacecrawl.geometry import euler_to_matrix, quat_to_matrix
+from spacecrawl.plan.errors import position_error, rotation_error
 
 
 def distance_series(planned: np.ndarray, achieved: np.ndarray) -> np.ndarray:
     """(K, ..., 3) x2 -> (K, ...) Euclidean distance per sample."""
-    planned, achieved = np.asarray(planned, float), np.asarray(achieved, float)
-    if planned.shape != achieved.shape:
-        raise ValueError(f"planned {planned.shape} and achieved {achieved.shape} series differ in shape")
-    return np.linalg.norm(achieved - planned, axis=-1)
+    return position_error(planned, achieved)
 
 
 def orientation_error_series(planned_euler: np.ndarray, achieved_quat: np.ndarray) -> np.ndarray:
     """(K, 3) planned Euler angles, (K, 4) achieved quaternions -> (K,) angle between them, rad."""
-    return rotation_angle(euler_to_matrix(planned_euler), quat_to_matrix(achieved_quat))
+    return rotation_error(euler_to_matrix(planned_euler), quat_to_matrix(achieved_quat))
 
 
 def tracking_errors(arm_names: tuple[str, ...] | list[str], planned_base: np.ndarray, achieved_base: np.ndarray,

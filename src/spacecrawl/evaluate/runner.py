@@ -123,8 +123,7 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
                       np.tile(np.asarray(desc0.nominal_joints, float), desc0.n_arms)) for _ in plans]
     if N > 1 and spec is not None:  # each run's mass (the robot) and noise stream are its own
         raise SpacecrawlError("randomized runs take one plan at a time")
-    known = perts[0].robot(desc0)  # what the controller is told, unless the fault hides a change
-    desc = fault.robot(known)
+    desc = desc0
     subs = [p.subsampled(desc.policy_hz) for p in plans]
     lengths = np.array([s.n_samples for s in subs])
     K, zeta, nq_arm = int(lengths.max()), desc.n_arms, desc.n_arms * desc.n_joints
@@ -133,12 +132,10 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
     sim = BatchSim(desc, surface, n_envs=N, n_threads=n_threads, model=sim_model,
                    model_edit=lambda m: fault.edit_model(m, desc))
     qpos, docked0 = initial_pose(sim, subs, perts)
+    mass = perts[0].mass_scale * fault.system_mass_scale()  # one run when randomized (above)
+    if mass != 1.0:  # the controller keeps the nominal mass (sim/engine.py `scale_mass`)
+        sim.scale_mass(mass)
     sim.reset(qpos=qpos, docked=docked0)
-    told = fault.controller_robot(known)
-    ctrl_sim = sim
-    if told is not None:  # the controller's model of the robot is the nominal one
-        ctrl_sim = BatchSim(told, surface, n_envs=N, n_threads=n_threads, model=sim_model)
-        ctrl_sim.reset(qpos=qpos, docked=docked0)
     delay = fault.latency_steps(desc.policy_hz)
     pending: list = []
     applied_offset = qpos[:, 0:3] - np.stack([s.base_pos[0] for s in subs])
@@ -166,7 +163,7 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
 
     bank = PlanBank(subs)
     ok = record(0)
-    ctrl.reset(ctrl_sim, subs[0] if N == 1 else bank)
+    ctrl.reset(sim, subs[0] if N == 1 else bank)
     loop = None
     if replanner is not None:  # imported on use: the planner (CasADi) is needed only to replan
         from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger

@@ -14,6 +14,7 @@ plans nor on the evaluation cases.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -117,7 +118,10 @@ def _chunks(runs: list, jobs: int) -> list[list]:
 def _base_key(meta: dict) -> str:
     """What decides a policy's base (learn/controller.py `base_controller`): its kind, its options
     and, for the nominal stance, whose dock gate it uses."""
-    key = {"base": meta.get("base"), "kind": meta.get("base_controller", "impedance")}
+    from spacecrawl.control.lead import LeadOptions
+
+    base = dataclasses.asdict(LeadOptions.from_json(meta["base"])) if "base" in meta else None
+    key = {"base": base, "kind": meta.get("base_controller", "impedance")}
     if key["kind"] == "nominal":
         key["gate"] = meta.get("nominal_gate", "default")
     return json.dumps(key, sort_keys=True)

@@ -102,12 +102,6 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     return out
 
 
-def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) x2 -> (...,) geodesic angle between two rotations, rad."""
-    rel = np.swapaxes(Ra, -1, -2) @ Rb
-    return np.arccos(np.clip(0.5 * (np.trace(rel, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0))
-
-
 def align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(3,) unit a, b -> the smallest rotation taking a onto b (Rodrigues)."""
     v = np.cross(a, b)

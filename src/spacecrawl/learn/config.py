@@ -12,28 +12,12 @@ from pathlib import Path
 from typing import Mapping
 
 from spacecrawl.config import Section, load_toml, resolve_config
+from spacecrawl.control.docking import DockGateOptions
 from spacecrawl.control.lead import LeadOptions
 from spacecrawl.control.randomize import NoiseConfig, Randomization
 from spacecrawl.learn.imitation import ImitationConfig
 from spacecrawl.learn.rewards import DEFAULT_WEIGHTS
 from spacecrawl.learn.targets import CrawlParams
-
-@dataclass(frozen=True)
-class RandomizationConfig:
-    init_body_pos: tuple[float, float, float] = (0.2, 0.2, 0.0)  # m, U(-v, v) per axis (A.3)
-    init_joint: float = 0.1  # rad, U(-v, v) (A.3)
-    init_joint_scale: float = 0.0  # relative spread of the joints (§5.1.2's +-25 %: 0.25), 0 = off
-    mass: float = 0.1  # relative system mass change U(-v, v) (A.3)
-    # draw each world's mass once, at the start of the run, instead of at every episode: the
-    # recomputation of the mass-derived constants then happens once (on MJWarp it runs for every
-    # world at once and costs about one policy step, on every step that has a reset)
-    mass_per_world: bool = False
-
-    def spec(self, noise: NoiseConfig) -> Randomization:
-        """The randomization module's spec (control/randomize.py) of this table and the noise."""
-        return Randomization(base_pos=tuple(self.init_body_pos), joint_pos=self.init_joint,
-                             joint_scale=self.init_joint_scale, mass_frac=self.mass, noise=noise)
-
 
 @dataclass(frozen=True)
 class CurriculumConfig:  # §5.1.2: body range grows by `step` whenever the mean body error < threshold
@@ -81,8 +65,7 @@ class EnvConfig:
     # term -> bound on its weighted per-step value (learn/rewards.py `compute`); absent = unbounded (paper)
     reward_clip: Mapping[str, float] = field(default_factory=dict)
     crawl: CrawlParams = CrawlParams()
-    randomization: RandomizationConfig = RandomizationConfig()
-    noise: NoiseConfig = NoiseConfig()
+    randomization: Randomization = Randomization()  # [env.randomization], its noise [env.noise]
     curriculum: CurriculumConfig = CurriculumConfig()
     library: LibraryConfig = LibraryConfig()
     # "plans": the residual's base controller (control/lead.py); the defaults are the impedance baseline
@@ -226,6 +209,14 @@ def _term_table(env_sec: Section, name: str, positive: bool = False) -> dict[str
     return out
 
 
+def _base_options(sec: Section) -> LeadOptions:
+    """[env.base], its dock gate as [env.base.gate] (control/docking.py DockGateOptions)."""
+    for key in ("tolerance", "settle", "widen", "timeout"):
+        if sec.has(f"dock_{key}"):
+            sec.fail(f"env.base.dock_{key}", f"is now [env.base.gate] {key}")
+    return _read(LeadOptions, sec, gate=_read(DockGateOptions, sec.section("gate", {})))
+
+
 def load_train_config(name_or_path: str | Path) -> TrainConfig:
     path = resolve_config(name_or_path, "training")
     root = Section(load_toml(path, "training"), "", str(path))
@@ -234,11 +225,11 @@ def load_train_config(name_or_path: str | Path) -> TrainConfig:
     clip = _term_table(env_sec, "reward_clip", positive=True)
     env = _read(EnvConfig, env_sec, reward_weights=weights, reward_clip=clip,
                 crawl=_read(CrawlParams, env_sec.section("crawl", {})),
-                randomization=_read(RandomizationConfig, env_sec.section("randomization", {})),
-                noise=_read(NoiseConfig, env_sec.section("noise", {})),
+                randomization=_read(Randomization, env_sec.section("randomization", {}),
+                                    noise=_read(NoiseConfig, env_sec.section("noise", {}))),
                 curriculum=_read(CurriculumConfig, env_sec.section("curriculum", {})),
                 library=_read(LibraryConfig, env_sec.section("library", {})),
-                base=_read(LeadOptions, env_sec.section("base", {})))
+                base=_base_options(env_sec.section("base", {})))
     if env.targets not in ("crawl", "plans"):
         env_sec.fail("env.targets", f"must be \"crawl\" or \"plans\" (got {env.targets!r})")
     env = replace(env, crawl=replace(env.crawl, episode_s=env.episode_s))

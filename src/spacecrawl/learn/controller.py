@@ -92,7 +92,7 @@ def base_controller(meta: dict):
     kind = meta.get("base_controller", "impedance")
     if kind == "nominal" and meta.get("nominal_gate") != "base":  # exported before the nominal base took [env.base]'s gate
         return make_base(kind, None)
-    return make_base(kind, LeadOptions(**meta.get("base", {})))
+    return make_base(kind, LeadOptions.from_json(meta.get("base", {})))
 
 
 def resolve_policy(path: str | Path) -> tuple[Path, Path]:

@@ -108,11 +108,7 @@ class TrackingEnv:
         T = self._t
         self.q_nominal_t, self.lower_t, self.upper_t = T(self.q_nominal), T(self.lower), T(self.upper)
         rz = cfg.randomization
-        self.rand_spec = rz.spec(cfg.noise)
-        self._mass = sim.model_field("body_mass")
-        self._mass0 = self._mass[0].clone()
-        self._inertia = sim.model_field("body_inertia")
-        self._inertia0 = self._inertia[0].clone()
+        self.rand_spec = rz
 
         N = n_envs
         # one base controller for all N robots, each on its own plan, clock and docks
@@ -121,7 +117,6 @@ class TrackingEnv:
         li = lambda: torch.zeros(N, dtype=torch.long, device=self.dev)  # noqa: E731
         self.noisy = torch.zeros(N, dtype=torch.bool, device=self.dev)  # envs whose episode is randomized: noisy observations
         self.plan_id, self.k0, self.k, self.k_end = li(), li(), li(), li()  # plan, window start, sample in it, last sample
-        self.mass_scale = torch.ones(N, dtype=self.dtype, device=self.dev)
         self.episode_length_buf = li()
         self.prev_action = torch.zeros((N, self.num_actions), dtype=self.dtype, device=self.dev)
         self.prev_joint_target = torch.zeros((N, self.n_dof), dtype=self.dtype, device=self.dev)
@@ -133,7 +128,7 @@ class TrackingEnv:
         self.ep_range = np.zeros(N)  # the curriculum's range each episode started at
         self.reset_seconds = 0.0  # wall time spent in episode resets (benchmarks/train_throughput.py)
         self._clean = self._clean_starts()
-        self._pool = self._start_pool(START_POOL) if self.rand_spec is not None and cfg.randomize_share > 0 else None
+        self._pool = self._start_pool(START_POOL) if cfg.randomize_share > 0 else None
         if rz.mass_per_world:  # one mass per world for the whole run (the randomized share of worlds)
             rand = self.rng.uniform(size=N) < cfg.randomize_share
             self._set_mass(np.arange(N), np.where(rand, 1.0 + self.rng.uniform(-rz.mass, rz.mass, N), 1.0))
@@ -231,7 +226,7 @@ class TrackingEnv:
         """New episodes for envs `ids`: a share `randomize_share` from the randomized pool, the rest
         clean starts, all written to the simulator in one batch."""
         t0 = time.perf_counter()
-        sim, bank = self.sim, self.bank
+        sim = self.sim
         ids = np.asarray(ids.cpu() if torch.is_tensor(ids) else ids, int)
         n = len(ids)
         p, k0, cut = self._draw_clean(n)
@@ -282,21 +277,20 @@ class TrackingEnv:
         self.curriculum.observe(body_err[full])
 
     def _set_mass(self, ids: np.ndarray, mass: np.ndarray) -> None:
-        """System mass scale `mass` for worlds `ids`. The change goes to the body (the fuel), as
-        control/randomize.py does, inertia alike; the mass-derived constants are recomputed."""
-        ids_t, b = torch.as_tensor(ids, device=self.dev), self.sim.body_id
-        scale = self._t(1.0 + (mass - 1.0) * self.desc.total_mass / float(self._mass0[b]))
-        self.mass_scale[ids_t] = scale
-        self._mass[ids_t, b] = self._mass0[b] * scale.to(self._mass.dtype)
-        self._inertia[ids_t, b] = self._inertia0[b] * scale.to(self._inertia.dtype)[:, None]
-        self.sim.set_const(ids)
+        """System mass scale `mass` for worlds `ids` (sim/engine.py `scale_mass`, as the harness does)."""
+        self.sim.scale_mass(mass, ids)
+
+    @property
+    def mass_scale(self) -> torch.Tensor:
+        """(N,) each world's body mass factor: the critic's privileged mass observation."""
+        return self.sim.body_mass_scale
 
     # ------------------------------------------------------------------ observation
     def _states(self, st: SimTensors) -> tuple[RobotState, RobotState]:
         """The measured state and what the policy observes of it (noisy in randomized envs)."""
         s = RobotState(0.0, st.base_pos, st.base_quat, st.base_lin_vel, st.base_ang_vel, st.joint_pos, st.joint_vel,
                        st.ee_pos, st.ee_quat, st.docked)
-        if self.rand_spec is None or self.cfg.randomize_share <= 0:
+        if self.cfg.randomize_share <= 0:
             return s, s
         gen = self.gen
 

@@ -90,7 +90,7 @@ def make_base(kind: str, lead=None):
     residual controller) or "nominal" (NominalBase: the paper's direct actions, docking through the
     gate of `lead`'s dock options, as the impedance base does; None: the baselines' gate)."""
     if kind == "nominal":
-        return NominalBase(None if lead is None else lead.dock_gate())
+        return NominalBase(None if lead is None else lead.gate)
     from spacecrawl.control.lead import LeadImpedanceController
 
     return LeadImpedanceController(lead)

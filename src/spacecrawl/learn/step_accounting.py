@@ -5,7 +5,7 @@ log, and the per-episode sums reported when episodes end. Torch tensors on the s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -13,28 +13,17 @@ import torch
 from spacecrawl.learn import rewards as R
 from spacecrawl.plan.targets import Targets
 from spacecrawl.sim.engine import SimTensors, StepEvents
-from spacecrawl.geometry.tensors import quat_to_matrix, rotation_vector
+from spacecrawl.geometry.tensors import quat_to_matrix
+from spacecrawl.plan.errors import StepErrors, step_errors
 
 
-@dataclass
-class Tracking:
-    body_err: torch.Tensor  # (N,) m
-    rot_err: torch.Tensor  # (N,) rad
-    ee_err: torch.Tensor  # (N, zeta) m
-    ee_rot_err: torch.Tensor  # (N, zeta) rad
-
-
-def tracking(st: SimTensors, target: Targets, surface) -> Tracking:
-    """Errors of the state `st` against `target` (tensors, or NumPy arrays taken as tensors)."""
+def tracking(st: SimTensors, target: Targets, surface) -> StepErrors:
+    """Errors of the state `st` against `target` (tensors, or NumPy arrays taken as tensors):
+    plan/errors.py, the definition the harness's metrics use."""
     T = lambda x: torch.as_tensor(x, device=st.base_pos.device).to(st.base_pos.dtype)  # noqa: E731
-    pos, Rm = st.base_pos, quat_to_matrix(st.base_quat)
-    normal = quat_to_matrix(st.ee_quat)[..., :, 2]
-    ee_t = T(target.ee_pos)
-    want = -surface.normals(ee_t[..., 0], ee_t[..., 1])
-    return Tracking(body_err=torch.linalg.norm(T(target.base_pos) - pos, dim=-1),
-                    rot_err=torch.linalg.norm(rotation_vector(T(target.base_rot) @ Rm.transpose(-1, -2)), dim=-1),
-                    ee_err=torch.linalg.norm(ee_t - st.ee_pos, dim=-1),
-                    ee_rot_err=torch.arccos(torch.clamp((normal * want).sum(-1), -1.0, 1.0)))
+    return step_errors(st.base_pos, quat_to_matrix(st.base_quat), st.ee_pos, quat_to_matrix(st.ee_quat),
+                       replace(target, base_pos=T(target.base_pos), base_rot=T(target.base_rot),
+                               ee_pos=T(target.ee_pos)), surface)
 
 
 class StepAccounting:
@@ -61,7 +50,7 @@ class StepAccounting:
                   self.steps, *self.sums.values()):
             a[ids] = 0
 
-    def reward(self, st: SimTensors, tr: Tracking, ev: StepEvents, joint_target, prev_joint_target, thrust,
+    def reward(self, st: SimTensors, tr: StepErrors, ev: StepEvents, joint_target, prev_joint_target, thrust,
                action) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """The reward table (learn/rewards.py) at the state after the step; accumulates the episode."""
         T = lambda x: torch.as_tensor(x, device=st.base_pos.device).to(st.base_pos.dtype)  # noqa: E731
@@ -85,7 +74,7 @@ class StepAccounting:
         return reward, terms
 
     @staticmethod
-    def log(st: SimTensors, tr: Tracking, terms: dict[str, torch.Tensor], ev: StepEvents,
+    def log(st: SimTensors, tr: StepErrors, terms: dict[str, torch.Tensor], ev: StepEvents,
             terminated: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-step means (0-d tensors: read them once per iteration, not per step, on a GPU)."""
         f = lambda x: x.float().mean()  # noqa: E731

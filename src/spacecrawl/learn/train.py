@@ -95,7 +95,6 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, log: Callable[[str]
     alg.train_mode()
     t_start = time.time()
     metrics: dict = {}
-    n_iter = cfg.iterations - start_it
     for it in range(start_it, cfg.iterations):
         t0 = time.time()
         step_logs: dict[str, list] = {}

@@ -146,6 +146,10 @@ class BatchSim:
         self.thruster_scale = torch.ones((n_envs, 6), **f)
         self.thruster_bias = torch.zeros((n_envs, 6), **f)  # N
         self.external_wrench = torch.zeros((n_envs, 6), **f)  # N, N m on the body in the target frame, held over a step
+        self._f = f
+        # the body's mass (and inertia) factor per world, 1 = the robot config's (`scale_mass`)
+        self.body_mass_scale = torch.ones(n_envs, **f)
+        self._body_mass = self._body_inertia = None
 
         self._qpos, self._qvel, self._ctrl = self.field("qpos"), self.field("qvel"), self.field("ctrl")
         self._eq_active, self._mocap_pos, self._mocap_quat = (self.field("eq_active"), self.field("mocap_pos"),
@@ -221,6 +225,25 @@ class BatchSim:
 
     def set_const(self, ids=None) -> None:
         self.batch.set_const(None if ids is None else np.asarray(ids))
+
+    def scale_mass(self, scale, ids=None) -> None:
+        """The system mass of worlds `ids` (all if None) times `scale` (a float or one per world).
+        The change goes to the body (it is the fuel that varies, paper §5.1), its inertia alike (a
+        uniform box), as a robot config with that total mass builds it; the constants derived from
+        them are recomputed. `self.model`, which the controllers copy for their model terms, keeps
+        the nominal mass: a controller is not told the change."""
+        ids_t, b = self._ids(ids), self.body_id
+        if self._body_mass is None:  # made per-world on first use: an unscaled run steps the shared model
+            if np.all(np.asarray(scale) == 1.0):
+                return
+            self._body_mass, self._body_inertia = self.model_field("body_mass"), self.model_field("body_inertia")
+        body = self._t(1.0 + (self._t(scale) - 1.0) * self.desc.total_mass / float(self.model.body_mass[b]))
+        self.body_mass_scale[ids_t] = body * torch.ones(len(ids_t), **self._f)
+        self._body_mass[ids_t, b] = (float(self.model.body_mass[b]) * self.body_mass_scale[ids_t]).to(
+            self._body_mass.dtype)
+        self._body_inertia[ids_t, b] = (self._t(self.model.body_inertia[b])[None]
+                                        * self.body_mass_scale[ids_t, None]).to(self._body_inertia.dtype)
+        self.set_const(None if ids is None else ids_t.cpu().numpy())
 
     def _t(self, x, dtype: torch.dtype | None = None) -> torch.Tensor:
         return torch.as_tensor(x, dtype=dtype or self.dtype, device=self.device)
@@ -331,7 +354,9 @@ class BatchSim:
         if self._inertia_body is None:
             from spacecrawl.robot.centroidal import centroidal_model
             self._inertia_body = centroidal_model(self.desc).inertia
-        mass = float(self.model.body_mass.sum())
+        b = self.body_id  # each world's system mass (`scale_mass` changes its body's)
+        mass = float(self.model.body_mass.sum()) + float(self.model.body_mass[b]) * (
+            self.body_mass_scale.cpu().numpy()[:, None] - 1.0)
         f = perturbations.cw_force(mass, self.base_pos, self.base_lin_vel, self._n_orbit)
         tau = perturbations.gravity_gradient_torque(self._inertia_body, self.base_rotation, self._n_orbit)
         self._xfrc[:, self.body_id, :3] += self._t(f)  # on top of the external wrench step() wrote

@@ -19,11 +19,10 @@ def mean_motion(altitude_km: float) -> float:
     return float(np.sqrt(MU_EARTH / r**3))
 
 
-def cw_force(mass: float, pos: np.ndarray, vel: np.ndarray, n: float) -> np.ndarray:
-    """Clohessy-Wiltshire apparent force (N) on a point mass at pos/vel (..., 3) in O."""
-    x, z = pos[..., 0], pos[..., 2]
+def cw_force(mass: float | np.ndarray, pos: np.ndarray, vel: np.ndarray, n: float) -> np.ndarray:
+    """Clohessy-Wiltshire apparent force (N) on a point mass (a float, or (..., 1)) at pos/vel (..., 3) in O."""
+    y, z = pos[..., 1], pos[..., 2]
     vx, vz = vel[..., 0], vel[..., 2]
-    y = pos[..., 1]
     ax = -2.0 * n * vz  # along-track
     ay = -(n**2) * y  # cross-track
     az = 3.0 * n**2 * z + 2.0 * n * vx  # radial
