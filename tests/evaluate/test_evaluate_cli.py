@@ -79,6 +79,8 @@ def test_track_randomized_seeded(plan_dir, tmp_path):
     (["track", "{plan}", "--replan", "nan"], "--replan must be a rate"),
     (["faults", "{plan}", "--replan", "50"], "--replan must be a rate"),
     (["track", "{plan}", "--replan-always"], "--replan-always needs --replan HZ"),
+    (["track", "{plan}", "--replan-latency", "0.3"], "--replan-latency needs --replan HZ"),
+    (["faults", "{plan}", "--replan", "2", "--replan-latency", "-1"], "--replan-latency needs --replan HZ and a number of seconds >= 0"),
 ])
 def test_track_bad_input_is_one_line_error(plan_dir, tmp_path, capsys, argv, message):
     empty = tmp_path / "empty"

@@ -159,8 +159,9 @@ def test_latency_delivers_commands_two_steps_late():
 
 @pytest.mark.slow
 def test_faults_command_writes_the_table(tmp_path, capsys):
+    """The command on a short crawl (the catalog reads its fault times from the plan)."""
     from spacecrawl.cli import main
-    rc = main(["faults", str(DATA), "--controller", "impedance", "--faults", "thruster-dead", "impulse",
+    rc = main(["faults", str(DATA.parent / "crawl-8s"), "--controller", "impedance", "--faults", "thruster-dead", "impulse",
                "--out", str(tmp_path)])
     assert rc == 0
     doc = json.loads((tmp_path / "faults.json").read_text())
@@ -211,3 +212,18 @@ def test_a_catalog_row_under_an_event_is_lost_when_the_goal_in_force_is_missed(t
     assert none["survived"] and "final_goal_error_m" not in none
     assert not moved["survived"] and moved["final_goal_error_m"] == pytest.approx(0.3, abs=0.03)
     assert moved["final_base_error_m"] <= 0.05  # the plan itself was tracked: the event is what is missed
+
+
+def test_a_catalog_row_counts_the_late_replans():
+    """faults.json's row carries the replanning record's count of replans slower than a period."""
+    from types import SimpleNamespace
+    from spacecrawl.evaluate.fault_catalog import fault_row
+
+    replans = [{"solve_time_s": s} for s in (0.2, 0.7, 1.3)]
+    summary = {"replanning": {"count": 3, "failures": 0, "late": 2, "solve_time_median_s": 0.7,
+                              "solve_time_max_s": 1.3, "replans": replans},
+               "body_collision": False, "final_base_error_m": 0.002, "mean_error_m": {"base": 0.005},
+               "max_error_m": {"base": 0.01}, "dock_breakaways": 0, "peak_dock_force_N": 30.0}
+    series = {"dock_broken": np.zeros((3, 4), bool), "docked": np.ones((4, 4), bool)}
+    row = fault_row(F.Fault(), SimpleNamespace(summary=summary, series=series, completed=True))
+    assert row["replans"] == 3 and row["replan_late"] == 2 and row["replan_solve_times_s"] == [0.2, 0.7, 1.3]

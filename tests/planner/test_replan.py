@@ -138,7 +138,8 @@ segments = 2
 @pytest.mark.slow
 def test_track_replan_from_a_plan_file(tmp_path, capsys):
     """The CLI path: `plan` stores the NLP solution, `track --replan --video` rebuilds the scenario
-    from plan.json, replans from the stored solution (no second solve), records it and films it."""
+    from plan.json, replans from the stored solution (no second solve), records it (with the
+    simulated latency of --replan-latency) and films it."""
     import json
 
     from spacecrawl.cli import main
@@ -147,12 +148,13 @@ def test_track_replan_from_a_plan_file(tmp_path, capsys):
     plan_dir, out = tmp_path / "plan", tmp_path / "track"
     assert main(["plan", str(tmp_path / "small.toml"), "--out", str(plan_dir), "--quiet"]) == 0
     capsys.readouterr()
-    rc = main(["track", str(plan_dir), "--controller", "impedance", "--replan", "2", "--no-plots", "--video",
-               "--out", str(out)])
+    rc = main(["track", str(plan_dir), "--controller", "impedance", "--replan", "2", "--replan-latency", "0.2",
+               "--no-plots", "--video", "--out", str(out)])
     captured = capsys.readouterr()
     assert "solving" not in captured.out  # the stored solution was used
     rec = json.loads((out / "tracking.json").read_text())["replanning"]  # written before the video
     assert rec["rate_hz"] == 2.0 and rec["checks"] > 10 and rec["count"] == 0  # on the plan
+    assert rec["trigger"]["latency_s"] == 0.2  # --replan-latency reaches the trigger
     assert "replanning at 2 Hz: 0 replans" in captured.out or rc != 0
     if rc != 0:  # no offscreen renderer on this machine: the one-line message names the fix
         assert "renderer" in captured.err
@@ -165,16 +167,32 @@ def test_track_replan_from_a_plan_file(tmp_path, capsys):
 
 
 def test_a_new_goal_replans_to_it_and_a_keepout_moves_the_foothold_out(running):
-    """Replanner.set_goal: the replan ends at the new goal (to the end, not a rejoin); set_keepouts:
-    an upcoming foothold inside a disc lands outside it, and the replanned part passes the checker."""
+    """Replanner.set_goal: the replan ends at the new goal (to the end, not a rejoin), with the
+    upcoming switch times moved (those within SWITCH_LEAD_S held); set_keepouts: an upcoming
+    foothold inside a disc lands outside it, and the replanned part passes the checker."""
+    from spacecrawl.planner.replan import SWITCH_LEAD_S
+    from spacecrawl.planner.solve import switch_blocks
+
     sc = small_scenario()
     rp = Replanner.from_result(sc, running)
+    prob = rp.comp.form.prob
+
+    def switches(x):
+        return np.concatenate([x[prob.blocks[n].offset:prob.blocks[n].offset + int(np.prod(prob.blocks[n].shape))]
+                               for n in switch_blocks(rp.comp.form)])
+
     goal = np.array(sc.goal_pos) + [0.0, 0.05, 0.0]
     rp.set_goal(goal, sc.goal_euler)
     st = displaced(running.plan, T_REPLAN, dp=(0, 0, 0), dv=(0, 0, 0), de=(0, 0, 0))
-    r = rp.replan(st, max_iter=100)
+    before = switches(rp.x)
+    r = rp.replan(st, max_iter=100, free_timing=True)
     assert r.success, r.status
     assert np.allclose(r.plan.base_pos[-1], goal, atol=1e-6)
+    after, held = switches(rp.x), before <= T_REPLAN + SWITCH_LEAD_S
+    assert np.array_equal(after[held], before[held]) and held.any()  # the past and the phase now
+    moved = np.abs(after - before)[~held]
+    assert moved.max() > 1e-3, moved  # a switch time moved in the replan
+    assert after[~held].min() >= T_REPLAN + SWITCH_LEAD_S - 1e-9
     rp.restart()
     assert rp.sc.goal_pos == sc.goal_pos and not rp.to_end  # a new run of the same plan
     # a disc on an arm's next touchdown after T_REPLAN
@@ -226,6 +244,7 @@ class _InstantPlanner:
         from types import SimpleNamespace
 
         self.plan, self.solve_s = plan, solve_s
+        self.calls = []  # (state, options) of every replan
         self.sc = SimpleNamespace(disc=SimpleNamespace(dynamics_dt=0.1))
         self.knots = np.arange(0.0, plan.t[-1] + 1e-9, 0.1)
 
@@ -235,6 +254,7 @@ class _InstantPlanner:
     def replan(self, state, **kw):
         from spacecrawl.planner.replan import ReplanResult
 
+        self.calls.append((state, kw))
         return ReplanResult(plan=self.plan, success=True, status="solved", solve_s=self.solve_s, iterations=3,
                             t_knot=state.t, predicted_goal_error_m=0.0, free_variables=1)
 
@@ -294,3 +314,34 @@ def test_a_deviation_replans_only_when_two_checks_in_a_row_see_it(off_until_s, r
         loop.step(k, float(sub.t[k]), _state_on(sub, k, 0.03 if sub.t[k] < off_until_s else 0.0))
     assert loop.checks >= 2
     assert [r["t_s"] for r in loop.records] == ([] if replan_at is None else [pytest.approx(replan_at)])
+
+
+@pytest.mark.parametrize("lost_dock", [False, True])
+def test_a_lost_dock_replans_only_when_asked_and_from_the_plans_own_state(lost_dock):
+    """An arm that should be docked and is not, with the body 1 cm off (inside the 2 cm band): by
+    default no replan (the controller holds the body; a replan would re-anchor it); with
+    `lost_dock`, the second check replans, from the plan's own state, not the 1 cm offset."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    planner = _InstantPlanner(plan)
+    loop = ReplanLoop(planner, 2.0, plan, 50.0, ReplanTrigger(lost_dock=lost_dock))
+    sub = loop.current
+    K = int(1.3 * 50)
+    arm = int(np.flatnonzero(sub.contact[:K].all(0))[0])  # docked in the plan throughout
+    for k in range(K):
+        state = _state_on(sub, k, 0.01)
+        state.docked[0, arm] = False
+        loop.step(k, float(sub.t[k]), state)
+    if not lost_dock:
+        assert loop.checks >= 2 and loop.records == []
+        return
+    (rec,) = loop.records
+    assert rec["why"] == f"undocked {sub.arm_names[arm]}" and rec["t_s"] == pytest.approx(1.0)
+    (state, options), = planner.calls
+    k = int(round(1.0 * 50))
+    np.testing.assert_allclose(state.base_pos, sub.base_pos[k], atol=1e-12)
+    assert not state.docked[arm] and options.get("to_end") is False

@@ -113,12 +113,18 @@ def _replan_arguments(p: argparse.ArgumentParser) -> None:
                         "wall time is simulated as latency)")
     p.add_argument("--replan-always", action="store_true",
                    help="with --replan: re-solve at every check, even on the plan (no dead band)")
+    p.add_argument("--replan-latency", type=float, default=None, metavar="S",
+                   help="with --replan: each replan takes effect S seconds after its check, whatever its "
+                        "solve took (default: the solve's wall time, so results depend on the machine's load)")
 
 
 def _check_replan(args: argparse.Namespace) -> None:
     """The --replan flags' one-line errors, before anything is read or written."""
     if args.replan is None and args.replan_always:
         raise SpacecrawlError("--replan-always needs --replan HZ")
+    latency = args.replan_latency
+    if latency is not None and (args.replan is None or not np.isfinite(latency) or latency < 0):
+        raise SpacecrawlError(f"--replan-latency needs --replan HZ and a number of seconds >= 0 (got {latency:g})")
     if args.replan is not None and (not np.isfinite(args.replan) or not 0 < args.replan <= MAX_REPLAN_HZ):
         raise SpacecrawlError(f"--replan must be a rate in (0, {MAX_REPLAN_HZ:g}] Hz (got {args.replan:g}); "
                               f"a replan starts at a body knot, every 0.1 s at most")
@@ -136,7 +142,7 @@ def _replanner(args: argparse.Namespace):
     if not plan.solution:
         print(f"{args.plan_dir} stores no solver state (written before replanning existed): solving "
               f"{plan.summary.get('scenario', 'its scenario')} again to replan from it")
-    return replanner_for(plan, progress=True), ReplanTrigger(always=args.replan_always)
+    return replanner_for(plan, progress=True), ReplanTrigger(always=args.replan_always, latency_s=args.replan_latency)
 
 
 def _replan_line(summary: dict) -> str:

@@ -33,7 +33,7 @@ def fault_row(fault: Fault, res) -> dict:
     extra = {}
     if "replanning" in s:
         r = s["replanning"]
-        extra = {"replans": r["count"], "replan_failures": r["failures"],
+        extra = {"replans": r["count"], "replan_failures": r["failures"], "replan_late": r["late"],
                  "replan_solve_median_s": r["solve_time_median_s"], "replan_solve_max_s": r["solve_time_max_s"],
                  "replan_solve_times_s": [x["solve_time_s"] for x in r["replans"]]}
     lost = unrecovered_breaks(res.series)

@@ -5,7 +5,8 @@ compares the robot with the plan in force: the deviation of the observed body st
 averaged over the last check period (a simple estimate: the observation noise of `noise-2x` is up
 to 5 cm, five times the dead band). When that deviation is beyond the trigger's dead band, or an
 arm that should be docked is not, the planner (planner/replan.py) re-solves from the plan's state
-plus the averaged deviation. The solve's wall time (or `ReplanTrigger.latency_s`, for runs that must
+plus the averaged deviation (a replan for a lost dock or an event while the body is inside the
+band starts from the plan's own state: its errors there are the controller's to correct). The solve's wall time (or `ReplanTrigger.latency_s`, for runs that must
 not depend on the machine's load) is simulated as latency: the robot runs on the
 old plan for as many control steps as the solve took, then the controller switches to the new plan
 (same clock, so no jump in time). A solve longer than the period delays the next check. A failed
@@ -13,7 +14,8 @@ replan leaves the last good plan in force, and the record says so. A replan made
 or a lost dock is dropped at its switch when the robot is back inside the dead band by then (the
 controller recovered while the planner solved), or has closed a fifth of the position deviation
 the replan was anchored at (the controller is taking it back): switching would re-anchor the
-targets at the deviation the check saw. A replan for an event (a new goal, a keep-out) always switches. A
+targets at the deviation the check saw. A replan for an event (a new goal, a keep-out) re-plans to
+the end and always switches; later replans rejoin the plan in force, which holds the event's answer. A
 deviation or a lost dock must be seen at `persist_checks` consecutive checks before it replans
 (the controller alone recovers from a short push), and the position band is above the body
 errors the controller holds on its own.
@@ -59,6 +61,9 @@ class ReplanTrigger:
     # the latency a replan costs in the run: None, its solve's wall time (what the machine can do);
     # a number of seconds makes a run independent of the machine's load (the tests)
     latency_s: float | None = None
+    # whether an arm that should be docked and is not is a reason to replan by itself; off, a lost
+    # dock replans only once the body leaves the band (the replan then plans without that arm's force)
+    lost_dock: bool = False
 
     def why(self, dev: "Deviation", err: "Deviation", lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
         """The reason to replan, or None when the robot is on the plan. dev: the averaged deviation;
@@ -67,10 +72,11 @@ class ReplanTrigger:
             return "scheduled"
         return self.undocked(lost, arm_names) or self.off(dev, err)
 
-    @staticmethod
-    def undocked(lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
-        """The arms that should be docked and are not, as a reason to replan."""
-        return "undocked " + ",".join(a for a, m in zip(arm_names, lost) if m) if lost.any() else None
+    def undocked(self, lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
+        """The arms that should be docked and are not, as a reason to replan (with `lost_dock`)."""
+        if not self.lost_dock or not lost.any():
+            return None
+        return "undocked " + ",".join(a for a, m in zip(arm_names, lost) if m)
 
     def off(self, dev: "Deviation", err: "Deviation") -> str | None:
         """The first deviation beyond its band (plus the noise margin), as a reason to replan."""
@@ -94,6 +100,9 @@ class Deviation:
     rot: np.ndarray
     vel: np.ndarray
     omega: np.ndarray
+
+
+ZERO = Deviation(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
 
 
 @dataclass
@@ -167,7 +176,10 @@ class ReplanLoop:
             why = event or (undocked if self.seen_undocked >= need else None) or (off if self.seen_off >= need else None)
             if why is not None:
                 self.seen_off = self.seen_undocked = 0
+                if off is None:  # a lost dock or an event with the body inside the band: re-plan the
+                    dev = ZERO  # forces and footholds from the plan's own state, not from its small errors
                 r = self.replanner.replan(anchored(self.current, k, t, dev, state),
+                                          to_end=event is not None,
                                           **({"max_iter": EVENT_MAX_ITER} if event else {}))
                 rec = {"t_s": r.t_knot, "why": why, "solve_time_s": r.solve_s, "status": r.status,
                        "iterations": r.iterations, "predicted_goal_error_m": r.predicted_goal_error_m,

@@ -5,7 +5,8 @@ A replan at body knot t_k keeps the problem structure of the plan it replans, so
 symbolic build and no new solver (a set-up costs seconds; a replan must take well under its
 period). Only bounds change:
   - the gait timing is held: every switch time stays at the running plan's value, so the replan
-    starts in the gait phase the robot is in;
+    starts in the gait phase the robot is in (a replan to the end, below, may free the switch
+    times from SWITCH_LEAD_S on, within their gait windows: `free_timing`);
   - the body's node at t_k is pinned to the measured pose and velocity, and its node at the rejoin
     knot t_k + horizon to the running plan's: the replan re-plans [t_k, t_k + horizon] and rejoins
     the running plan there (at the end of the maneuver, the goal);
@@ -53,6 +54,9 @@ FOOTHOLD_TOL_M = 0.01
 # instead over-determines the cubic pieces: infeasible, measured): long enough to carry the robot
 # to the next replan, short enough that a dock that engages late is used again.
 UNDOCKED_HOLD_S = 1.0
+# s: a switch time this close to the replan's start (or before it) is held in a free-timing replan,
+# so that the phase the robot is in does not end before the new plan takes effect
+SWITCH_LEAD_S = 0.5
 HORIZON_S = 3.0  # re-planned span before the rejoin (measured on case1-x: 2 s was no faster, 5 s slower)
 KEEPOUT_MARGIN_M = 0.02  # a foothold moved out of a keep-out disc lands this far outside its edge
 # weight of the pull back to the first plan (1/m^2 s, 1/rad^2 s): with 1e3 a replan after the 30 N s
@@ -180,11 +184,16 @@ class Replanner:
         return cls(sc, r.x)
 
     # ---------------------------------------------------------------------------------------
-    def replan(self, state: MeasuredState, max_iter: int = REPLAN_MAX_ITER) -> ReplanResult:
+    def replan(self, state: MeasuredState, max_iter: int = REPLAN_MAX_ITER,
+               free_timing: bool = False, to_end: bool | None = None) -> ReplanResult:
         """Re-solve the next `horizon` s from `state` and rejoin the running plan there (after a
         goal change or a keep-out: to the end); on success the result becomes the running plan of
-        the next replan."""
+        the next replan. free_timing: the switch times later than SWITCH_LEAD_S from now move
+        within their gait windows (only in a replan to the end: after a rejoin the running plan is
+        timed by them); held by default. to_end: re-plan to the goal instead of rejoining (default:
+        whether a goal change or a keep-out is in force)."""
         t0 = time.perf_counter()
+        to_end = self.to_end if to_end is None else to_end
         form, prob, parts = self.comp.form, self.comp.form.prob, self.comp.form.parts
         k = int(np.argmin(np.abs(self.knots - state.t)))
         if k >= len(self.knots) - 1:
@@ -204,10 +213,13 @@ class Replanner:
         for name, node in (("reference.pos", "base_pos.value"), ("reference.euler", "base_euler.value")):
             set_block(name, slice(None), prob.block_values(self.initial, node))  # pulled back to the first plan
         set_block("reference.weight", slice(None), self.reference_weight)
-        for name in _solve.switch_blocks(form):  # the gait timing of the running plan
+        for name in _solve.switch_blocks(form):  # the gait timing: held, or free from SWITCH_LEAD_S on
             b = prob.blocks[name]
-            pin[b.offset:b.offset + int(np.prod(b.shape))] = True
-        kh = len(self.knots) - 1 if self.to_end else min(k + int(round(self.horizon / self.knot_dt)),
+            idx = np.arange(b.offset, b.offset + int(np.prod(b.shape)))
+            held = x[idx] <= tk + SWITCH_LEAD_S if free_timing and to_end else np.ones(len(idx), bool)
+            pin[idx[held]] = True
+            lbx[idx[~held]] = np.maximum(lbx[idx[~held]], tk + SWITCH_LEAD_S)
+        kh = len(self.knots) - 1 if to_end else min(k + int(round(self.horizon / self.knot_dt)),
                                                            len(self.knots) - 1)  # the rejoin knot
         th = float(self.knots[kh])
         for name, value, rate in (("base_pos", state.base_pos, state.base_vel),
