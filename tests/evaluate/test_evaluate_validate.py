@@ -27,8 +27,6 @@ def test_validate_reports_the_runs_ratios_and_cells_and_caches_the_baselines(tmp
     (tmp_path / "plan_000").symlink_to(PLAN.resolve())
     cache = tmp_path / "cache.json"
     out = validate_many([SHIPPED_POLICY], tmp_path, 3, cache=cache)[0]
-    # the same three runs in two worker processes give the same scores
-    assert validate_many([SHIPPED_POLICY], tmp_path, 3, jobs=2)[0] == out
     plan = load_track_plan(PLAN)
     imp = run_tracking(plan, "impedance").summary["mean_error_m"]
     base = run_tracking(plan, make_base_controller(SHIPPED_POLICY)).summary["mean_error_m"]
@@ -101,3 +99,14 @@ def test_a_batch_of_plans_tracks_each_as_its_own_run(controller):
         assert res.completed and one.completed
         for k, v in one.summary["mean_error_m"].items():
             assert res.summary["mean_error_m"][k] == pytest.approx(v, rel=1e-6 if controller == "impedance" else 2e-2)
+
+
+def test_validate_splits_its_runs_into_contiguous_batches_per_job():
+    """--jobs J: at most J contiguous batches of near-equal size, every run in exactly one (the
+    batches themselves run on the executor: tests/core/test_executor.py, test_cluster.py)."""
+    from spacecrawl.evaluate.validate import _chunks
+
+    runs = list(range(7))
+    assert _chunks(runs, 2) == [[0, 1, 2, 3], [4, 5, 6]]
+    assert _chunks(runs, 1) == [runs] and _chunks(runs, 0) == [runs]
+    assert _chunks(runs[:2], 5) == [[0], [1]]

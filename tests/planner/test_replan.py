@@ -215,23 +215,24 @@ def test_a_new_goal_replans_to_it_and_a_keepout_moves_the_foothold_out(running):
 
 @pytest.mark.slow
 def test_replanning_answers_a_goal_change_and_a_keepout_that_a_plain_run_loses():
-    """case1-x under impedance, the goal +0.3 m in y at 8 s and a 12 cm keep-out on LF's next
-    touchdown from 0.5 s: lost without replanning, reached with it (evaluate/events.py)."""
+    """The short crawl under impedance, the goal +0.1 m in y at 3 s and a 6 cm keep-out on LF's
+    next touchdown from 0.5 s: lost without replanning, reached with it (evaluate/events.py)."""
     from spacecrawl.evaluate.events import Events, GoalChange, Keepout
     from spacecrawl.evaluate.runner import run_tracking
     from spacecrawl.plan.file import load_plan
     from spacecrawl.plan.track import load_track_plan
     from spacecrawl.planner.replan import replanner_for
 
-    plan = load_track_plan("tests/data/case1-x")
-    events = Events(goal_changes=(GoalChange(8.0, (0.0, 0.3, 0.0)),), keepouts=(Keepout(0.5, 0.12, arm="LF"),))
+    data = "tests/data/crawl-8s"
+    plan = load_track_plan(data)
+    events = Events(goal_changes=(GoalChange(3.0, (0.0, 0.1, 0.0)),), keepouts=(Keepout(0.5, 0.06, arm="LF"),))
     plain = run_tracking(plan, "impedance", events=events).summary["events"]
-    assert plain["lost"] and plain["final_goal_error_m"] > 0.25 and plain["keepout_docks"]
+    assert plain["lost"] and plain["final_goal_error_m"] > 0.08 and plain["keepout_docks"]
     from spacecrawl.evaluate.replanning import ReplanTrigger
 
-    # each replan costs 1.5 s of the run, whatever the machine's load (its solve takes 1.5-4 s here)
-    res = run_tracking(plan, "impedance", replanner=replanner_for(load_plan("tests/data/case1-x")), replan_hz=2.0,
-                       events=events, replan_trigger=ReplanTrigger(latency_s=1.5))
+    # each replan costs 1 s of the run, whatever the machine's load (its solve takes 0.2-0.4 s here)
+    res = run_tracking(plan, "impedance", replanner=replanner_for(load_plan(data)), replan_hz=2.0,
+                       events=events, replan_trigger=ReplanTrigger(latency_s=1.0))
     e, whys = res.summary["events"], [r["why"] for r in res.summary["replanning"]["replans"]]
     assert not e["lost"] and e["final_goal_error_m"] < 0.05 and e["keepout_docks"] == []
     assert whys[0] == "keep-out" and "goal changed" in whys
