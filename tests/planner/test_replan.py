@@ -136,14 +136,16 @@ segments = 2
 
 
 @pytest.mark.slow
-def test_track_replan_from_a_plan_file(tmp_path, capsys):
+def test_track_replan_from_a_plan_file(tmp_path, capsys, monkeypatch):
     """The CLI path: `plan` stores the NLP solution, `track --replan --video` rebuilds the scenario
     from plan.json, replans from the stored solution (no second solve), records it (with the
     simulated latency of --replan-latency) and films it."""
     import json
 
     from spacecrawl.cli import main
+    from spacecrawl.evaluate import commands
 
+    monkeypatch.setattr(commands, "VIDEO_FPS", 5.0)  # 50 frames, not 250: the same path, a fifth of the rendering
     (tmp_path / "small.toml").write_text(SMALL_TOML)
     plan_dir, out = tmp_path / "plan", tmp_path / "track"
     assert main(["plan", str(tmp_path / "small.toml"), "--out", str(plan_dir), "--quiet"]) == 0
@@ -163,7 +165,7 @@ def test_track_replan_from_a_plan_file(tmp_path, capsys):
 
     reader = imageio_ffmpeg.read_frames(str(out / "tracking.mp4"))
     next(reader)
-    assert abs(sum(1 for _ in reader) - 10.0 * 25) <= 2  # 10 s at 25 fps, drawn from the targets in force
+    assert abs(sum(1 for _ in reader) - 10.0 * 5) <= 2  # 10 s at 5 fps, drawn from the targets in force
 
 
 def test_a_new_goal_replans_to_it_and_a_keepout_moves_the_foothold_out(running):
