@@ -227,7 +227,7 @@ def test_a_clean_training_episode_is_the_harness_run_of_its_base(plans):
     d_body = np.linalg.norm(s["achieved_base_pos"] - s["planned_base_pos"], axis=-1)[1:K + 1]
     d_ee = np.linalg.norm(s["achieved_ee_pos"] - s["planned_ee_pos"], axis=-1).mean(-1)[1:K + 1]
     # the same run up to rounding, which the contacts amplify to tens of micrometres over the window
-    # (a step's offset in the clock or the targets is millimetres)
+    # (a step's offset in the clock or the targets: the plan's body moves about 0.4 mm a step)
     np.testing.assert_allclose(body, d_body, rtol=0, atol=1e-4)
     np.testing.assert_allclose(ee, d_ee, rtol=0, atol=1e-4)
     assert np.mean(body) == pytest.approx(np.mean(d_body), rel=1e-2) and np.mean(d_body) > 1e-3
