@@ -45,7 +45,7 @@ class LeadOptions:
         fields are flat (dock_tolerance, dock_settle, dock_widen) reads the same."""
         d = dict(d)
         gate = dict(d.pop("gate", {}))
-        for key in ("tolerance", "settle", "widen", "timeout"):
+        for key in DockGateOptions.__dataclass_fields__:
             if f"dock_{key}" in d:
                 gate[key] = d.pop(f"dock_{key}")
         return cls(**d, gate=DockGateOptions(**gate))

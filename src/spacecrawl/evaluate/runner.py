@@ -109,21 +109,20 @@ def run_tracking_batch(plans: list[TrackPlan], controller: str | Controller = "d
     if not plans:
         raise SpacecrawlError("run_tracking_batch needs at least one plan")
     N = len(plans)
-    desc0, surface = plans[0].robot, plans[0].surface
+    desc, surface = plans[0].robot, plans[0].surface
     if N > 1:
         if fault is not None or replanner is not None or events:
             raise SpacecrawlError("a fault, a replanner or events act on one run: track one plan")
-        if any(p.robot != desc0 or p.surface != surface for p in plans):
+        if any(p.robot != desc or p.surface != surface for p in plans):
             raise SpacecrawlError("plans tracked in one batch must share their robot and surface")
     ctrl = make_controller(controller) if isinstance(controller, str) else controller
     fault = fault or Fault()
     rng = np.random.default_rng(seed)
     spec = fault.noise(rnd.PAPER_A3 if randomize is True else (randomize or None))
-    perts = [rnd.draw(rng, desc0.n_arms * desc0.n_joints, spec,
-                      np.tile(np.asarray(desc0.nominal_joints, float), desc0.n_arms)) for _ in plans]
+    perts = [rnd.draw(rng, desc.n_arms * desc.n_joints, spec,
+                      np.tile(np.asarray(desc.nominal_joints, float), desc.n_arms)) for _ in plans]
     if N > 1 and spec is not None:  # each run's mass (the robot) and noise stream are its own
         raise SpacecrawlError("randomized runs take one plan at a time")
-    desc = desc0
     subs = [p.subsampled(desc.policy_hz) for p in plans]
     lengths = np.array([s.n_samples for s in subs])
     K, zeta, nq_arm = int(lengths.max()), desc.n_arms, desc.n_arms * desc.n_joints

@@ -211,7 +211,7 @@ def _term_table(env_sec: Section, name: str, positive: bool = False) -> dict[str
 
 def _base_options(sec: Section) -> LeadOptions:
     """[env.base], its dock gate as [env.base.gate] (control/docking.py DockGateOptions)."""
-    for key in ("tolerance", "settle", "widen", "timeout"):
+    for key in DockGateOptions.__dataclass_fields__:
         if sec.has(f"dock_{key}"):
             sec.fail(f"env.base.dock_{key}", f"is now [env.base.gate] {key}")
     return _read(LeadOptions, sec, gate=_read(DockGateOptions, sec.section("gate", {})))

@@ -108,7 +108,6 @@ class TrackingEnv:
         T = self._t
         self.q_nominal_t, self.lower_t, self.upper_t = T(self.q_nominal), T(self.lower), T(self.upper)
         rz = cfg.randomization
-        self.rand_spec = rz
 
         N = n_envs
         # one base controller for all N robots, each on its own plan, clock and docks
@@ -204,13 +203,13 @@ class TrackingEnv:
         raise SpacecrawlError("could not place a robot at any plan window start")
 
     def _start_pool(self, size: int) -> dict[str, np.ndarray]:
-        """`size` randomized starts (the A.3 draws of `rand_spec`), placed together once."""
+        """`size` randomized starts (the A.3 draws of the config's randomization), placed together once."""
         out: dict[str, list] = {"p": [], "k0": [], "cut": [], "qpos": [], "docked": [], "mass_scale": []}
         have = 0
         for _ in range(20):  # a randomized start can be out of reach of a docked stance: draw more
             n = size - have
             p, k0, cut = self._draw_clean(n, np.arange(len(self.plans)))  # every plan: the curriculum filters at reset
-            perts = [rnd.draw(self.rng, self.n_dof, self.rand_spec, self.q_nominal) for _ in range(n)]
+            perts = [rnd.draw(self.rng, self.n_dof, self.cfg.randomization, self.q_nominal) for _ in range(n)]
             q, d, ok = self._place(p, k0, perts)
             for key, v in (("p", p), ("k0", k0), ("cut", cut), ("qpos", q), ("docked", d),
                            ("mass_scale", np.array([x.mass_scale for x in perts]))):
@@ -297,7 +296,7 @@ class TrackingEnv:
         def u(width: float, shape: tuple) -> torch.Tensor:
             return (2 * torch.rand(shape, generator=gen, device=self.dev, dtype=self.dtype) - 1) * width
 
-        ns = rnd.add_noise(s, self.rand_spec.noise, u)
+        ns = rnd.add_noise(s, self.cfg.randomization.noise, u)
         m = self.noisy[:, None]
         w = lambda a, b: torch.where(m, a, b)  # noqa: E731
         return s, RobotState(0.0, w(ns.base_pos, s.base_pos), w(ns.base_quat, s.base_quat),

@@ -146,7 +146,6 @@ class BatchSim:
         self.thruster_scale = torch.ones((n_envs, 6), **f)
         self.thruster_bias = torch.zeros((n_envs, 6), **f)  # N
         self.external_wrench = torch.zeros((n_envs, 6), **f)  # N, N m on the body in the target frame, held over a step
-        self._f = f
         # the body's mass (and inertia) factor per world, 1 = the robot config's (`scale_mass`)
         self.body_mass_scale = torch.ones(n_envs, **f)
         self._body_mass = self._body_inertia = None
@@ -237,12 +236,11 @@ class BatchSim:
             if np.all(np.asarray(scale) == 1.0):
                 return
             self._body_mass, self._body_inertia = self.model_field("body_mass"), self.model_field("body_inertia")
-        body = self._t(1.0 + (self._t(scale) - 1.0) * self.desc.total_mass / float(self.model.body_mass[b]))
-        self.body_mass_scale[ids_t] = body * torch.ones(len(ids_t), **self._f)
-        self._body_mass[ids_t, b] = (float(self.model.body_mass[b]) * self.body_mass_scale[ids_t]).to(
-            self._body_mass.dtype)
-        self._body_inertia[ids_t, b] = (self._t(self.model.body_inertia[b])[None]
-                                        * self.body_mass_scale[ids_t, None]).to(self._body_inertia.dtype)
+        m0 = float(self.model.body_mass[b])
+        self.body_mass_scale[ids_t] = 1.0 + (self._t(scale) - 1.0) * self.desc.total_mass / m0
+        body = self.body_mass_scale[ids_t]
+        self._body_mass[ids_t, b] = (m0 * body).to(self._body_mass.dtype)
+        self._body_inertia[ids_t, b] = (self._t(self.model.body_inertia[b]) * body[:, None]).to(self._body_inertia.dtype)
         self.set_const(None if ids is None else ids_t.cpu().numpy())
 
     def _t(self, x, dtype: torch.dtype | None = None) -> torch.Tensor:
