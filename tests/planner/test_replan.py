@@ -65,6 +65,32 @@ def test_replan_from_displaced_state_reaches_the_goal(running, monkeypatch):
     assert r.free_variables < 0.5 * running.n_x  # only the horizon is re-solved
 
 
+@pytest.mark.slow
+def test_a_replan_rejoins_with_a_dock_held_off_its_planned_foothold():
+    """A docked arm whose dock holds 3 cm off its planned foothold, in a stance that lasts past the
+    rejoin: the replan moves the foothold there and still solves, and after the rejoin the body,
+    the pad forces and the thrust are the running plan's. (With the rows at the rejoin time kept
+    on free samples, case1-x's replan at 4.0 s ended Restoration_Failed: the moved foothold left
+    the angular dynamics there unsatisfiable by ~1e-5.)"""
+    from spacecrawl.plan.file import load_plan
+    from spacecrawl.planner.replan import replanner_for
+    from spacecrawl.planner.solve import sample_plan
+
+    rp = replanner_for(load_plan("tests/data/case1-x"))
+    running = sample_plan(rp.comp.form, rp.comp, rp.x)
+    t = 4.0
+    i, j = int(round(t * 100)), int(round((t + rp.horizon) * 100))
+    a = int(np.flatnonzero(running.contact[i:j + 30].all(0))[0])  # docked from t to past the rejoin
+    st = displaced(running, t, dp=(0.01, 0.0, 0.0), dv=(0.0, 0.0, 0.0), de=(0.0, 0.0, 0.0))
+    ee = st.ee_pos.copy()
+    ee[a] += [0.0, -0.03, 0.0]
+    r = rp.replan(dataclasses.replace(st, ee_pos=ee))
+    assert r.success, r.status
+    assert np.allclose(r.plan.ee_pos[i:j, a, :2], ee[a, :2], atol=1e-6)  # the foothold is where the dock holds
+    for key in ("base_pos", "base_vel", "ee_force", "thrust_body"):
+        assert np.allclose(getattr(r.plan, key)[j:], getattr(running, key)[j:], atol=1e-6), key
+
+
 def force_nodes(plan, arm: str, t: float, n: int, duration: float) -> np.ndarray:
     """Times of the force nodes of `arm`'s phase at t that lie in (t, t + 1 s] (UNDOCKED_HOLD_S)."""
     sw = np.concatenate([[0.0], plan.switch[arm], [duration]])

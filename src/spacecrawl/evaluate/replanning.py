@@ -201,7 +201,7 @@ class ReplanLoop:
         planned = rp.planned_sc
         goal, yaw = self.events.events.goal_in_force(t, np.array(planned.goal_pos), planned.goal_euler[2])
         if not np.allclose(goal, rp.sc.goal_pos) or not np.isclose(yaw, rp.sc.goal_euler[2]):
-            rp.set_goal(goal, (planned.goal_euler[0], planned.goal_euler[1], yaw))
+            rp.set_goal(goal, (planned.goal_euler[0], planned.goal_euler[1], yaw), since=t)
             why.append("goal changed")
         active = self.events.starts <= t
         discs = np.column_stack([self.events.centres[active], self.events.radii[active]])

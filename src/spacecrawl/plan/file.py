@@ -10,7 +10,8 @@ the robot. Plus `robot` (config name or path), `surface` (its config table as JS
 spline parameters: `spline/<name>` (P,14) tables [start, dur, p0, v0, p1, v1] (see
 splines.eval_packed) and `switch/<name>` switch times (phase j of an arm spans switch[j..j+1];
 `phase_contact/<arm>` says which phases are contacts), and `solution/x`: the NLP's solution, from
-which a replan starts (planner/replan.py; plans written before 2026-12-15 have none).
+which a replan starts (planner/replan.py; plans written before 2026-12-15 have none), with its
+multipliers `solution/lam_x` and `solution/lam_g` (since 2026-12-25).
 DIR/plan.json holds the summary: scenario, status, solve_time_s, iterations, cost,
 max_constraint_violation, thrusters, final_base_pos_error_m, peak_contact_force_N, rms_base_acc.
 """

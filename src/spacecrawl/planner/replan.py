@@ -76,6 +76,13 @@ REPLAN_MAX_ITER = 40
 EVENT_MAX_ITER = 100
 REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
                 "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0}
+# a replan to the end (an event's) starts from the running plan's multipliers where they are known
+# (a plan solved here, or a plan file that stores them): its rows are the plan's from t_k on. On
+# case1-x's goal moved 0.3 / 0.1 m at 8 s: 8 / 6 -> 8 / 4 iterations, a keep-out 17 -> 14. A
+# rejoining replan does not: from a displaced state the small test crawl's then found a cheaper
+# optimum whose thrust overshoots its bound by 5 N between the constraint samples (plan check failed)
+WARM_IPOPT = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+              "ipopt.warm_start_mult_bound_push": 1e-6}
 
 
 @dataclass(frozen=True)
@@ -112,12 +119,18 @@ def euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
 
 class Replanner:
     """Replans scenario `sc` from measured states, starting from the solution x of the NLP that
-    planned it (Result.x, or a plan file's `solution/x`)."""
+    planned it (Result.x, or a plan file's `solution/x`) and, where given, its multipliers lam_x
+    and lam_g (a warm start; without them IPOPT computes its own)."""
 
-    def __init__(self, sc: Scenario, x: np.ndarray, horizon: float = HORIZON_S,
+    def __init__(self, sc: Scenario, x: np.ndarray, lam_x: np.ndarray | None = None,
+                 lam_g: np.ndarray | None = None, horizon: float = HORIZON_S,
                  reference_weight: float = REFERENCE_WEIGHT):
         self.sc = sc
-        self.comp, _ = _solve.compile_problem(sc)
+        # built symbolically whatever the compiled cache holds (planner/compiled.py): CasADi's
+        # virtual machine evaluates this problem's functions faster than the -O0 library (case1-x,
+        # 24 replans: median 0.13 s against 0.21 s, the same iterations), and a replanner is made
+        # once per run, so its set-up is paid once
+        self.comp, _ = _solve.compile_problem(sc, symbolic=True)
         prob = self.comp.form.prob
         if not self.comp.derivatives:
             raise SpacecrawlError(f"replanning needs the exact Hessian ({sc.source}: solver.hessian = "
@@ -127,6 +140,12 @@ class Replanner:
                                   f"the scenario builds {prob.n_x})")
         self.planned_sc = sc  # the scenario as planned (restart() returns to it)
         self.first = np.array(x, float).copy()  # its solution
+        self.first_lam = None  # and its multipliers (x's bounds, the rows), when known
+        if lam_x is not None and lam_g is not None:
+            if len(lam_x) != prob.n_x or len(lam_g) != prob.n_g:
+                raise SpacecrawlError(f"the plan's multipliers do not match scenario {sc.name} ({len(lam_x)}, "
+                                      f"{len(lam_g)}; the scenario builds {prob.n_x}, {prob.n_g})")
+            self.first_lam = (np.array(lam_x, float), np.array(lam_g, float))
         self.restart()
         self.base = _solve.arrays_for(self.comp, sc)
         rows, cols = self.comp.derivatives["jac_g"].sparsity_out("jac_g_x").get_triplet()  # which row reads which variable
@@ -151,24 +170,26 @@ class Replanner:
         self.initial = self.first.copy()  # the reference the replans are pulled to
         self.keepouts = np.zeros((0, 3))  # (n, 3): centre x, y and radius of the keep-outs in force
         self.x = self.initial.copy()
+        self.lam = None if self.first_lam is None else tuple(a.copy() for a in self.first_lam)
 
     @property
     def to_end(self) -> bool:
         """Whether a replan runs to the goal instead of rejoining: after a goal change or a keep-out."""
         return self.sc is not self.planned_sc or len(self.keepouts) > 0
 
-    def set_goal(self, goal_pos: np.ndarray, goal_euler: np.ndarray) -> None:
+    def set_goal(self, goal_pos: np.ndarray, goal_euler: np.ndarray, since: float = 0.0) -> None:
         """A new goal for the replans from now on: the final node's bounds move there, the running
         plan and the first plan (the reference the replans are pulled to) are moved to it
-        (planner/retarget.py), and every replan re-plans to the end instead of rejoining."""
+        (planner/retarget.py), from time `since` on (the goal's change, when it is made), and
+        every replan re-plans to the end instead of rejoining."""
         from spacecrawl.planner import memory
         from spacecrawl.planner.retarget import retarget
 
         new = dataclasses.replace(self.sc, goal_pos=tuple(float(v) for v in goal_pos),
                                   goal_euler=tuple(float(v) for v in goal_euler))
         old = memory.poses_of(self.sc)
-        self.x = retarget(self.x, old, self.comp, new)
-        self.initial = retarget(self.initial, old, self.comp, new)
+        self.x = retarget(self.x, old, self.comp, new, since)
+        self.initial = retarget(self.initial, old, self.comp, new, since)
         self.sc, self.base = new, _solve.arrays_for(self.comp, new)
 
     def set_keepouts(self, discs: np.ndarray) -> None:
@@ -181,7 +202,7 @@ class Replanner:
 
     @classmethod
     def from_result(cls, sc: Scenario, r: _solve.Result) -> "Replanner":
-        return cls(sc, r.x)
+        return cls(sc, r.x, r.lam_x, r.lam_g)
 
     # ---------------------------------------------------------------------------------------
     def replan(self, state: MeasuredState, max_iter: int = REPLAN_MAX_ITER,
@@ -261,8 +282,15 @@ class Replanner:
         drop = (times < tk - 1e-9) | (self.join_rows & (times <= tk + 1e-9)) | (times > th + 1e-9)
         used = np.zeros(prob.n_x, bool)
         used[self.jac_cols[~drop[self.jac_rows]]] = True
-        beyond = np.zeros(prob.n_x, bool)  # read after the rejoin: kept, so that the plan there stays consistent
-        beyond[self.jac_cols[(times > th + 1e-9)[self.jac_rows]]] = True
+        # read at or after the rejoin: kept, so that the plan there stays consistent (a row at the
+        # rejoin time reads the running plan's pieces after it; one of its samples left free was
+        # moved by the replan and left that row unsatisfiable, ~1e-5: Restoration_Failed); the C2
+        # join at the rejoin knot reads the last replanned piece, which stays free
+        after = times > th + 1e-9
+        if kh < len(self.knots) - 1:
+            after |= (times >= th - 1e-9) & ~self.join_rows
+        beyond = np.zeros(prob.n_x, bool)
+        beyond[self.jac_cols[after[self.jac_rows]]] = True
         pin |= ~used | beyond
         lbx[pin] = ubx[pin] = x[pin]
         free = lbx < ubx
@@ -272,10 +300,14 @@ class Replanner:
         rows = np.flatnonzero(~drop)
         lbg, ubg = self.base["lbg"][rows], self.base["ubg"][rows]
 
-        solver = self._solver(rows, max_iter)
+        warm = to_end and self.lam is not None
+        solver = self._solver(rows, max_iter, warm=warm)
+        args = dict(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        if warm:
+            args.update(lam_x0=self.lam[0], lam_g0=self.lam[1][rows])
         try:
             with heap.kept():
-                sol = solver(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+                sol = solver(**args)
         except RuntimeError as e:
             raise SpacecrawlError(f"IPOPT could not run the replan at {tk:.1f} s: "
                                   f"{str(e).strip().splitlines()[-1]}") from None
@@ -291,6 +323,9 @@ class Replanner:
                         "final_base_pos_error_m": err, "duration_s": self.sc.duration}
         if success:
             self.x = xs
+            if self.lam is not None:  # the rows it dropped keep the multipliers they had
+                self.lam[1][rows] = np.array(sol["lam_g"]).ravel()
+                self.lam = (np.array(sol["lam_x"]).ravel(), self.lam[1])
         return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err, int(free.sum()))
 
     def _keep_out(self, x: np.ndarray, set_block, tk: float) -> None:
@@ -347,7 +382,7 @@ class Replanner:
         done[pin] = x[pin]
         return done
 
-    def _solver(self, rows: np.ndarray, max_iter: int = REPLAN_MAX_ITER) -> Any:
+    def _solver(self, rows: np.ndarray, max_iter: int = REPLAN_MAX_ITER, warm: bool = False) -> Any:
         """An IPOPT solver for the rows kept, on the compiled derivatives (no differentiation).
 
         The dropped rows are left out of the NLP, not given infinite bounds: IPOPT keeps a row
@@ -368,8 +403,8 @@ class Replanner:
         lam_all[idx] = lam
         hess = ca.Function("replan_hess_lag", [x, p, lam_f, lam], [d["hess_lag"](x, p, lam_f, lam_all)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-        opts = {**_solve.ipopt_options(self.comp.form.scenario, False), **REPLAN_IPOPT, "grad_f": d["grad_f"],
-                "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": max_iter}
+        opts = {**_solve.ipopt_options(self.comp.form.scenario, False), **REPLAN_IPOPT, **(WARM_IPOPT if warm else {}),
+                "grad_f": d["grad_f"], "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": max_iter}
         return mx.solver("spacecrawl_replan", opts, g=mx.g[idx])
 
 
@@ -397,7 +432,7 @@ def replanner_for(plan: Plan, progress: bool = False) -> Replanner:
     sc = scenario_of(plan)
     sol = plan.solution
     if "x" in sol:
-        return Replanner(sc, sol["x"])
+        return Replanner(sc, sol["x"], sol.get("lam_x"), sol.get("lam_g"))
     r = _solve.solve(sc, progress=progress)
     want = plan.summary.get("cost")
     if not r.success or (want is not None and abs(r.cost - want) > 0.01 * abs(want)):

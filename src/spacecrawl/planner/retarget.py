@@ -18,9 +18,11 @@ import numpy as np
 from spacecrawl.planner.variables.base import smoothstep
 
 
-def retarget(x: np.ndarray, poses: np.ndarray, comp: Any, sc: Any) -> np.ndarray:
+def retarget(x: np.ndarray, poses: np.ndarray, comp: Any, sc: Any, since: float = 0.0) -> np.ndarray:
     """x (a solution of comp's structure, solve.Compiled, for the (4, 3) poses start_pos,
-    start_euler, goal_pos, goal_euler) moved to scenario sc's poses."""
+    start_euler, goal_pos, goal_euler) moved to scenario sc's poses. since: the blend from the
+    start's change to the goal's runs from this time on (a goal changed mid-run, by a replan:
+    the plan before it stays as it was)."""
     from spacecrawl.planner.solve import arrays_for
 
     form = comp.form
@@ -29,7 +31,8 @@ def retarget(x: np.ndarray, poses: np.ndarray, comp: Any, sc: Any) -> np.ndarray
     d = new - np.asarray(poses, float)
     x = np.array(x, float).copy()
     T = sc.duration
-    s, sd = smoothstep(tk / T)
+    span = T - since
+    s, sd = smoothstep((tk - since) / span)
 
     def view(name: str) -> np.ndarray:
         b = prob.blocks[name]
@@ -38,7 +41,7 @@ def retarget(x: np.ndarray, poses: np.ndarray, comp: Any, sc: Any) -> np.ndarray
     P_old, E_old = view("base_pos.value").copy(), view("base_euler.value").copy()
     for name, d0, d1 in (("base_pos", d[0], d[2]), ("base_euler", d[1], d[3])):
         view(f"{name}.value")[:] += d0 + np.outer(s, d1 - d0)
-        view(f"{name}.deriv")[:] += np.outer(sd / T, d1 - d0)
+        view(f"{name}.deriv")[:] += np.outer(sd / span, d1 - d0)
     for name, d0, d1 in (("reference.pos", d[0], d[2]), ("reference.euler", d[1], d[3])):
         if name in prob.blocks:
             view(name)[:] += d0 + np.outer(s, d1 - d0)

@@ -455,10 +455,10 @@ def _solve_once(sc: Scenario, warm: Any = None, fixed_timing: bool = False, prog
                     "clearance_m": sc.clearance, "gait_origin": "initial guess: crawl in gait.order, one arm "
                     "swinging at a time (kept by the gait_order constraint); switch times optimized "
                     "within +-gait.window", "durations_optimized": bool(sc.gait.window > 0)}
-    plan.solution = {"x": x}  # where a replan starts from (planner/replan.py)
+    lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
+    plan.solution = {"x": x, "lam_x": lam_x, "lam_g": lam_g}  # where a replan starts from (planner/replan.py)
     return Result(plan, status, bool(st.get("success")), int(st.get("iter_count", -1)), float(sol["f"]), mv, worst,
-                  solve_s, build_s, setup_s, timings, x, np.array(sol["lam_x"]).ravel(),
-                  np.array(sol["lam_g"]).ravel(), form.prob.n_x, form.prob.n_g, form)
+                  solve_s, build_s, setup_s, timings, x, lam_x, lam_g, form.prob.n_x, form.prob.n_g, form)
 
 
 def _poses_differ(a: Scenario, b: Scenario) -> bool:
