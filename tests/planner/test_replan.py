@@ -123,6 +123,7 @@ def test_an_undocked_arm_pulls_no_force_at_its_next_nodes(running):
 def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(running):
     from spacecrawl.plan.track import from_planner_plan
     from spacecrawl.evaluate.faults import make_fault
+    from spacecrawl.evaluate.replanning import ReplanTrigger
     from spacecrawl.evaluate.runner import run_tracking
 
     sc = small_scenario()
@@ -131,7 +132,12 @@ def test_replanning_in_the_loop_answers_an_impulse_and_leaves_a_clean_run_alone(
     clean = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0)
     assert clean.summary["replanning"]["count"] == 0  # on the plan: inside the dead band, nothing to do
     assert clean.summary["replanning"]["checks"] > 10
-    hit = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0, fault=make_fault("impulse"))
+    # the small crawl's impedance closes the push's deviation fast enough to be the controller's own
+    # recovery (no replan with the shipped trigger); without that rule the loop replans and switches
+    default = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0, fault=make_fault("impulse"))
+    assert default.summary["replanning"]["count"] == 0
+    hit = run_tracking(plan, "impedance", replanner=rp, replan_hz=2.0, fault=make_fault("impulse"),
+                       replan_trigger=ReplanTrigger(recovering_s=0.0))
     rec = hit.summary["replanning"]
     switched = [r for r in rec["replans"] if r["switched_at_s"] is not None]
     assert rec["replans"] and all(r["switched_at_s"] is not None or "dropped_at_s" in r or r["status"] != "solved"
@@ -241,6 +247,95 @@ def test_a_new_goal_replans_to_it_and_a_keepout_moves_the_foothold_out(running):
     assert not failed, rep.text()
 
 
+def test_a_replan_in_free_flight_runs_to_the_end(running):
+    """No arm docked at t_k: the replan does not rejoin (in free flight one thrust both moves and
+    turns the body), it re-plans to the goal, and still solves."""
+    sc = small_scenario()
+    rp = Replanner.from_result(sc, running)
+    st = displaced(running.plan, T_REPLAN)
+    docked = rp.replan(st)
+    rp.restart()
+    flying = rp.replan(dataclasses.replace(st, docked=np.zeros_like(st.docked)))
+    assert docked.success and flying.success, (docked.status, flying.status)
+    j = int(round((docked.t_knot + rp.horizon) * 100))
+    assert np.allclose(docked.plan.base_pos[j:], running.plan.base_pos[j:], atol=1e-6)  # rejoined
+    assert not np.allclose(flying.plan.base_pos[j:], running.plan.base_pos[j:], atol=1e-4)  # re-planned past it
+    assert flying.free_variables > 1.5 * docked.free_variables
+    assert np.allclose(flying.plan.base_pos[-1], sc.goal_pos, atol=1e-6)
+
+
+def test_a_replan_from_a_state_outside_the_planners_limits_solves(running, monkeypatch):
+    """The body 5 cm low at 4.0 s breaks the planner's conservative limits where the robot is: the
+    replan widens the rows the start violates, fading to their own bounds RELAX_S later, and
+    solves; without that it does not (40 iterations). From RELAX_S on every row holds."""
+    import spacecrawl.planner.replan as replan_mod
+
+    sc = small_scenario()
+    st = displaced(running.plan, T_REPLAN, dp=(0.0, 0.0, -0.05), dv=(0.0, 0.0, 0.0), de=(0.0, 0.0, 0.0))
+    rp = Replanner.from_result(sc, running)
+    r = rp.replan(st)
+    assert r.success, r.status
+    g = np.array(rp.comp.g_fn(rp.x)).ravel()
+    times = np.array(rp.row_times(rp.x)).ravel()
+    later = (times >= r.t_knot + replan_mod.RELAX_S + 1e-9) & (times <= r.t_knot + rp.horizon)
+    assert later.sum() > 100
+    assert np.maximum(np.maximum(rp.base["lbg"] - g, g - rp.base["ubg"]), 0.0)[later].max() < 1e-6
+    monkeypatch.setattr(replan_mod, "RELAX_S", 1e-9)
+    rp.restart()
+    assert not rp.replan(st).success
+
+
+def test_a_goal_changed_mid_run_moves_the_plan_from_then_on(running):
+    """set_goal(since=t): the running plan keeps its body path and footholds up to t and ends at
+    the new goal; the replan from there solves in no more iterations than from a plan moved all
+    along (case1-x's 0.3 m at 8 s: 24 -> 5-6 iterations)."""
+    sc = small_scenario()
+    goal = np.array(sc.goal_pos) + [0.0, 0.05, 0.0]
+    st = displaced(running.plan, T_REPLAN, dp=(0, 0, 0), dv=(0, 0, 0), de=(0, 0, 0))
+    iterations = {}
+    for since in (0.0, T_REPLAN):
+        rp = Replanner.from_result(sc, running)
+        prob, before = rp.comp.form.prob, rp.x.copy()
+        rp.set_goal(goal, sc.goal_euler, since=since)
+        P0, P1 = prob.block_values(before, "base_pos.value"), prob.block_values(rp.x, "base_pos.value")
+        assert np.allclose(P1[-1], goal, atol=1e-12)
+        if since > 0:
+            past = rp.knots <= since
+            assert np.array_equal(P1[past], P0[past]) and past.sum() > 10
+            for arm in rp.comp.form.parts.arms:  # a stance that ended before the change keeps its foothold
+                sw = np.concatenate([[0.0], np.ravel(prob.block_values(before, f"ee.{arm.arm}.switch"))])
+                ends = np.concatenate([sw[1:], [sc.duration]])[list(arm.timeline.contact)]
+                done = ends <= since
+                assert np.array_equal(prob.block_values(rp.x, f"ee.{arm.arm}.contact_pos")[done],
+                                      prob.block_values(before, f"ee.{arm.arm}.contact_pos")[done])
+        r = rp.replan(st, max_iter=100)
+        assert r.success, r.status
+        iterations[since] = r.iterations
+    assert iterations[T_REPLAN] <= iterations[0.0], iterations
+
+
+def test_a_plan_keeps_the_multipliers_its_replans_to_the_end_start_from(running, tmp_path):
+    """A solve's plan carries its multipliers into the plan file; a replan to the end starts IPOPT
+    from them (warm), a rejoining one does not; multipliers of another problem are refused."""
+    from spacecrawl.errors import SpacecrawlError
+    from spacecrawl.plan.file import load_plan, save_plan
+
+    loaded = load_plan(save_plan(running.plan, tmp_path / "plan"))
+    assert np.array_equal(loaded.solution["lam_x"], running.lam_x) and len(running.lam_x) == running.n_x
+    assert np.array_equal(loaded.solution["lam_g"], running.lam_g) and len(running.lam_g) == running.n_g
+    sc = small_scenario()
+    rp = Replanner(sc, loaded.solution["x"], loaded.solution["lam_x"], loaded.solution["lam_g"])
+    warm = []
+    build = rp._solver
+    rp._solver = lambda rows, max_iter=40, warm_start=False, **kw: (warm.append(kw.get("warm", warm_start)),
+                                                                    build(rows, max_iter, **kw))[1]
+    st = displaced(running.plan, T_REPLAN)
+    assert rp.replan(st).success and rp.replan(st, to_end=True, max_iter=100).success
+    assert warm == [False, True]
+    with pytest.raises(SpacecrawlError, match="multipliers do not match"):
+        Replanner(sc, running.x, running.lam_x[:-1], running.lam_g)
+
+
 @pytest.mark.slow
 def test_replanning_answers_a_goal_change_and_a_keepout_that_a_plain_run_loses():
     """The short crawl under impedance, the goal +0.1 m in y at 3 s and a 6 cm keep-out on LF's
@@ -288,16 +383,56 @@ class _InstantPlanner:
                             t_knot=state.t, predicted_goal_error_m=0.0, free_variables=1)
 
 
-def _state_on(plan, k: int, offset: float):
-    """The robot at plan sample k, its body `offset` metres off in x, every planned contact docked."""
+def _state_on(plan, k: int, offset: float, rate: float = 0.0):
+    """The robot at plan sample k, its body `offset` metres off in x and moving `rate` m/s faster
+    than the plan in x, every planned contact docked."""
     from spacecrawl.control.interface import RobotState
     from spacecrawl.geometry import euler_to_matrix, matrix_to_quat
 
     q = matrix_to_quat(euler_to_matrix(plan.base_euler[k][None]))
     z = lambda *s: np.zeros((1, *s))  # noqa: E731
-    return RobotState(plan.t[k], (plan.base_pos[k] + [offset, 0, 0])[None], q, plan.base_vel[k][None],
+    return RobotState(plan.t[k], (plan.base_pos[k] + [offset, 0, 0])[None], q, (plan.base_vel[k] + [rate, 0, 0])[None],
                       plan.base_omega[k][None], z(24), z(24), plan.ee_pos[k][None], z(4, 4),
                       plan.contact[k][None].copy())
+
+
+@pytest.mark.parametrize("rate, replans", [(0.0, True), (0.01, True), (-0.01, True), (-0.02, False)])
+def test_a_deviation_the_controller_is_closing_does_not_replan(rate, replans):
+    """3 cm off for 1.3 s: at rest or opening, the second check replans; closing at 1 cm/s (still
+    2 cm off a second later: not back in the 2 cm band) too; closing at 2 cm/s (1 cm a second
+    later) is the controller's recovery, and no check replans (`recovering_s`)."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0)
+    sub = loop.current
+    for k in range(int(1.3 * 50)):
+        loop.step(k, float(sub.t[k]), _state_on(sub, k, 0.03, rate))
+    assert loop.checks >= 2
+    assert [r["t_s"] for r in loop.records] == ([pytest.approx(1.0)] if replans else [])
+
+
+@pytest.mark.parametrize("free_flight", [False, True])
+def test_a_deviation_in_free_flight_replans_only_when_asked(free_flight):
+    """3 cm off with no arm docked: by default no replan (a rejoin is infeasible there and the
+    controller holds the approach); with `free_flight`, the second check replans."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, ReplanTrigger(free_flight=free_flight))
+    sub = loop.current
+    for k in range(int(1.3 * 50)):
+        state = _state_on(sub, k, 0.03)
+        state.docked[:] = False
+        loop.step(k, float(sub.t[k]), state)
+    assert loop.checks >= 2
+    assert [r["t_s"] for r in loop.records] == ([pytest.approx(1.0)] if free_flight else [])
 
 
 @pytest.mark.parametrize("off_then, dropped", [(0.0, True), (0.022, True), (0.03, False)])

@@ -64,6 +64,16 @@ class ReplanTrigger:
     # whether an arm that should be docked and is not is a reason to replan by itself; off, a lost
     # dock replans only once the body leaves the band (the replan then plans without that arm's force)
     lost_dock: bool = False
+    # whether a deviation replans while no arm is docked (free flight): there a rejoin is infeasible
+    # (planner/replan.py) and a replan to the end from case2-approach's push took 45 iterations (4 s,
+    # two periods stale), while both controllers hold the approach alone (docs/faults.md); an event
+    # replans in free flight all the same
+    free_flight: bool = False
+    # s: a position deviation that, carried on at the rate it is closing now, is back inside the band
+    # within this long is the controller's recovery, not a reason to replan (case1-x's impulse: rl
+    # closes 29 mm at 26 mm/s when it is checked; the replan it made, switched, raised its mean body
+    # error 3.47 -> 4.13 mm); 0 turns it off
+    recovering_s: float = 1.0
 
     def why(self, dev: "Deviation", err: "Deviation", lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
         """The reason to replan, or None when the robot is on the plan. dev: the averaged deviation;
@@ -79,7 +89,12 @@ class ReplanTrigger:
         return "undocked " + ",".join(a for a, m in zip(arm_names, lost) if m)
 
     def off(self, dev: "Deviation", err: "Deviation") -> str | None:
-        """The first deviation beyond its band (plus the noise margin), as a reason to replan."""
+        """The first deviation beyond its band (plus the noise margin), as a reason to replan; none
+        while the position deviation closes fast enough to be inside the band within recovering_s."""
+        gap = float(np.linalg.norm(dev.pos))
+        closing = float(np.dot(dev.pos, dev.vel)) / gap if gap > 0 else 0.0  # m/s along the deviation
+        if self.recovering_s > 0 and closing < 0 and gap + closing * self.recovering_s < self.position_m:
+            return None
         for what, f, limit in (("position", "pos", self.position_m), ("orientation", "rot", self.angle_rad),
                                ("velocity", "vel", self.velocity_mps), ("angular rate", "omega", self.rate_radps)):
             value, noise = np.linalg.norm(getattr(dev, f)), SIGNIFICANCE * np.linalg.norm(getattr(err, f))
@@ -166,6 +181,8 @@ class ReplanLoop:
             dev, err = mean_deviation(self.recent)
             event = self._events_changed(t)
             off = self.trigger.off(dev, err)
+            if not self.trigger.free_flight and not self.trigger.always and not np.asarray(state.docked[0], bool).any():
+                off = None  # free flight: the controller's to hold
             undocked = self.trigger.undocked(self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)
             # each kind of reason counts its own consecutive checks: a push followed by a late dock is

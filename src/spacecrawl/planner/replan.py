@@ -57,6 +57,9 @@ UNDOCKED_HOLD_S = 1.0
 # s: a switch time this close to the replan's start (or before it) is held in a free-timing replan,
 # so that the phase the robot is in does not end before the new plan takes effect
 SWITCH_LEAD_S = 0.5
+# s: a replan's inequality rows this close to t_k are widened by what the measured state violates
+# (Replanner._relaxed), fading to their own bounds here
+RELAX_S = 1.0
 HORIZON_S = 3.0  # re-planned span before the rejoin (measured on case1-x: 2 s was no faster, 5 s slower)
 KEEPOUT_MARGIN_M = 0.02  # a foothold moved out of a keep-out disc lands this far outside its edge
 # weight of the pull back to the first plan (1/m^2 s, 1/rad^2 s): with 1e3 a replan after the 30 N s
@@ -74,8 +77,12 @@ REPLAN_MAX_ITER = 40
 # once, not every period: case1-x's goal moved 0.3 m at 8 s took 24 iterations from the plan's own
 # state, 40 were not enough from a tracked one
 EVENT_MAX_ITER = 100
+# MUMPS orders a replan's KKT system by AMD (0), not the plan's METIS (5): its analysis, once per
+# replan, is cheaper, and on case1-x the event replans took 15-20 % less (medians of 5: a keep-out
+# 0.28-0.31 s against 0.35-0.37 s, a goal change 0.27-0.28 s against 0.31-0.34 s; rejoins equal).
 REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
-                "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0}
+                "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0,
+                "ipopt.mumps_pivot_order": 0}
 # a replan to the end (an event's) starts from the running plan's multipliers where they are known
 # (a plan solved here, or a plan file that stores them): its rows are the plan's from t_k on. On
 # case1-x's goal moved 0.3 / 0.1 m at 8 s: 8 / 6 -> 8 / 4 iterations, a keep-out 17 -> 14. A
@@ -242,6 +249,14 @@ class Replanner:
             lbx[idx[~held]] = np.maximum(lbx[idx[~held]], tk + SWITCH_LEAD_S)
         kh = len(self.knots) - 1 if to_end else min(k + int(round(self.horizon / self.knot_dt)),
                                                            len(self.knots) - 1)  # the rejoin knot
+        # a replan in free flight (no arm docked, or none in a contact phase, at t_k) runs to the end instead of
+        # rejoining: the thrust acts at the body origin, off the whole-robot CoM, so in free flight one
+        # thrust both moves and turns the body and cannot take a displaced body back onto the plan's
+        # position and attitude at once (case2-approach, rejoining 3 s on: infeasible from a 1 mm offset
+        # at 2 and 3 s, and from 3 cm at 3-5 s, where the horizon reaches the first docks at 5.8 s; to
+        # the end: solved in 3-8 iterations, 20-25 from a 9 cm offset)
+        if not (np.any(state.docked) and self._contact_between(x, tk, tk)):
+            kh = len(self.knots) - 1
         th = float(self.knots[kh])
         for name, value, rate in (("base_pos", state.base_pos, state.base_vel),
                                   ("base_euler", state.base_euler, euler_rates(state.base_euler, state.base_omega))):
@@ -298,9 +313,9 @@ class Replanner:
         has_free[self.jac_rows[free[self.jac_cols]]] = True
         drop |= ~has_free
         rows = np.flatnonzero(~drop)
-        lbg, ubg = self.base["lbg"][rows], self.base["ubg"][rows]
+        lbg, ubg = self._relaxed(x, rows, times, tk)
 
-        warm = to_end and self.lam is not None
+        warm = (to_end or kh == len(self.knots) - 1) and self.lam is not None
         solver = self._solver(rows, max_iter, warm=warm)
         args = dict(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if warm:
@@ -327,6 +342,33 @@ class Replanner:
                 self.lam[1][rows] = np.array(sol["lam_g"]).ravel()
                 self.lam = (np.array(sol["lam_x"]).ravel(), self.lam[1])
         return ReplanResult(plan, success, status, solve_s, int(st.get("iter_count", -1)), tk, err, int(free.sum()))
+
+    def _relaxed(self, x: np.ndarray, rows: np.ndarray, times: np.ndarray, tk: float) -> tuple[np.ndarray, np.ndarray]:
+        """The kept rows' bounds, each inequality that the initial point violates within RELAX_S of
+        t_k widened by that violation, fading to none at t_k + RELAX_S: the measured state is where
+        the robot is, and the planner's conservative limits (the kinematic box, above all) need not
+        hold there (case2-approach after its push: all four arms docked with the body 0.08 rad off,
+        the box 4.6 cm out at t_k; 40 iterations and no solution without this)."""
+        lbg, ubg = self.base["lbg"][rows].copy(), self.base["ubg"][rows].copy()
+        t = times[rows]
+        fade = np.clip(1.0 - (t - tk) / RELAX_S, 0.0, 1.0)
+        near = (fade > 0) & (lbg < ubg)  # inequalities near t_k
+        if near.any():
+            g = np.array(self.comp.g_fn(x)).ravel()[rows]
+            lbg[near] -= np.maximum(lbg[near] - g[near], 0.0) * fade[near]
+            ubg[near] += np.maximum(g[near] - ubg[near], 0.0) * fade[near]
+        return lbg, ubg
+
+    def _contact_between(self, x: np.ndarray, t0: float, t1: float) -> bool:
+        """Whether any arm is in a contact phase of the running plan (x's switch times) in [t0, t1]."""
+        prob = self.comp.form.prob
+        for arm in self.comp.form.parts.arms:
+            name = f"ee.{arm.arm}.switch"
+            sw = np.ravel(prob.block_values(x, name)) if name in prob.blocks else []
+            edges = np.concatenate([[0.0], sw, [self.sc.duration]])
+            if any(on and edges[j] <= t1 and edges[j + 1] >= t0 for j, on in enumerate(arm.timeline.contact)):
+                return True
+        return False
 
     def _keep_out(self, x: np.ndarray, set_block, tk: float) -> None:
         """Move every foothold of a stance phase that starts after tk out of the keep-out discs."""
