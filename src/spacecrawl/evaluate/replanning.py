@@ -18,7 +18,10 @@ targets at the deviation the check saw. A replan for an event (a new goal, a kee
 the end and always switches; later replans rejoin the plan in force, which holds the event's answer. A
 deviation or a lost dock must be seen at `persist_checks` consecutive checks before it replans
 (the controller alone recovers from a short push), and the position band is above the body
-errors the controller holds on its own.
+errors the controller holds on its own. A position deviation the controller is closing fast enough
+(back in the band within `recovering_s`) does not count, and nor does any deviation while no arm is
+docked (free flight, `free_flight`): there a replan must run to the end and the controller holds
+the approach alone.
 
 Why a dead band: re-anchoring the plan at the measured state every period, whatever the
 deviation, hands each small tracking error to the plan, and with the solve's latency the loop
@@ -181,7 +184,8 @@ class ReplanLoop:
             dev, err = mean_deviation(self.recent)
             event = self._events_changed(t)
             off = self.trigger.off(dev, err)
-            if not self.trigger.free_flight and not self.trigger.always and not np.asarray(state.docked[0], bool).any():
+            flying = not np.asarray(state.docked[0], bool).any()
+            if flying and not (self.trigger.free_flight or self.trigger.always):
                 off = None  # free flight: the controller's to hold
             undocked = self.trigger.undocked(self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)

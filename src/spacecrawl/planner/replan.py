@@ -9,7 +9,8 @@ period). Only bounds change:
     times from SWITCH_LEAD_S on, within their gait windows: `free_timing`);
   - the body's node at t_k is pinned to the measured pose and velocity, and its node at the rejoin
     knot t_k + horizon to the running plan's: the replan re-plans [t_k, t_k + horizon] and rejoins
-    the running plan there (at the end of the maneuver, the goal);
+    the running plan there (at the end of the maneuver, the goal); in free flight (no arm docked)
+    it re-plans to the end, since thrust alone cannot rejoin;
   - an arm docked more than FOOTHOLD_TOL_M from its planned foothold has the foothold moved to where
     its dock holds; an arm that should be docked but is not pulls no force at its next force nodes;
   - a body reference (variables/reference.py) pulls the replan back to the first plan with weight
@@ -18,9 +19,12 @@ period). Only bounds change:
     "Replanning");
   - every constraint row that samples a time before t_k or after the rejoin is dropped
     (lbg = -inf, ubg = inf), and so is the C2 body join at t_k; every variable that no remaining
-    row reads, or that a row after the rejoin reads, is pinned at the running plan's value, so that
-    IPOPT removes it (fixed_variable_treatment make_parameter) and the plan after the rejoin stays
-    the running plan, consistent; rows left with no free variable are dropped too.
+    row reads, or that a row at or after the rejoin reads (but the C2 join there), is pinned at the
+    running plan's value, so that IPOPT removes it (fixed_variable_treatment make_parameter) and the
+    plan from the rejoin on stays the running plan, consistent; rows left with no free variable are
+    dropped too;
+  - an inequality the measured state violates within RELAX_S of t_k is widened by that violation,
+    fading out: the robot is where it is, and the planner's limits are conservative.
 After an event (evaluate/events.py) the replans run to the end instead of rejoining: set_goal moves
 the final node's bounds, the running plan and the reference to a new goal (planner/retarget.py);
 set_keepouts moves every upcoming foothold inside a keep-out disc out of it and pins it there.
@@ -83,8 +87,9 @@ EVENT_MAX_ITER = 100
 REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
                 "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0,
                 "ipopt.mumps_pivot_order": 0}
-# a replan to the end (an event's) starts from the running plan's multipliers where they are known
-# (a plan solved here, or a plan file that stores them): its rows are the plan's from t_k on. On
+# a replan to the end (an event's, or one in free flight) starts from the running plan's multipliers
+# where they are known (a plan solved here, or a plan file that stores them): its rows are the
+# plan's from t_k on. On
 # case1-x's goal moved 0.3 / 0.1 m at 8 s: 8 / 6 -> 8 / 4 iterations, a keep-out 17 -> 14. A
 # rejoining replan does not: from a displaced state the small test crawl's then found a cheaper
 # optimum whose thrust overshoots its bound by 5 N between the constraint samples (plan check failed)
