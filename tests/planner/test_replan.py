@@ -247,6 +247,34 @@ def test_a_new_goal_replans_to_it_and_a_keepout_moves_the_foothold_out(running):
     assert not failed, rep.text()
 
 
+@pytest.mark.slow
+def test_a_keepout_replan_rejoins_once_the_arm_has_stepped_past_it():
+    """case1-x, a 12 cm keep-out on LF's first touchdown announced 3.5 s ahead (the catalog's): the
+    replan moves that foothold out, re-plans until KEEPOUT_REJOIN_S after LF's next touchdown and
+    rejoins the running plan there, instead of re-planning the 19 s to the end."""
+    from spacecrawl.evaluate.events import next_touchdown
+    from spacecrawl.plan.file import load_plan
+    from spacecrawl.planner.replan import KEEPOUT_REJOIN_S, replanner_for
+    from spacecrawl.planner.solve import sample_plan
+
+    rp = replanner_for(load_plan("tests/data/case1-x"))
+    plan = sample_plan(rp.comp.form, rp.comp, rp.x)
+    a = plan.arm_names.index("LF")
+    c = plan.contact[:, a]
+    downs = np.flatnonzero(~c[:-1] & c[1:]) + 1  # LF's touchdowns (samples)
+    t = round(plan.t[downs[0]] - 3.5, 1)
+    centre = next_touchdown(plan, "LF", t)
+    rp.set_keepouts(np.array([[*centre, 0.12]]))
+    r = rp.replan(displaced(plan, t, dp=(0, 0, 0), dv=(0, 0, 0), de=(0, 0, 0)), to_end=True, max_iter=100)
+    assert r.success, r.status
+    assert np.linalg.norm(r.plan.ee_pos[downs[0] + 30, a, :2] - centre) >= 0.12  # that stance is outside
+    j = int(np.ceil((plan.t[downs[1]] + KEEPOUT_REJOIN_S) * 10 - 1e-6)) * 10 + 10  # past the rejoin knot
+    assert j < len(plan.t) - 500
+    assert np.allclose(r.plan.base_pos[j:], plan.base_pos[j:], atol=1e-6)
+    assert np.allclose(r.plan.ee_pos[j:], plan.ee_pos[j:], atol=1e-6)
+    assert r.free_variables < 0.6 * rp.comp.form.prob.n_x
+
+
 def test_a_replan_in_free_flight_runs_to_the_end(running):
     """No arm docked at t_k: the replan does not rejoin (in free flight one thrust both moves and
     turns the body), it re-plans to the goal, and still solves."""

@@ -20,8 +20,8 @@ deviation or a lost dock must be seen at `persist_checks` consecutive checks bef
 (the controller alone recovers from a short push), and the position band is above the body
 errors the controller holds on its own. A position deviation the controller is closing fast enough
 (back in the band within `recovering_s`) does not count, and nor does any deviation while no arm is
-docked (free flight, `free_flight`): there a replan must run to the end and the controller holds
-the approach alone.
+docked (free flight, `free_flight`: there a replan must run to the end and the controller holds the
+approach alone), nor one before the robot has first docked every arm and `landing_s` after.
 
 Why a dead band: re-anchoring the plan at the measured state every period, whatever the
 deviation, hands each small tracking error to the plan, and with the solve's latency the loop
@@ -77,6 +77,11 @@ class ReplanTrigger:
     # closes 29 mm at 26 mm/s when it is checked; the replan it made, switched, raised its mean body
     # error 3.47 -> 4.13 mm); 0 turns it off
     recovering_s: float = 1.0
+    # s: a deviation before the robot has first docked every arm, and this long after, is the
+    # approach's and the landing's (docking impacts the planner does not model): the controller's to
+    # hold. On case2-approach every replan made 0.3 s after the landing, with or without the push,
+    # failed (40 iterations, 1.3 s) or was dropped at its switch (3 of 4)
+    landing_s: float = 1.0
 
     def why(self, dev: "Deviation", err: "Deviation", lost: np.ndarray, arm_names: tuple[str, ...]) -> str | None:
         """The reason to replan, or None when the robot is on the plan. dev: the averaged deviation;
@@ -146,6 +151,7 @@ class ReplanLoop:
     seen_off: int = 0  # consecutive checks so far that found the robot off the plan
     seen_undocked: int = 0  # ... that found an arm undocked that should be docked
     events: EventLog | None = None  # goal changes and keep-outs (evaluate/events.py): each forces a replan
+    landed_at: float | None = None  # when the robot first had every arm docked (-inf: it started so)
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.rate_hz) or self.rate_hz <= 0:
@@ -165,6 +171,9 @@ class ReplanLoop:
         """At control step k (time t, before its command): the plan to switch to now, or None."""
         new = None
         self.recent.append(deviation(state, self.current, k))
+        docked = np.asarray(state.docked[0], bool)
+        if self.landed_at is None and docked.all():
+            self.landed_at = t if k > 0 else -math.inf
         if self.pending is not None and k >= self.pending.step:
             p, self.pending = self.pending, None
             if not p.result.success:
@@ -184,9 +193,11 @@ class ReplanLoop:
             dev, err = mean_deviation(self.recent)
             event = self._events_changed(t)
             off = self.trigger.off(dev, err)
-            flying = not np.asarray(state.docked[0], bool).any()
-            if flying and not (self.trigger.free_flight or self.trigger.always):
-                off = None  # free flight: the controller's to hold
+            flying = not docked.any()
+            landing = (docked.any() and self.landed_at is None) or (
+                self.landed_at is not None and t < self.landed_at + self.trigger.landing_s)
+            if not self.trigger.always and ((flying and not self.trigger.free_flight) or landing):
+                off = None  # free flight or the landing: the controller's to hold
             undocked = self.trigger.undocked(self._lost(k, state), self.current.arm_names)
             self.next_t = self._on_knot(t + self.period)
             # each kind of reason counts its own consecutive checks: a push followed by a late dock is

@@ -66,6 +66,10 @@ SWITCH_LEAD_S = 0.5
 RELAX_S = 1.0
 HORIZON_S = 3.0  # re-planned span before the rejoin (measured on case1-x: 2 s was no faster, 5 s slower)
 KEEPOUT_MARGIN_M = 0.02  # a foothold moved out of a keep-out disc lands this far outside its edge
+# s after an arm steps off a foothold moved out of a keep-out onto its next one, a keep-out's replan
+# rejoins the running plan (case1-x, LF's first touchdown 3.5 s ahead: 3,210 free variables against
+# 6,024 to the end, 2 iterations against 3; 0.5 s: the same iterations; 2 s: 3,537 variables)
+KEEPOUT_REJOIN_S = 1.0
 # weight of the pull back to the first plan (1/m^2 s, 1/rad^2 s): with 1e3 a replan after the 30 N s
 # impulse gave 6.3 mm mean body error on case1-x (no replanning: 6.2 mm; weight 0: 9.2 mm)
 REFERENCE_WEIGHT = 1e3
@@ -252,8 +256,15 @@ class Replanner:
             held = x[idx] <= tk + SWITCH_LEAD_S if free_timing and to_end else np.ones(len(idx), bool)
             pin[idx[held]] = True
             lbx[idx[~held]] = np.maximum(lbx[idx[~held]], tk + SWITCH_LEAD_S)
-        kh = len(self.knots) - 1 if to_end else min(k + int(round(self.horizon / self.knot_dt)),
-                                                           len(self.knots) - 1)  # the rejoin knot
+        last, span = len(self.knots) - 1, int(round(self.horizon / self.knot_dt))
+        kh = last if to_end else min(k + span, last)  # the rejoin knot
+        moves = self._keepout_moves(x, tk) if len(self.keepouts) else []
+        if to_end and self.sc is self.planned_sc:
+            # a keep-out alone: re-plan until KEEPOUT_REJOIN_S after the arm has stepped off each
+            # moved foothold onto its next one, and rejoin there (on case1-x the keep-out at 1 s then
+            # solves a 5 s problem instead of the 19 s left)
+            need = max((until for *_, until in moves), default=tk) + KEEPOUT_REJOIN_S
+            kh = min(last, max(k + span, int(np.ceil((need - self.knots[0]) / self.knot_dt - 1e-9))))
         # a replan in free flight (no arm docked, or none in a contact phase, at t_k) runs to the end instead of
         # rejoining: the thrust acts at the body origin, off the whole-robot CoM, so in free flight one
         # thrust both moves and turns the body and cannot take a displaced body back onto the plan's
@@ -293,8 +304,8 @@ class Replanner:
                     set_block(f"ee.{arm.arm}.force[{ci}].value", rows, 0.0)
                     set_block(f"ee.{arm.arm}.force[{ci}].deriv", rows, 0.0)
 
-        if len(self.keepouts):
-            self._keep_out(x, set_block, tk)
+        for name, ci, foot, _ in moves:
+            set_block(name, ci, foot)
         for name in ("base_pos", "base_euler"):  # rejoin the running plan there (its value and rate)
             set_block(f"{name}.value", kh, prob.block_values(x, f"{name}.value")[kh])
             set_block(f"{name}.deriv", kh, prob.block_values(x, f"{name}.deriv")[kh])
@@ -375,29 +386,35 @@ class Replanner:
                 return True
         return False
 
-    def _keep_out(self, x: np.ndarray, set_block, tk: float) -> None:
-        """Move every foothold of a stance phase that starts after tk out of the keep-out discs."""
+    def _keepout_moves(self, x: np.ndarray, tk: float) -> list[tuple[str, int, np.ndarray, float]]:
+        """Every foothold of a stance phase that starts after tk and lies in a keep-out disc, moved
+        out of it: (block name, contact index, new foothold, the time the arm next touches down
+        after leaving it: the replan must reach past it)."""
         prob, parts = self.comp.form.prob, self.comp.form.parts
         c, r = self.keepouts[:, :2], self.keepouts[:, 2]
+        body_mid = prob.block_values(x, "base_pos.value")[:, :2].mean(0)  # the body's path, roughly
+        moves = []
         for arm in parts.arms:
             name = f"ee.{arm.arm}.contact_pos"
             feet = prob.block_values(x, name)
             sw = np.ravel(prob.block_values(x, f"ee.{arm.arm}.switch")) if f"ee.{arm.arm}.switch" in prob.blocks else []
-            starts = np.concatenate([[0.0], sw])[[j for j, on in enumerate(arm.timeline.contact) if on]]
-            for ci, (foot, start) in enumerate(zip(feet, starts)):
-                if start <= tk or arm.contact_pos_fixed[ci]:
+            edges = np.concatenate([[0.0], sw, [self.sc.duration]])
+            phases = [j for j, on in enumerate(arm.timeline.contact) if on]
+            for ci, (foot, j) in enumerate(zip(feet, phases)):
+                if edges[j] <= tk or arm.contact_pos_fixed[ci]:
                     continue
                 moved = False
+                prev = feet[ci - 1, :2] if ci > 0 else prob.block_values(x, "base_pos.value")[0, :2]
                 for centre, radius in zip(c, r):
                     d = foot[:2] - centre
                     if np.linalg.norm(d) >= radius:
                         continue
-                    if np.linalg.norm(d) < 1e-6:  # at the centre: back towards the previous foothold
-                        d = (feet[ci - 1, :2] if ci > 0 else prob.block_values(x, "base_pos.value")[0, :2]) - centre
-                    out = centre + d / max(np.linalg.norm(d), 1e-12) * (radius + KEEPOUT_MARGIN_M)
+                    out = _across_step(foot[:2], centre, radius + KEEPOUT_MARGIN_M, foot[:2] - prev,
+                                       body_mid - centre)
                     foot, moved = np.array([out[0], out[1], float(parts.surface.height(out[0], out[1]))]), True
                 if moved:
-                    set_block(name, ci, foot)
+                    moves.append((name, ci, foot, float(edges[min(j + 2, len(edges) - 1)])))
+        return moves
 
     # ---------------------------------------------------------------------------------------
     def _blend(self, x: np.ndarray, name: str, k: int, kh: int, value: np.ndarray, rate: np.ndarray) -> None:
@@ -453,6 +470,28 @@ class Replanner:
         opts = {**_solve.ipopt_options(self.comp.form.scenario, False), **REPLAN_IPOPT, **(WARM_IPOPT if warm else {}),
                 "grad_f": d["grad_f"], "jac_g": jac_g, "hess_lag": hess, "ipopt.max_iter": max_iter}
         return mx.solver("spacecrawl_replan", opts, g=mx.g[idx])
+
+
+def _across_step(foot: np.ndarray, centre: np.ndarray, reach: float, step: np.ndarray,
+                 to_body: np.ndarray) -> np.ndarray:
+    """foot (x, y) moved across its step (perpendicular to `step`, the move from the arm's previous
+    foothold) until it is `reach` from the disc's centre, on the side of the step's line it lies on
+    (on the line: away from the body, `to_body` pointing from the centre to the body's path): the
+    stride is kept. On case1-x, a keep-out centred on LF's first foothold: moved across, the replan
+    rejoined in 2 iterations; moved back towards the previous foothold (a shorter step), 34
+    iterations to the end and no rejoin in 60; forward, 38."""
+    n = float(np.linalg.norm(step))
+    u = step / n if n > 1e-9 else np.array([1.0, 0.0])
+    side = np.array([-u[1], u[0]])
+    d = foot - centre
+    along, across = float(d @ u), float(d @ side)
+    if abs(across) < 1e-9:
+        across = 0.0
+        sign = -1.0 if float(to_body @ side) > 0 else 1.0
+    else:
+        sign = float(np.sign(across))
+    need = float(np.sqrt(max(reach ** 2 - along ** 2, 0.0)))
+    return centre + along * u + sign * max(need, abs(across)) * side
 
 
 def scenario_of(plan: Plan) -> Scenario:
