@@ -88,9 +88,13 @@ EVENT_MAX_ITER = 100
 # MUMPS orders a replan's KKT system by AMD (0), not the plan's METIS (5): its analysis, once per
 # replan, is cheaper, and on case1-x the event replans took 15-20 % less (medians of 5: a keep-out
 # 0.28-0.31 s against 0.35-0.37 s, a goal change 0.27-0.28 s against 0.31-0.34 s; rejoins equal).
+# IPOPT's watchdog tries the full step after 2 shortened ones (its default: 10): a goal replan of a
+# freshly solved case1-x backtracked 7-14 times a step for 5 iterations before its watchdog took the
+# full step; with 2, 8 -> 5 iterations (medians of 3 in one process: 0.60-0.73 -> 0.46 s), the
+# other replans unchanged.
 REPLAN_IPOPT = {"ipopt.mu_init": 1e-5, "ipopt.tol": 1e-4, "ipopt.warm_start_init_point": "no",
                 "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.print_level": 0,
-                "ipopt.mumps_pivot_order": 0}
+                "ipopt.mumps_pivot_order": 0, "ipopt.watchdog_shortened_iter_trigger": 2}
 # a replan to the end (an event's, or one in free flight) starts from the running plan's multipliers
 # where they are known (a plan solved here, or a plan file that stores them): its rows are the
 # plan's from t_k on. On
