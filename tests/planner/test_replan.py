@@ -443,6 +443,26 @@ def test_a_deviation_the_controller_is_closing_does_not_replan(rate, replans):
     assert [r["t_s"] for r in loop.records] == ([pytest.approx(1.0)] if replans else [])
 
 
+@pytest.mark.parametrize("landing_s, replan_at", [(1.0, 2.5), (0.0, 1.5)])
+def test_the_landing_is_left_to_the_controller(landing_s, replan_at):
+    """3 cm off throughout, no arm docked until 0.6 s, then every arm: no check replans
+    before `landing_s` after the landing; the two checks after it do (0: from the landing on)."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, ReplanTrigger(landing_s=landing_s))
+    sub = loop.current
+    for k in range(int(2.6 * 50)):
+        state = _state_on(sub, k, 0.03)
+        state.docked[:] = sub.t[k] >= 0.6  # free until 0.6 s, then every arm docked
+        loop.step(k, float(sub.t[k]), state)
+    assert loop.landed_at == pytest.approx(0.6)
+    assert [r["t_s"] for r in loop.records][:1] == [pytest.approx(replan_at)]
+
+
 @pytest.mark.parametrize("free_flight", [False, True])
 def test_a_deviation_in_free_flight_replans_only_when_asked(free_flight):
     """3 cm off with no arm docked: by default no replan (a rejoin is infeasible there and the
