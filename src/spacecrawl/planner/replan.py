@@ -269,8 +269,8 @@ class Replanner:
             # solves a 5 s problem instead of the 19 s left)
             need = max((until for *_, until in moves), default=tk) + KEEPOUT_REJOIN_S
             kh = min(last, max(k + span, int(np.ceil((need - self.knots[0]) / self.knot_dt - 1e-9))))
-        # a replan in free flight (no arm docked, or none in a contact phase, at t_k) runs to the end instead of
-        # rejoining: the thrust acts at the body origin, off the whole-robot CoM, so in free flight one
+        # a replan in free flight (no arm docked, or none in a contact phase, at t_k) runs to the end
+        # instead of rejoining: the thrust acts at the body origin, off the whole-robot CoM, so in free flight one
         # thrust both moves and turns the body and cannot take a displaced body back onto the plan's
         # position and attitude at once (case2-approach, rejoining 3 s on: infeasible from a 1 mm offset
         # at 2 and 3 s, and from 3 cm at 3-5 s, where the horizon reaches the first docks at 5.8 s; to
