@@ -34,7 +34,7 @@ class MXProblem:
 
     An IPOPT solver on it takes the derivatives ready-made (nlpsol's grad_f, jac_g, hess_lag
     options: planner/derivatives.py, or the disk cache), so building one costs no differentiation:
-    ~0.4 s for the first, ~20 ms for every later one while the first stays alive (measured on
+    ~0.5 s for the first, a few ms for every later one while the first stays alive (measured on
     case1-x). Used for every exact-Hessian solver: a plan's, the warm start solver of a staged
     solve, and every replan's (planner/replan.py)."""
 
@@ -45,8 +45,9 @@ class MXProblem:
         self.first = None
 
     def solver(self, name: str, opts: dict, g: Any = None) -> Any:
-        if self.first is not None:
-            opts = {**opts, "calc_lam_p": False}  # no parameters; with the first alive this is the fast build
+        # no parameters, so no parametric multipliers: asking for them cost the first build of
+        # case1-x's 0.71 s against 0.50 s (later builds take ~3 ms either way while the first lives)
+        opts = {**opts, "calc_lam_p": False}
         s = _nlpsol(name, {"x": self.x, "f": self.f, "g": self.g if g is None else g}, opts)
         if self.first is None:
             self.first = s
