@@ -270,13 +270,13 @@ class Replanner:
             need = max((until for *_, until in moves), default=tk) + KEEPOUT_REJOIN_S
             kh = min(last, max(k + span, int(np.ceil((need - self.knots[0]) / self.knot_dt - 1e-9))))
         # a replan in free flight (no arm docked, or none in a contact phase, at t_k) runs to the end
-        # instead of rejoining: the thrust acts at the body origin, off the whole-robot CoM, so in free flight one
-        # thrust both moves and turns the body and cannot take a displaced body back onto the plan's
-        # position and attitude at once (case2-approach, rejoining 3 s on: infeasible from a 1 mm offset
-        # at 2 and 3 s, and from 3 cm at 3-5 s, where the horizon reaches the first docks at 5.8 s; to
-        # the end: solved in 3-8 iterations, 20-25 from a 9 cm offset)
-        if not (np.any(state.docked) and self._contact_between(x, tk, tk)):
-            kh = len(self.knots) - 1
+        # instead of rejoining: the thrust acts at the body origin, off the whole-robot CoM, so in free
+        # flight one thrust both moves and turns the body and cannot take a displaced body back onto
+        # the plan's position and attitude at once (case2-approach, rejoining 3 s on: infeasible from a
+        # 1 mm offset at 2 and 3 s, and from 3 cm at 3-5 s, where the horizon reaches the first docks
+        # at 5.8 s; to the end: solved in 3-8 iterations, 20-25 from a 9 cm offset)
+        if not (np.any(state.docked) and self._in_contact(x, tk)):
+            kh = last
         th = float(self.knots[kh])
         for name, value, rate in (("base_pos", state.base_pos, state.base_vel),
                                   ("base_euler", state.base_euler, euler_rates(state.base_euler, state.base_omega))):
@@ -286,8 +286,7 @@ class Replanner:
 
         x = self._complete(x, pin)  # the future's lifted samples from the new start
         for i, arm in enumerate(parts.arms):
-            sw = prob.block_values(x, f"ee.{arm.arm}.switch") if f"ee.{arm.arm}.switch" in prob.blocks else []
-            switch = np.concatenate([[0.0], np.ravel(sw), [self.sc.duration]])
+            switch = self._phase_edges(x, arm)
             j = int(np.clip(np.searchsorted(switch, tk, side="right") - 1, 0, len(arm.timeline.contact) - 1))
             if not arm.timeline.contact[j]:
                 continue
@@ -379,14 +378,17 @@ class Replanner:
             ubg[near] += np.maximum(g[near] - ubg[near], 0.0) * fade[near]
         return lbg, ubg
 
-    def _contact_between(self, x: np.ndarray, t0: float, t1: float) -> bool:
-        """Whether any arm is in a contact phase of the running plan (x's switch times) in [t0, t1]."""
-        prob = self.comp.form.prob
+    def _phase_edges(self, x: np.ndarray, arm: Any) -> np.ndarray:
+        """The start of each of `arm`'s phases in x (its switch times), then the maneuver's end."""
+        name = f"ee.{arm.arm}.switch"
+        sw = np.ravel(self.comp.form.prob.block_values(x, name)) if name in self.comp.form.prob.blocks else []
+        return np.concatenate([[0.0], sw, [self.sc.duration]])
+
+    def _in_contact(self, x: np.ndarray, t: float) -> bool:
+        """Whether any arm is in a contact phase of the running plan (x's switch times) at t."""
         for arm in self.comp.form.parts.arms:
-            name = f"ee.{arm.arm}.switch"
-            sw = np.ravel(prob.block_values(x, name)) if name in prob.blocks else []
-            edges = np.concatenate([[0.0], sw, [self.sc.duration]])
-            if any(on and edges[j] <= t1 and edges[j + 1] >= t0 for j, on in enumerate(arm.timeline.contact)):
+            edges = self._phase_edges(x, arm)
+            if any(on and edges[j] <= t <= edges[j + 1] for j, on in enumerate(arm.timeline.contact)):
                 return True
         return False
 
@@ -401,8 +403,7 @@ class Replanner:
         for arm in parts.arms:
             name = f"ee.{arm.arm}.contact_pos"
             feet = prob.block_values(x, name)
-            sw = np.ravel(prob.block_values(x, f"ee.{arm.arm}.switch")) if f"ee.{arm.arm}.switch" in prob.blocks else []
-            edges = np.concatenate([[0.0], sw, [self.sc.duration]])
+            edges = self._phase_edges(x, arm)
             phases = [j for j, on in enumerate(arm.timeline.contact) if on]
             for ci, (foot, j) in enumerate(zip(feet, phases)):
                 if edges[j] <= tk or arm.contact_pos_fixed[ci]:
