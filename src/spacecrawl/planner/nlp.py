@@ -5,7 +5,8 @@ solver reports (worst violated constraint), the plan file and the plots.
 
 A family is either an expression (`constrain`) or one small function applied to many samples of
 plain variables (`constrain_sampled`): planner/derivatives.py differentiates the latter once per
-function instead of once per sample.
+function instead of once per sample. A cost term is likewise an expression or a `SampledSum`
+(one function summed over samples: a quadrature over spline pieces).
 """
 
 from __future__ import annotations
@@ -40,6 +41,16 @@ class Sampled:
 
 
 @dataclass
+class SampledSum:
+    """sum_k fn(inputs[:, k]): a cost term of one small scalar function at many samples."""
+    fn: Any  # casadi Function of one (n_in,) vector -> scalar
+    inputs: Any  # SX (n_in, K)
+
+    def expr(self) -> Any:
+        return ca.sum2(self.fn.map(self.inputs.size2())(self.inputs)) if self.inputs.size2() else ca.SX(0)
+
+
+@dataclass
 class Problem:
     x: list[Any] = field(default_factory=list)
     lbx: list[np.ndarray] = field(default_factory=list)
@@ -54,6 +65,9 @@ class Problem:
     costs: list[tuple[str, float, Any]] = field(default_factory=list)
     lifted: list[tuple[str, Any]] = field(default_factory=list)  # (block, defining expression)
     sampled: list[Sampled] = field(default_factory=list)
+    # cost terms of one function at samples of plain variables and constants (SampledSum), by
+    # their index in costs, with their inputs: planner/derivatives.py finds their constant Hessians
+    sampled_costs: dict[int, tuple[Sampled, Any]] = field(default_factory=dict)
     n_x: int = 0
     n_g: int = 0
 
@@ -104,16 +118,22 @@ class Problem:
         expr = ca.vec(fn.map(inputs.size2())(inputs))
         first = self.n_g
         self.constrain(family, expr, lb, ub, times)
+        s = self._sampled(family, first, fn, inputs)
+        if s is not None:
+            self.sampled.append(s)
+
+    def _sampled(self, family: str, first: int, fn: Any, inputs: Any) -> Sampled | None:
+        """fn at inputs' columns as a Sampled (each input a plain variable or a constant), or None."""
         flat = ca.densify(ca.vec(inputs))  # column k holds sample k
         if not all(e.is_symbolic() or e.is_constant() for e in flat.nonzeros()):
-            return
+            return None
         x = self.xvec()
         cols = np.full(flat.numel(), -1)
         rows_j, cols_j = ca.jacobian(flat, x).sparsity().get_triplet()
         cols[np.asarray(rows_j, int)] = np.asarray(cols_j, int)
         const = np.array(ca.Function("c", [x], [flat])(np.zeros(self.n_x))).ravel()
         K, n_in = inputs.size2(), inputs.size1()
-        self.sampled.append(Sampled(family, first, fn, cols.reshape(K, n_in), np.where(cols < 0, const, 0.0).reshape(K, n_in)))
+        return Sampled(family, first, fn, cols.reshape(K, n_in), np.where(cols < 0, const, 0.0).reshape(K, n_in))
 
     def lifted_variable(self, name: str, expr: Any, x0: np.ndarray, times: np.ndarray) -> Any:
         """A (K, 3) block equal to expr (K*3 rows, family "lifted_samples"): a value sampled once
@@ -146,8 +166,15 @@ class Problem:
         return ca.Function("row_times", [self.xvec()], [t])
 
     def cost(self, name: str, weight: float, expr: Any) -> None:
-        if weight:
-            self.costs.append((name, float(weight), expr))
+        """A weighted cost term: an SX scalar, or a SampledSum."""
+        if not weight:
+            return
+        if isinstance(expr, SampledSum):
+            s = self._sampled(name, -1, expr.fn, expr.inputs) if expr.inputs.size2() else None
+            if s is not None:
+                self.sampled_costs[len(self.costs)] = (s, expr.inputs)
+            expr = expr.expr()
+        self.costs.append((name, float(weight), expr))
 
     # -- assembled views ------------------------------------------------------------------------
     def xvec(self) -> Any:

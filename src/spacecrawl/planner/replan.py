@@ -179,8 +179,6 @@ class Replanner:
         self.knot_dt = float(self.knots[1] - self.knots[0])
         self.horizon = horizon
         self.reference_weight = reference_weight
-        if self.comp.mx.first is None:  # the first MX solver is slow to build (solve.MXProblem): now, not in a replan
-            self._solver(np.arange(prob.n_g))
 
     def restart(self) -> None:
         """Replan from the plan this replanner was made for again (a new run of the same plan)."""

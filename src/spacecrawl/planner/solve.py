@@ -19,7 +19,7 @@ import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.planner import compiled, heap, memory
-from spacecrawl.planner.derivatives import nlp_derivatives
+from spacecrawl.planner.derivatives import nlp_functions
 from spacecrawl.planner.formulation import Formulation, build, pack_outputs, robot_model
 from spacecrawl.planner.kinematics import omega_np
 from spacecrawl.plan.file import SAMPLE_HZ, Plan
@@ -34,24 +34,16 @@ class MXProblem:
 
     An IPOPT solver on it takes the derivatives ready-made (nlpsol's grad_f, jac_g, hess_lag
     options: planner/derivatives.py, or the disk cache), so building one costs no differentiation:
-    ~0.5 s for the first, a few ms for every later one while the first stays alive (measured on
-    case1-x). Used for every exact-Hessian solver: a plan's, the warm start solver of a staged
-    solve, and every replan's (planner/replan.py)."""
+    5-15 ms on case1-x (see _nlpsol). Used for every exact-Hessian solver: a plan's, the warm
+    start solver of a staged solve, and every replan's (planner/replan.py)."""
 
     def __init__(self, n_x: int, f_fn: Any, g_fn: Any):
         self.x, self.p = ca.MX.sym("x", n_x), ca.MX.sym("p", 0)
         self.f_fn = f_fn  # kept alive with the solvers
         self.f, self.g = self.f_fn(self.x), g_fn(self.x)
-        self.first = None
 
     def solver(self, name: str, opts: dict, g: Any = None) -> Any:
-        # no parameters, so no parametric multipliers: asking for them cost the first build of
-        # case1-x's 0.71 s against 0.50 s (later builds take ~3 ms either way while the first lives)
-        opts = {**opts, "calc_lam_p": False}
-        s = _nlpsol(name, {"x": self.x, "f": self.f, "g": self.g if g is None else g}, opts)
-        if self.first is None:
-            self.first = s
-        return s
+        return _nlpsol(name, {"x": self.x, "f": self.f, "g": self.g if g is None else g}, opts)
 
 
 class OptionsRejected(RuntimeError):
@@ -59,6 +51,10 @@ class OptionsRejected(RuntimeError):
 
 
 def _nlpsol(name: str, nlp: dict, opts: dict) -> Any:
+    # The problem has no parameters, so no parametric multipliers (calc_lam_p), and nothing reads
+    # nlpsol's Lagrangian gradient (no_nlp_grad): its reverse sweep over g made most of a first
+    # solver build (case1-x 0.71 -> 0.50 -> 0.006 s); the solution and multipliers are bitwise equal.
+    opts = {"calc_lam_p": False, "no_nlp_grad": True, **opts}
     try:
         return ca.nlpsol(name, "ipopt", nlp, opts)
     except RuntimeError as e:
@@ -191,17 +187,18 @@ def compile_problem(sc: Scenario, symbolic: bool = False) -> tuple[Compiled, boo
 def _from_symbols(sc: Scenario) -> Compiled:
     form = build(sc)
     t0 = time.perf_counter()
-    x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
+    x, g = form.prob.xvec(), form.prob.gvec()
     progress = IterationProgress(form.prob.n_x, form.prob.n_g)
     g_fn = ca.Function("g", [x], [g])
-    mx = MXProblem(form.prob.n_x, ca.Function("f", [x], [f]), g_fn)
     opts = {**ipopt_options(sc, False), "iteration_callback": progress}
     if sc.solver.hessian == "exact":  # differentiated here, per piece (planner/derivatives.py)
-        derivs = nlp_derivatives(form.prob)
+        f_fn, derivs = nlp_functions(form.prob)
         solver = None  # built on first use (solver_for): a warm start from the memory needs only its own
     else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian
-        derivs = {}
+        f = form.prob.objective()
+        f_fn, derivs = ca.Function("f", [x], [f]), {}
         solver = _nlpsol("spacecrawl", {"x": x, "f": f, "g": g}, opts)
+    mx = MXProblem(form.prob.n_x, f_fn, g_fn)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     lift_fn = form.prob.lifted_function()

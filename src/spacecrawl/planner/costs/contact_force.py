@@ -7,4 +7,4 @@ NAME = "contact_force"
 
 
 def term(parts):
-    return sum(integral_sq(arm.force.pieces, parts.costs.force) for arm in parts.arms)
+    return integral_sq([p for arm in parts.arms for p in arm.force.pieces], parts.costs.force)

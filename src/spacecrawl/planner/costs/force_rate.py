@@ -11,4 +11,4 @@ NAME = "force_rate"
 
 
 def term(parts):
-    return sum(integral_sq(arm.force.pieces, (1.0, 1.0, 1.0), deriv=1) for arm in parts.arms)
+    return integral_sq([p for arm in parts.arms for p in arm.force.pieces], (1.0, 1.0, 1.0), deriv=1)

@@ -10,5 +10,5 @@ NAME = "swing_velocity"
 
 
 def term(parts):
-    return sum(integral_sq([arm.motion.pieces[i] for idx in arm.swing_pieces for i in idx], (1.0, 1.0, 1.0), deriv=1)
-               for arm in parts.arms)
+    swings = [arm.motion.pieces[i] for arm in parts.arms for idx in arm.swing_pieces for i in idx]
+    return integral_sq(swings, (1.0, 1.0, 1.0), deriv=1)
