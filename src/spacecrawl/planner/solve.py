@@ -122,10 +122,12 @@ def structure_key(sc: Scenario) -> str:
 
 WARM_MU = 1e-3  # stage 2 (free durations) from stage 1's optimum
 MEMORY_MU = 1e-5  # a remembered neighbour's solution: already near the optimum (planner/memory.py)
-# planner/memory.py's distance up to which a neighbour is used: moved to the new poses
-# (planner/retarget.py), case1-x's solution solved goals at 0.50 / 0.80 / 0.86 in 10 / 13 / 16
-# iterations held + polish against 51 / 26 / 33 cold, to the cold cost; at 1.03 the held stage took 112
-MEMORY_MAX_DISTANCE = 0.9
+# planner/memory.py's distance up to which a neighbour of the structure is used, moved to the new
+# poses (planner/retarget.py). From case1-x's solution, of 13 goals at 0.5-2.4 (its travel turned by
+# 45-180 deg, shortened, moved sideways), 10 solved held + polish in 14-32 iterations against 27-44
+# cold, to the cold cost; one in 121 against 108 (1.2 % below the cold cost); two that travel 0.3 /
+# 1.0 m further reached the held cap (then cold). The 0.9 before had cut every one beyond it.
+MEMORY_MAX_DISTANCE = 3.0
 MEMORY_HELD_MAX_ITER = 30  # a held warm stage that needs more has started too far away: solve cold
 # beyond it the held-timing warm solve is followed by a free-timing polish: at 0.16 (case1-x's goal
 # moved 12 cm, 6 cm and 0.06 rad) the held solve alone ended 0.06 % above the cold optimum in 9
