@@ -95,3 +95,24 @@ def test_a_variable_read_twice_and_by_two_samples_is_summed():
     H_ref = np.array(ca.Function("H", [xs, lam], [ca.triu(ca.hessian(ca.dot(lam, g), xs)[0])])(x0, l0))
     assert np.allclose(np.array(d["jac_g"](x0, [])[1]), J_ref, atol=1e-12)
     assert np.allclose(np.array(d["hess_lag"](x0, [], 0.0, l0)), H_ref, atol=1e-12)
+
+
+def test_only_variables_and_numbers_make_a_sampled_family():
+    """An input that is a variable times a number, or a sum, is an expression: the family is an
+    ordinary one; variables and numbers alone (a variable read twice included) are sampled."""
+    from spacecrawl.planner.nlp import Problem
+
+    z = ca.SX.sym("z", 2)
+    fn = ca.Function("f", [z], [z[0] * z[1]])
+    for second, sampled in (((2.0, "x1"), True), (("x0", "x0"), True), (("2*x1", 1.0), False),
+                            (("x0+x1", 1.0), False)):
+        prob = Problem()
+        x = prob.variable("x", (2,), 0.0)
+        named = {"x0": x[0], "x1": x[1], "2*x1": 2 * x[1], "x0+x1": x[0] + x[1]}
+        col = ca.vertcat(*[named[v] if isinstance(v, str) else v for v in second])
+        prob.constrain_sampled("toy", fn, ca.horzcat(ca.vertcat(x[0], x[1]), col), 0.0, 0.0)
+        assert bool(prob.sampled) == sampled, second
+        if sampled:
+            s = prob.sampled[0]
+            assert s.index[0].tolist() == [0, 1]
+            assert [int(i) for i in s.index[1]] == [-1 if not isinstance(v, str) else int(v[1]) for v in second]

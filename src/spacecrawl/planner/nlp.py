@@ -125,12 +125,18 @@ class Problem:
     def _sampled(self, family: str, first: int, fn: Any, inputs: Any) -> Sampled | None:
         """fn at inputs' columns as a Sampled (each input a plain variable or a constant), or None."""
         flat = ca.densify(ca.vec(inputs))  # column k holds sample k
-        if not all(e.is_symbolic() or e.is_constant() for e in flat.nonzeros()):
-            return None
         x = self.xvec()
+        rows_j, cols_j = (np.asarray(v, int) for v in ca.jacobian(flat, x).sparsity().get_triplet())
+        # plain: an input that reads one variable is that variable (their difference folds to 0), and
+        # one that reads none is a number; checked on whole vectors, not per element (0.2 s on case1-x)
+        if len(np.unique(rows_j)) != len(rows_j):
+            return None
+        numbers = np.setdiff1d(np.arange(flat.numel()), rows_j)
+        if (len(rows_j) and not (flat[rows_j.tolist()] - x[cols_j.tolist()]).is_zero()) \
+                or (len(numbers) and not flat[numbers.tolist()].is_constant()):
+            return None
         cols = np.full(flat.numel(), -1)
-        rows_j, cols_j = ca.jacobian(flat, x).sparsity().get_triplet()
-        cols[np.asarray(rows_j, int)] = np.asarray(cols_j, int)
+        cols[rows_j] = cols_j
         const = np.array(ca.Function("c", [x], [flat])(np.zeros(self.n_x))).ravel()
         K, n_in = inputs.size2(), inputs.size1()
         return Sampled(family, first, fn, cols.reshape(K, n_in), np.where(cols < 0, const, 0.0).reshape(K, n_in))
