@@ -4,8 +4,9 @@ triangle of the Lagrangian's Hessian, in the signatures nlpsol takes (grad_f, ja
 Each part is differentiated on its own and the parts are summed (Hessian) or stacked (Jacobian):
   - the objective's constant part (_objective_hessian) once, numerically;
   - the rest of the objective and each expression family by CasADi over its SX graph. One graph
-    colouring per part is cheaper than nlpsol's over the whole Lagrangian, whose densest part (the objective)
-    sets the number of sweeps over every family's graph: crawl-3m's set-up 7.9 -> 3.7 s;
+    colouring per part is cheaper than nlpsol's over the whole Lagrangian, whose densest part
+    (the objective) sets the number of sweeps over every family's graph: crawl-3m's set-up
+    7.9 -> 3.7 s;
   - a sampled family (nlp.Problem.constrain_sampled: one function of a few plain variables at many
     samples) on its function, once: the per-sample Jacobian and Hessian are mapped over the
     samples and scattered into the global sparsity. Differentiating its SX graph instead costs
@@ -28,17 +29,10 @@ NAMES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
 
 def nlp_derivatives(prob: Problem) -> dict[str, Any]:
     """grad_f, jac_g and hess_lag of `prob`, for nlpsol's options of the same names."""
-    return nlp_functions(prob)[1]
-
-
-def nlp_functions(prob: Problem) -> tuple[Any, dict[str, Any]]:
-    """The objective f(x) (a Function named "f") and nlp_derivatives' functions."""
-    x, g = prob.xvec(), prob.gvec()
+    x, f, g = prob.xvec(), prob.objective(), prob.gvec()
     X, P = ca.MX.sym("x", prob.n_x), ca.MX.sym("p", 0)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", prob.n_g)
     p = ca.SX.sym("p", 0)
-    f = prob.objective()
-    f_fn = ca.Function("f", [x], [f])
     grad_f = ca.Function(NAMES["grad_f"], [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])
     H = lam_f * _objective_hessian(prob, X)
     gs, Js, order = [], [], []
@@ -73,7 +67,7 @@ def nlp_functions(prob: Problem) -> tuple[Any, dict[str, Any]]:
     jac_g = ca.Function(NAMES["jac_g"], [X, P], [g_all, J_all], ["x", "p"], ["g", "jac_g_x"])
     hess = ca.Function(NAMES["hess_lag"], [X, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
                        ["triu_hess_gamma_x_x"])
-    return f_fn, {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess}
+    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess}
 
 
 def _sampled_terms(fam: Sampled, X: Any, lam: Any, n_x: int) -> tuple[Any, Any, Any]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from spacecrawl.errors import SpacecrawlError
 from spacecrawl.planner import compiled, heap, memory
-from spacecrawl.planner.derivatives import nlp_functions
+from spacecrawl.planner.derivatives import nlp_derivatives
 from spacecrawl.planner.formulation import Formulation, build, pack_outputs, robot_model
 from spacecrawl.planner.kinematics import omega_np
 from spacecrawl.plan.file import SAMPLE_HZ, Plan
@@ -53,7 +53,7 @@ class OptionsRejected(RuntimeError):
 def _nlpsol(name: str, nlp: dict, opts: dict) -> Any:
     # The problem has no parameters, so no parametric multipliers (calc_lam_p), and nothing reads
     # nlpsol's Lagrangian gradient (no_nlp_grad): its reverse sweep over g made most of a first
-    # solver build (case1-x 0.71 -> 0.50 -> 0.006 s); the solution and multipliers are bitwise equal.
+    # solver build (case1-x 0.71 -> 0.50 -> 0.006 s); lam_x and lam_g are equal to the last bit.
     opts = {"calc_lam_p": False, "no_nlp_grad": True, **opts}
     try:
         return ca.nlpsol(name, "ipopt", nlp, opts)
@@ -189,18 +189,17 @@ def compile_problem(sc: Scenario, symbolic: bool = False) -> tuple[Compiled, boo
 def _from_symbols(sc: Scenario) -> Compiled:
     form = build(sc)
     t0 = time.perf_counter()
-    x, g = form.prob.xvec(), form.prob.gvec()
+    x, g, f = form.prob.xvec(), form.prob.gvec(), form.prob.objective()
     progress = IterationProgress(form.prob.n_x, form.prob.n_g)
     g_fn = ca.Function("g", [x], [g])
+    mx = MXProblem(form.prob.n_x, ca.Function("f", [x], [f]), g_fn)
     opts = {**ipopt_options(sc, False), "iteration_callback": progress}
     if sc.solver.hessian == "exact":  # differentiated here, per piece (planner/derivatives.py)
-        f_fn, derivs = nlp_functions(form.prob)
+        derivs = nlp_derivatives(form.prob)
         solver = None  # built on first use (solver_for): a warm start from the memory needs only its own
     else:  # limited-memory Hessian: nlpsol differentiates the SX expressions for the gradient and Jacobian
-        f = form.prob.objective()
-        f_fn, derivs = ca.Function("f", [x], [f]), {}
+        derivs = {}
         solver = _nlpsol("spacecrawl", {"x": x, "f": f, "g": g}, opts)
-    mx = MXProblem(form.prob.n_x, f_fn, g_fn)
     names, outs = pack_outputs(form)
     pack = ca.Function("pack", [x], outs)
     lift_fn = form.prob.lifted_function()
