@@ -5,7 +5,8 @@
 warm_near_* and warm_far_* are the plan memory's (planner/memory.py): the case's goal moved by NEAR
 (12 cm, 6 cm, 0.06 rad) and FAR (30 cm, 20 cm), solved from the case's remembered solution and cold;
 warm_near_over_cold is its IPOPT time over the case's cold solve; first_plan_near_from_shipped_s
-is `spacecrawl plan NEAR --no-plots` in a fresh process with only the shipped memory (a fresh install).
+is `spacecrawl plan NEAR --no-plots` in a fresh process with only the shipped memory (a fresh install),
+and _over_reference the same in yardsticks (reference_s below).
 
 first_plan_* is what a user waits for: `spacecrawl plan CASE --cold --no-plots` in a new process,
 wall time and peak memory (the largest of the process and the children it waited for; measured
@@ -293,6 +294,8 @@ def main(argv=None) -> int:
         row.update({"reference_s": round(ref, 3), "solve_over_reference": round(row["solve_time_s"] / ref, 2)})
         if "first_plan_default_s" in row:
             row["first_plan_over_reference"] = round(row["first_plan_default_s"] / ref, 2)
+        if "first_plan_near_from_shipped_s" in row:  # a fresh install's neighbour, in yardsticks
+            row["first_plan_near_from_shipped_over_reference"] = round(row["first_plan_near_from_shipped_s"] / ref, 2)
         print(json.dumps(row), flush=True)
     return 0
 
