@@ -28,13 +28,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from planner import reference_seconds  # noqa: E402  the yardstick, shared with the planner benchmark
 
 from spacecrawl.evaluate.events import next_touchdown  # noqa: E402
+from spacecrawl.evaluate.faults import GoalChangeFault, KeepoutFault  # noqa: E402
 from spacecrawl.plan.file import load_plan  # noqa: E402
 from spacecrawl.planner.replan import MeasuredState, Replanner, replanner_for, scenario_of  # noqa: E402
 from spacecrawl.planner.solve import solve  # noqa: E402
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data" / "case1-x"
-GOAL_MOVE, GOAL_AT = (0.0, 0.3, 0.0), 8.0  # evaluate/faults.py GoalChangeFault
-KEEPOUT_ARM, KEEPOUT_R, KEEPOUT_NOTICE = "LF", 0.12, 3.5  # evaluate/faults.py KeepoutFault
 REJOIN_AT, REJOIN_OFFSET = (4.0, 8.0, 12.0), (0.02, 0.0, 0.0)
 
 
@@ -47,19 +46,18 @@ def state_of(plan, t: float, offset=(0.0, 0.0, 0.0)) -> MeasuredState:
 
 
 def time_replans(rp: Replanner, plan, repeats: int) -> dict[str, list[tuple[int, float, bool]]]:
-    a = list(plan.arm_names).index(KEEPOUT_ARM)
-    c = plan.contact[:, a]
-    touchdown = float(plan.t[np.flatnonzero(~c[:-1] & c[1:])[0] + 1])
-    t_keep = round(max(0.0, touchdown - KEEPOUT_NOTICE), 1)
-    centre = next_touchdown(plan, KEEPOUT_ARM, t_keep)
+    goal = GoalChangeFault().events(plan).goal_changes[0]  # the catalog's events on this plan
+    keep = KeepoutFault().events(plan).keepouts[0]
+    t_keep = round(keep.t, 1)
+    centre = next_touchdown(plan, keep.arm, t_keep)
     out: dict[str, list] = {"goal_change": [], "keepout": [], "rejoin": []}
     for _ in range(repeats):
         rp.restart()
-        rp.set_goal(np.array(rp.sc.goal_pos) + GOAL_MOVE, rp.sc.goal_euler, since=GOAL_AT)
-        r = rp.replan(state_of(plan, GOAL_AT), to_end=True, max_iter=100)
+        rp.set_goal(np.array(rp.sc.goal_pos) + goal.move, rp.sc.goal_euler, since=goal.t)
+        r = rp.replan(state_of(plan, goal.t), to_end=True, max_iter=100)
         out["goal_change"].append((r.iterations, r.solve_s, r.success))
         rp.restart()
-        rp.set_keepouts(np.array([[*centre, KEEPOUT_R]]))
+        rp.set_keepouts(np.array([[*centre, keep.radius]]))
         r = rp.replan(state_of(plan, t_keep), to_end=True, max_iter=100)
         out["keepout"].append((r.iterations, r.solve_s, r.success))
         for t in REJOIN_AT:

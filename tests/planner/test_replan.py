@@ -252,7 +252,7 @@ def test_a_keepout_replan_rejoins_once_the_arm_has_stepped_past_it():
     """case1-x, a 12 cm keep-out on LF's first touchdown announced 3.5 s ahead (the catalog's): the
     replan moves that foothold out, re-plans until KEEPOUT_REJOIN_S after LF's next touchdown and
     rejoins the running plan there, instead of re-planning the 19 s to the end."""
-    from spacecrawl.evaluate.events import next_touchdown
+    from spacecrawl.evaluate.events import next_touchdown, touchdowns
     from spacecrawl.plan.file import load_plan
     from spacecrawl.planner.replan import KEEPOUT_REJOIN_S, replanner_for
     from spacecrawl.planner.solve import sample_plan
@@ -260,8 +260,7 @@ def test_a_keepout_replan_rejoins_once_the_arm_has_stepped_past_it():
     rp = replanner_for(load_plan("tests/data/case1-x"))
     plan = sample_plan(rp.comp.form, rp.comp, rp.x)
     a = plan.arm_names.index("LF")
-    c = plan.contact[:, a]
-    downs = np.flatnonzero(~c[:-1] & c[1:]) + 1  # LF's touchdowns (samples)
+    downs = touchdowns(plan, a)  # LF's touchdowns (samples)
     t = round(plan.t[downs[0]] - 3.5, 1)
     centre = next_touchdown(plan, "LF", t)
     rp.set_keepouts(np.array([[*centre, 0.12]]))
@@ -424,21 +423,31 @@ def _state_on(plan, k: int, offset: float, rate: float = 0.0):
                       plan.contact[k][None].copy())
 
 
+def _run_loop(seconds: float, trigger=None, rate: float = 0.0, docked=None):
+    """A 2 Hz ReplanLoop over the synthetic crawl at 50 Hz for `seconds`, the body 3 cm off in x
+    and `rate` m/s faster; docked(t): whether every arm is docked at t (default: as planned)."""
+    from synthetic_plans import crawl_plan
+
+    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
+    from spacecrawl.robot import load_robot
+
+    plan = crawl_plan(load_robot("reference"))
+    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, trigger or ReplanTrigger())
+    sub = loop.current
+    for k in range(int(seconds * 50)):
+        state = _state_on(sub, k, 0.03, rate)
+        if docked is not None:
+            state.docked[:] = docked(sub.t[k])
+        loop.step(k, float(sub.t[k]), state)
+    return loop
+
+
 @pytest.mark.parametrize("rate, replans", [(0.0, True), (0.01, True), (-0.01, True), (-0.02, False)])
 def test_a_deviation_the_controller_is_closing_does_not_replan(rate, replans):
     """3 cm off for 1.3 s: at rest or opening, the second check replans; closing at 1 cm/s (still
     2 cm off a second later: not back in the 2 cm band) too; closing at 2 cm/s (1 cm a second
     later) is the controller's recovery, and no check replans (`recovering_s`)."""
-    from synthetic_plans import crawl_plan
-
-    from spacecrawl.evaluate.replanning import ReplanLoop
-    from spacecrawl.robot import load_robot
-
-    plan = crawl_plan(load_robot("reference"))
-    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0)
-    sub = loop.current
-    for k in range(int(1.3 * 50)):
-        loop.step(k, float(sub.t[k]), _state_on(sub, k, 0.03, rate))
+    loop = _run_loop(1.3, rate=rate)
     assert loop.checks >= 2
     assert [r["t_s"] for r in loop.records] == ([pytest.approx(1.0)] if replans else [])
 
@@ -447,18 +456,9 @@ def test_a_deviation_the_controller_is_closing_does_not_replan(rate, replans):
 def test_the_landing_is_left_to_the_controller(landing_s, replan_at):
     """3 cm off throughout, no arm docked until 0.6 s, then every arm: no check replans
     before `landing_s` after the landing; the two checks after it do (0: from the landing on)."""
-    from synthetic_plans import crawl_plan
+    from spacecrawl.evaluate.replanning import ReplanTrigger
 
-    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
-    from spacecrawl.robot import load_robot
-
-    plan = crawl_plan(load_robot("reference"))
-    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, ReplanTrigger(landing_s=landing_s))
-    sub = loop.current
-    for k in range(int(2.6 * 50)):
-        state = _state_on(sub, k, 0.03)
-        state.docked[:] = sub.t[k] >= 0.6  # free until 0.6 s, then every arm docked
-        loop.step(k, float(sub.t[k]), state)
+    loop = _run_loop(2.6, ReplanTrigger(landing_s=landing_s), docked=lambda t: t >= 0.6)  # free until 0.6 s
     assert loop.landed_at == pytest.approx(0.6)
     assert [r["t_s"] for r in loop.records][:1] == [pytest.approx(replan_at)]
 
@@ -467,18 +467,9 @@ def test_the_landing_is_left_to_the_controller(landing_s, replan_at):
 def test_a_deviation_in_free_flight_replans_only_when_asked(free_flight):
     """3 cm off with no arm docked: by default no replan (a rejoin is infeasible there and the
     controller holds the approach); with `free_flight`, the second check replans."""
-    from synthetic_plans import crawl_plan
+    from spacecrawl.evaluate.replanning import ReplanTrigger
 
-    from spacecrawl.evaluate.replanning import ReplanLoop, ReplanTrigger
-    from spacecrawl.robot import load_robot
-
-    plan = crawl_plan(load_robot("reference"))
-    loop = ReplanLoop(_InstantPlanner(plan), 2.0, plan, 50.0, ReplanTrigger(free_flight=free_flight))
-    sub = loop.current
-    for k in range(int(1.3 * 50)):
-        state = _state_on(sub, k, 0.03)
-        state.docked[:] = False
-        loop.step(k, float(sub.t[k]), state)
+    loop = _run_loop(1.3, ReplanTrigger(free_flight=free_flight), docked=lambda t: False)
     assert loop.checks >= 2
     assert [r["t_s"] for r in loop.records] == ([pytest.approx(1.0)] if free_flight else [])
 

@@ -332,7 +332,7 @@ class Replanner:
         rows = np.flatnonzero(~drop)
         lbg, ubg = self._relaxed(x, rows, times, tk)
 
-        warm = (to_end or kh == len(self.knots) - 1) and self.lam is not None
+        warm = (to_end or kh == last) and self.lam is not None
         solver = self._solver(rows, max_iter, warm=warm)
         args = dict(x0=x, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if warm:
@@ -488,8 +488,7 @@ def _across_step(foot: np.ndarray, centre: np.ndarray, reach: float, step: np.nd
     side = np.array([-u[1], u[0]])
     d = foot - centre
     along, across = float(d @ u), float(d @ side)
-    if abs(across) < 1e-9:
-        across = 0.0
+    if abs(across) < 1e-9:  # on the step's line: away from the body
         sign = -1.0 if float(to_body @ side) > 0 else 1.0
     else:
         sign = float(np.sign(across))
